@@ -1,0 +1,237 @@
+"""Distributed embodied evolution: vanilla EE, two-phase mEDEA, original mEDEA.
+
+Every robot runs the same on-board algorithm (thesis Alg. 4.1, notes §1):
+it evaluates its active genome for a lifetime while broadcasting
+(genome, id, current fitness) to the robots it meets; received genomes go
+into a local list keyed by genome id (a known id only has its fitness
+refreshed, the latest value wins); at the end of the lifetime it adds its
+own genome (self-insemination), selects a parent from the list, mutates it,
+empties the list and starts again.
+
+- `vanilla-ee` (Ch.4/6): store while evaluating, no listening phase.
+- `two-phase-medea` (Ch.5): an evaluation phase of T_e = 2000 - U{0..500}
+  steps (U redrawn per robot per generation, notes §7.1) in which the robot
+  broadcasts but does not store, then a listening phase of T_l = 200 steps
+  in which it stands still, does not broadcast, and stores what evaluating
+  robots send.
+- `medea` (Bredeche's original, no task fitness in selection): random
+  selection among received genomes, no self-insemination; a robot whose
+  list is empty at the end of its lifetime becomes inactive (stands still,
+  keeps listening) until it receives a genome.
+
+Evaluations always record the task fitness collected in the evaluation
+phase, so every variant yields the swarm fitness of thesis eq. 5.1.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import attrs
+import numpy as np
+
+from swarmkit import (
+    Births,
+    ComponentSpec,
+    Evaluations,
+    Strategy,
+    StrategyEvents,
+    at_least,
+    component,
+    hookimpl,
+    param,
+)
+
+EVALUATING, LISTENING, INACTIVE = 0, 1, 2
+
+
+def _fields(T_e, jitter, listen, store, self_ins, selection):  # noqa: N803
+    """Build the attrs fields of one variant (same keys, other defaults)."""
+    return {
+        "evaluation_steps": param(T_e, help="T_e, length of the evaluation phase",
+                                  unit="steps", validator=at_least(1)),
+        "evaluation_jitter": param(jitter, help="U: each evaluation lasts T_e - "
+                                   "U{0..jitter} steps, redrawn per robot and "
+                                   "generation", unit="steps", validator=at_least(0)),
+        "listening_steps": param(listen, help="T_l, length of the listening phase "
+                                 "(0 = none)", unit="steps", validator=at_least(0)),
+        "store_during": param(store, help="when received genomes are stored: "
+                              "evaluation, listening or always"),
+        "self_insemination": param(self_ins, help="add the robot's own genome to "
+                                   "its list before selection"),
+        "capacity": param(10_000, help="local list capacity; when full a newcomer "
+                          "replaces the least fit entry if at least as fit",
+                          validator=at_least(1)),
+        "selection": component("selection", selection, help="parent selection"),
+        "variation": component("variation", "gaussian", help="mutation operator"),
+    }  # fmt: skip
+
+
+def _params_class(name, doc, **defaults):
+    fields = _fields(**defaults)
+    annotations = {
+        "evaluation_steps": int, "evaluation_jitter": int, "listening_steps": int,
+        "store_during": Literal["evaluation", "listening", "always"],
+        "self_insemination": bool, "capacity": int,
+        "selection": ComponentSpec, "variation": ComponentSpec,
+    }  # fmt: skip
+    ns = {"__annotations__": annotations, "__doc__": doc, **fields}
+    return attrs.frozen(type(name, (), ns))
+
+
+VanillaParams = _params_class(
+    "VanillaParams", "Parameters of `vanilla-ee`.", T_e=800, jitter=0, listen=0,
+    store="evaluation", self_ins=True, selection="tournament",
+)  # fmt: skip
+TwoPhaseParams = _params_class(
+    "TwoPhaseParams", "Parameters of `two-phase-medea`.", T_e=2000, jitter=500,
+    listen=200, store="listening", self_ins=True, selection="tournament",
+)  # fmt: skip
+MedeaParams = _params_class(
+    "MedeaParams", "Parameters of `medea`.", T_e=800, jitter=0, listen=0,
+    store="always", self_ins=False, selection="random",
+)  # fmt: skip
+
+
+class EmbodiedEvolution(Strategy):
+    """Common machinery of the three variants (see the module docstring)."""
+
+    def setup(self, run) -> StrategyEvents:
+        p = self.params
+        self.run = run
+        self.controller = run.controller
+        self.selection = run.build(p.selection, "evolution.selection")
+        self.variation = run.build(p.variation, "evolution.variation")
+        n = run.n_robots
+        self.n = n
+        self.phase = np.zeros(n, np.int8)
+        self.timer = np.array([self._evaluation_length() for _ in range(n)])
+        self.generation = np.zeros(n, np.int64)
+        self.fitness = np.zeros(n)
+        self.last_fitness = np.zeros(n)
+        self.genomes = list(self.controller.random_genomes(n))
+        self.ids = run.new_genome_ids(n)
+        self.lists: list[dict[int, tuple[float, np.ndarray]]] = [{} for _ in range(n)]
+        self.active = np.ones(n, bool)
+        self._set_masks()
+        self.controller.load(np.arange(n), np.asarray(self.genomes))
+        births = Births(self.ids.copy(), np.arange(n), ((),) * n,
+                        tuple(self.genomes), 0)  # fmt: skip
+        return StrategyEvents(births=births, loaded=np.arange(n))
+
+    def _evaluation_length(self) -> int:
+        p = self.params
+        jitter = int(self.rng.integers(0, p.evaluation_jitter + 1))
+        return max(1, p.evaluation_steps - jitter)
+
+    def _set_masks(self) -> None:
+        evaluating = self.phase == EVALUATING
+        self.active = evaluating
+        self.broadcasting = evaluating
+        store = self.params.store_during
+        if store == "evaluation":
+            self.storing = evaluating
+        elif store == "listening":
+            self.storing = self.phase == LISTENING
+        else:
+            self.storing = np.ones(self.n, bool)
+
+    def step(self, step, rewards, senders, receivers) -> StrategyEvents:
+        self.fitness += np.where(self.active, rewards, 0.0)
+        if len(senders):
+            ok = self.broadcasting[senders] & self.storing[receivers]
+            for s, r in zip(senders[ok].tolist(), receivers[ok].tolist(), strict=True):
+                self._store(r, int(self.ids[s]), float(self.fitness[s]), self.genomes[s])
+        self.timer -= 1
+        due = np.flatnonzero(self.timer <= 0)
+        if len(due) == 0:
+            return StrategyEvents()
+        return self._transitions(step, due)
+
+    def _store(self, robot, gid, fitness, genome) -> None:
+        entries = self.lists[robot]
+        if gid in entries:
+            entries[gid] = (fitness, entries[gid][1])
+        elif len(entries) < self.params.capacity:
+            entries[gid] = (fitness, genome)
+        else:
+            worst = min(entries, key=lambda k: entries[k][0])
+            if fitness >= entries[worst][0]:
+                del entries[worst]
+                entries[gid] = (fitness, genome)
+
+    def _transitions(self, step, due) -> StrategyEvents:
+        ended = due[self.phase[due] == EVALUATING]
+        evaluations = None
+        if len(ended):
+            evaluations = Evaluations(
+                ended.copy(), self.generation[ended].copy(), self.ids[ended].copy(),
+                self.fitness[ended].copy(), step,
+            )  # fmt: skip
+            self.last_fitness[ended] = self.fitness[ended]
+            self.generation[ended] += 1
+        listen = ended if self.params.listening_steps > 0 else ended[:0]
+        self.phase[listen] = LISTENING
+        self.timer[listen] = self.params.listening_steps
+        reproduce = np.setdiff1d(due, listen)
+        births = self._reproduce(step, reproduce) if len(reproduce) else None
+        self._set_masks()
+        loaded = births.robots if births is not None else None
+        return StrategyEvents(births=births, evaluations=evaluations, loaded=loaded)
+
+    def _reproduce(self, step, robots) -> Births | None:
+        chosen, parents = [], []
+        for r in robots.tolist():
+            entries = self.lists[r]
+            if self.params.self_insemination:
+                entries[int(self.ids[r])] = (float(self.last_fitness[r]), self.genomes[r])
+            if not entries:
+                self.phase[r] = INACTIVE  # original mEDEA: wait for a genome
+                self.timer[r] = self.params.evaluation_steps
+                continue
+            keys = list(entries)
+            fitness = np.array([entries[k][0] for k in keys])
+            pick = keys[self.selection.select(fitness)]
+            chosen.append(r)
+            parents.append((pick, entries[pick][1]))
+            entries.clear()
+        if not chosen:
+            return None
+        chosen = np.array(chosen)
+        children = self.variation.mutate(np.stack([g for _, g in parents]))
+        ids = self.run.new_genome_ids(len(chosen))
+        for i, r in enumerate(chosen.tolist()):
+            self.genomes[r] = children[i]
+            self.ids[r] = ids[i]
+            self.timer[r] = self._evaluation_length()
+        self.phase[chosen] = EVALUATING
+        self.fitness[chosen] = 0.0
+        self.controller.load(chosen, children)
+        return Births(ids, chosen, tuple((p,) for p, _ in parents),
+                      tuple(children), step)  # fmt: skip
+
+
+class VanillaEE(EmbodiedEvolution):
+    """Vanilla distributed EE (thesis Alg. 4.1): store while evaluating."""
+
+    name = "vanilla-ee"
+    Params = VanillaParams
+
+
+class TwoPhaseMedea(EmbodiedEvolution):
+    """Ch.5 mEDEA: evaluation phase that broadcasts, listening phase that stores."""
+
+    name = "two-phase-medea"
+    Params = TwoPhaseParams
+
+
+class Medea(EmbodiedEvolution):
+    """Original mEDEA: random selection among received genomes, no task signal."""
+
+    name = "medea"
+    Params = MedeaParams
+
+
+@hookimpl
+def swarmkit_register_components():
+    return [VanillaEE, TwoPhaseMedea, Medea]

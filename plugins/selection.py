@@ -1,0 +1,63 @@
+"""Parent selection from a robot's local population (thesis §5.2.2, notes §1.3).
+
+`tournament` with pressure theta in [0, 1]: shuffle the list, look at the
+first max(1, floor(theta * |l|)) entries (sampling without replacement) and
+return the fittest, the earliest in shuffled order on ties. theta = 0 is
+uniform random selection, theta = 1 the best with random tie-breaks.
+"""
+
+from __future__ import annotations
+
+import attrs
+import numpy as np
+
+from swarmkit import NoParams, Selection, between, hookimpl, param
+
+
+@attrs.frozen
+class TournamentParams:
+    """Parameters of `tournament`."""
+
+    pressure: float = param(
+        1.0, help="selection pressure theta_sp: tournament size floor(theta*|l|), >= 1",
+        validator=between(0, 1),
+    )  # fmt: skip
+
+
+class Tournament(Selection):
+    """Tournament of size max(1, floor(theta * |l|)) without replacement."""
+
+    name = "tournament"
+    Params = TournamentParams
+
+    def select(self, fitness: np.ndarray) -> int:
+        n = len(fitness)
+        size = max(1, int(self.params.pressure * n))
+        entrants = self.rng.permutation(n)[:size]
+        return int(entrants[np.argmax(fitness[entrants])])
+
+
+class Best(Selection):
+    """The fittest entry; ties broken uniformly at random."""
+
+    name = "best"
+    Params = NoParams
+
+    def select(self, fitness: np.ndarray) -> int:
+        best = np.flatnonzero(fitness == np.max(fitness))
+        return int(best[self.rng.integers(len(best))])
+
+
+class Random(Selection):
+    """A uniformly random entry (fitness is ignored)."""
+
+    name = "random"
+    Params = NoParams
+
+    def select(self, fitness: np.ndarray) -> int:
+        return int(self.rng.integers(len(fitness)))
+
+
+@hookimpl
+def swarmkit_register_components():
+    return [Tournament, Best, Random]

@@ -1,0 +1,276 @@
+"""The component kinds and the contract each one fulfils.
+
+A component is a class with three class attributes — `kind`, `name` and
+`Params` (a frozen attrs class, see `swarmkit.params`) — and the methods of
+its kind's base class below. Plugins return component classes from the
+`swarmkit_register_components` hook. The engine builds each one as
+`cls(params, rng)`, where `rng` is the component's own
+`numpy.random.Generator`, then calls `setup(...)` once the world exists.
+
+Every per-step method works on the whole swarm at once: arrays whose first
+axis is the robot index. Per-robot Python belongs only in evolutionary
+events (a robot ends an evaluation, a genome is accepted).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import attrs
+import numpy as np
+
+if TYPE_CHECKING:
+    from .engine import Run
+    from .world import World
+
+#: Every kind, with the scenario table that configures it.
+KINDS: dict[str, str] = {
+    "world": "arena geometry, item layers, placement and collisions",
+    "body": "robot body: count, radius, ray sensor geometry",
+    "sensor": "reads the world into an (N, k) array",
+    "actuator": "turns (N, k) controller outputs into robot commands",
+    "controller": "genome family and its batched phenotype",
+    "strategy": "the on-board evolutionary algorithm of every robot",
+    "selection": "picks a parent from a local population",
+    "variation": "mutates (or recombines) genomes",
+    "task": "per-step rewards and task rules (e.g. item collection)",
+    "communication": "which robots can send a genome to which, per step",
+    "observer": "sees run events (start, samples, births, end)",
+}
+
+
+@attrs.frozen
+class NoParams:
+    """Parameter class of a component without parameters."""
+
+
+class Component:
+    """Base of every component: a kind, a registered name and its parameters."""
+
+    kind: ClassVar[str] = ""
+    name: ClassVar[str] = ""
+    Params: ClassVar[type] = NoParams
+
+    def __init__(self, params: Any, rng: np.random.Generator):
+        self.params = params
+        self.rng = rng
+
+    @classmethod
+    def describe(cls) -> str:
+        """First line of the component's docstring."""
+        doc = (cls.__doc__ or "").strip()
+        return doc.splitlines()[0] if doc else ""
+
+
+class Body(Component):
+    """Robot body: `params` must have `count`, `radius`, `rays`, `ray_range`."""
+
+    kind = "body"
+
+
+class Sensor(Component):
+    """Reads the world into an `(N, width)` float array each step.
+
+    `setup(world)` is called once; afterwards `width` holds the number of
+    columns. `read(world)` must not keep references to the arrays it returns
+    across steps (the engine concatenates them).
+    """
+
+    kind = "sensor"
+    width: int = 0
+
+    def setup(self, world: World) -> None:
+        """Prepare for `world`; set `width`."""
+
+    def read(self, world: World) -> np.ndarray:
+        """Return the `(N, width)` readings for the current step."""
+        raise NotImplementedError
+
+
+class Actuator(Component):
+    """Applies `(N, width)` controller outputs (in [-1, 1]) to the robots."""
+
+    kind = "actuator"
+    width: int = 0
+
+    def setup(self, world: World) -> None:
+        """Prepare for `world`; set `width`."""
+
+    def apply(self, outputs: np.ndarray, world: World) -> None:
+        """Write commands for this step (e.g. `world.command_speed`)."""
+        raise NotImplementedError
+
+
+class Controller(Component):
+    """A genome family and its batched phenotype.
+
+    After `setup`, `genome_size` is the genome length. `load(robots, genomes)`
+    installs new genomes for some robots; `forward(inputs)` maps the whole
+    swarm's `(N, n_inputs)` sensor readings to `(N, n_outputs)` in [-1, 1].
+    """
+
+    kind = "controller"
+    genome_size: int = 0
+
+    def setup(self, n_robots: int, n_inputs: int, n_outputs: int) -> None:
+        """Size the phenotype for the swarm; set `genome_size`."""
+        raise NotImplementedError
+
+    def random_genomes(self, n: int) -> np.ndarray:
+        """`n` initial genomes, `(n, genome_size)`, drawn from `self.rng`."""
+        raise NotImplementedError
+
+    def load(self, robots: np.ndarray, genomes: np.ndarray) -> None:
+        """Install `genomes[i]` as the controller of robot `robots[i]`."""
+        raise NotImplementedError
+
+    def forward(self, inputs: np.ndarray) -> np.ndarray:
+        """One control step for every robot."""
+        raise NotImplementedError
+
+
+class Selection(Component):
+    """Chooses one entry of a local population from its fitness values."""
+
+    kind = "selection"
+
+    def select(self, fitness: np.ndarray) -> int:
+        """Return the index of the selected entry (`fitness` is non-empty)."""
+        raise NotImplementedError
+
+
+class Variation(Component):
+    """Produces offspring genomes from parent genomes."""
+
+    kind = "variation"
+
+    def mutate(self, genomes: np.ndarray) -> np.ndarray:
+        """Return mutated copies of the `(k, L)` parent genomes."""
+        raise NotImplementedError
+
+
+class Task(Component):
+    """Per-step rewards and the task's rules.
+
+    `step(world, active)` returns an `(N,)` float array of rewards; only
+    robots with `active[i]` may act on the task (collect, ...). `sample()`
+    returns the task's measures to log every `sample_every` steps, and
+    `summary()` a few numbers for the end-of-run summary.
+    """
+
+    kind = "task"
+
+    def setup(self, world: World) -> None:
+        """Prepare for `world` (e.g. check it has an item layer)."""
+
+    def step(self, world: World, active: np.ndarray) -> np.ndarray:
+        """Rewards of this step for every robot."""
+        raise NotImplementedError
+
+    def sample(self) -> dict[str, float]:
+        """Measures logged at each sample (name -> value)."""
+        return {}
+
+    def summary(self) -> dict[str, float]:
+        """Measures for the end-of-run summary (name -> value)."""
+        return {}
+
+
+class Communication(Component):
+    """Who can send a genome to whom this step, as `(senders, receivers)`."""
+
+    kind = "communication"
+
+    def setup(self, world: World) -> None:
+        """Prepare for `world`."""
+
+    def pairs(self, world: World) -> tuple[np.ndarray, np.ndarray]:
+        """Two int arrays of equal length: sender and receiver indices."""
+        raise NotImplementedError
+
+
+@attrs.frozen
+class Births:
+    """Genomes born in one step (reported by a strategy)."""
+
+    ids: np.ndarray  # (k,) int64 run-unique genome ids
+    robots: np.ndarray  # (k,) int robot that created each genome
+    parents: tuple[tuple[int, ...], ...]  # parent ids per genome ((), founders)
+    genomes: tuple[np.ndarray, ...]  # the genomes, as numeric arrays
+    step: int
+
+
+@attrs.frozen
+class Evaluations:
+    """Evaluations that ended in one step (reported by a strategy)."""
+
+    robots: np.ndarray  # (k,) int
+    generations: np.ndarray  # (k,) int, 0-based per robot
+    genome_ids: np.ndarray  # (k,) int64
+    fitness: np.ndarray  # (k,) float
+    step: int
+
+
+@attrs.define
+class StrategyEvents:
+    """What a strategy step changed: births, evaluations, new controllers."""
+
+    births: Births | None = None
+    evaluations: Evaluations | None = None
+    loaded: np.ndarray | None = None  # robots whose genome changed
+
+
+class Strategy(Component):
+    """The on-board evolutionary algorithm of every robot.
+
+    `setup(run)` receives the run (world, controller, selection, variation,
+    genome-id allocator) and returns the founders' births. Each step,
+    `step(step, rewards, senders, receivers)` gets the task rewards and the
+    communication pairs; it decides who transmits and who stores, and
+    returns a `StrategyEvents`. `active` is the `(N,)` mask of robots whose
+    controller drives them this step (others stand still and do not act on
+    the task).
+    """
+
+    kind = "strategy"
+    active: np.ndarray
+
+    def setup(self, run: Run) -> StrategyEvents:
+        """Create the founders; return their births."""
+        raise NotImplementedError
+
+    def step(
+        self,
+        step: int,
+        rewards: np.ndarray,
+        senders: np.ndarray,
+        receivers: np.ndarray,
+    ) -> StrategyEvents:
+        """Advance every robot's algorithm by one step."""
+        raise NotImplementedError
+
+
+class Observer(Component):
+    """Sees run events: an object whose methods are `@hookimpl` hooks.
+
+    The engine registers each scenario observer with the run's plugin
+    manager, so it receives `swarmkit_run_start`, `swarmkit_sample`,
+    `swarmkit_births`, `swarmkit_evaluations` and `swarmkit_run_end`.
+    """
+
+    kind = "observer"
+
+
+BASES: dict[str, type[Component]] = {
+    "world": Component,
+    "body": Body,
+    "sensor": Sensor,
+    "actuator": Actuator,
+    "controller": Controller,
+    "strategy": Strategy,
+    "selection": Selection,
+    "variation": Variation,
+    "task": Task,
+    "communication": Communication,
+    "observer": Observer,
+}

@@ -1,0 +1,229 @@
+"""The step loop: sense, control, act, physics, task, communicate, evolve, record.
+
+`Run` builds every component of a validated scenario with its own random
+generator, then steps the whole swarm at once. Run events go to the plugin
+manager's hooks (`swarmkit.hookspecs`); the engine knows nothing of files
+or displays — the HDF5 store and the progress bar are observers.
+"""
+
+from __future__ import annotations
+
+import time
+import zlib
+from collections.abc import Iterable
+
+import numpy as np
+
+from .components import StrategyEvents
+from .params import ComponentSpec
+from .scenario import Scenario
+
+
+class ComponentFailed(Exception):
+    """A component raised during a run (wraps the original exception)."""
+
+    def __init__(self, component: str, exc: BaseException):
+        self.component = component
+        self.original = exc
+        super().__init__(f"{component}: {type(exc).__name__}: {exc}")
+
+
+def _label(spec: ComponentSpec, role: str) -> str:
+    plugin = f", plugin '{spec.plugin}'" if spec.plugin else ""
+    return f"{role} '{spec.type}'{plugin}"
+
+
+class Run:
+    """One run of a scenario: the components, the swarm, the event hooks.
+
+    Attributes a component or observer may use: `scenario` (the validated
+    `Scenario`), `seed`, `steps` (planned), `step` (completed so far),
+    `n_robots`, `world`, `controller`, `task`, `strategy`, `path` (the run
+    file, or None), `wall_time` (seconds since the first step).
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        *,
+        path=None,
+        observers: Iterable[object] = (),
+    ):
+        self.scenario = scenario
+        self.seed = scenario.meta.seed
+        self.steps = scenario.meta.steps
+        self.sample_every = scenario.meta.sample_every
+        self.path = path
+        self.step = 0
+        self.wall_time = 0.0
+        self.genomes_born = 0
+        self.status = "created"
+        self.pm = scenario.registry.pm
+        self._next_id = 0
+        self._observers = list(observers)
+        setup = scenario.setup
+        self.body = setup.robot.params
+        self.n_robots = int(self.body.count)
+        self._labels: dict[str, str] = {}
+
+    # -- services for components -----------------------------------------------
+    def rng(self, role: str) -> np.random.Generator:
+        """The generator of the component at `role` (e.g. "evolution.selection").
+
+        Derived from the root seed and the role's name, so adding a component
+        never changes the random stream of another.
+        """
+        key = zlib.crc32(role.encode())
+        return np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(key,)))
+
+    def build(self, spec: ComponentSpec, role: str):
+        """Instantiate the component `spec` for `role` with its own generator."""
+        cls = self.scenario.registry.get(spec.kind, spec.type).cls
+        self._labels[role] = _label(spec, role)
+        return cls(spec.params, self.rng(role))
+
+    def new_genome_ids(self, k: int) -> np.ndarray:
+        """`k` fresh run-unique genome ids (int64)."""
+        ids = np.arange(self._next_id, self._next_id + k, dtype=np.int64)
+        self._next_id += k
+        return ids
+
+    # -- set-up ---------------------------------------------------------------
+    def _setup(self) -> None:
+        setup = self.scenario.setup
+        for obs in self._observers:  # first, so they see a failing set-up too
+            self.pm.register(obs)
+        self.world = self._guard("world", self.build, setup.world, "world")
+        self._guard("world", self.world.setup, self.n_robots, self.body)
+        self.sensors = []
+        for i, spec in enumerate(setup.sensors):
+            role = f"sensors[{i}]"
+            sensor = self.build(spec, role)
+            self._guard(role, sensor.setup, self.world)
+            self.sensors.append(sensor)
+        self.actuator = self.build(setup.actuator, "actuator")
+        self._guard("actuator", self.actuator.setup, self.world)
+        self._guard("world", self.world.reset)
+        widths = [s.width for s in self.sensors]
+        self._slices = np.cumsum([0, *widths])
+        self._inputs = np.zeros((self.n_robots, int(self._slices[-1])))
+        self.controller = self.build(setup.controller, "controller")
+        self._guard("controller", self.controller.setup, self.n_robots,
+                    int(self._slices[-1]), self.actuator.width)  # fmt: skip
+        self.task = self.build(setup.task, "task")
+        self._guard("task", self.task.setup, self.world)
+        self.communication = self.build(setup.communication, "communication")
+        self._guard("communication", self.communication.setup, self.world)
+        self.strategy = self.build(setup.evolution, "evolution")
+        for i, spec in enumerate(setup.observers):
+            obs = self.build(spec, f"observers[{i}]")
+            self._observers.append(obs)
+            self.pm.register(obs)
+        founders = self._guard("evolution", self.strategy.setup, self)
+        self._emit(founders)
+
+    def _guard(self, role: str, fn, *args):
+        try:
+            return fn(*args)
+        except (KeyboardInterrupt, ComponentFailed):
+            raise
+        except Exception as exc:
+            raise ComponentFailed(self._labels.get(role, role), exc) from exc
+
+    def _emit(self, events: StrategyEvents) -> None:
+        if events.births is not None and len(events.births.ids):
+            self.genomes_born += len(events.births.ids)
+            self.pm.hook.swarmkit_births(run=self, births=events.births)
+        if events.evaluations is not None and len(events.evaluations.robots):
+            self.pm.hook.swarmkit_evaluations(run=self, evaluations=events.evaluations)
+
+    # -- the loop -------------------------------------------------------------
+    def execute(self) -> str:
+        """Run to the end; return the status ("complete", "failed", "interrupted").
+
+        A component that raises ends the run with status "failed" (the
+        exception is re-raised as `ComponentFailed` after the observers have
+        closed); Ctrl-C ends it with "interrupted" and re-raises
+        KeyboardInterrupt. `swarmkit_run_end` always fires once the run started.
+        """
+        started = False
+        error = None
+        try:
+            self._setup()
+            self.status = "running"
+            self.pm.hook.swarmkit_run_start(run=self)
+            started = True
+            self._loop()
+            self.status = "complete"
+        except KeyboardInterrupt:
+            self.status = "interrupted"
+            raise
+        except ComponentFailed as exc:
+            self.status = "failed"
+            error = str(exc)
+            raise
+        finally:
+            if started or self.status in ("failed", "interrupted"):
+                self._end(error, started)
+        return self.status
+
+    def _end(self, error, started) -> None:
+        if not started:
+            self.pm.hook.swarmkit_run_start(run=self)
+        try:
+            self.pm.hook.swarmkit_run_end(run=self, status=self.status, error=error)
+        finally:
+            for obs in self._observers:
+                if self.pm.is_registered(obs):
+                    self.pm.unregister(obs)
+
+    def _loop(self) -> None:
+        world, sensors, slices = self.world, self.sensors, self._slices
+        inputs, controller, actuator = self._inputs, self.controller, self.actuator
+        task, comm, strategy = self.task, self.communication, self.strategy
+        respawn = world.item_respawn_delay > 0
+        role = "world"
+        t0 = time.perf_counter()
+        try:
+            for t in range(self.step, self.steps):
+                role = "world"
+                if respawn:
+                    world.respawn_items()
+                world.sense()
+                for i, sensor in enumerate(sensors):
+                    role = f"sensors[{i}]"
+                    inputs[:, slices[i] : slices[i + 1]] = sensor.read(world)
+                role = "controller"
+                outputs = controller.forward(inputs)
+                role = "actuator"
+                actuator.apply(outputs, world)
+                active = strategy.active
+                if not active.all():
+                    world.command_speed[~active] = 0.0
+                    world.command_turn[~active] = 0.0
+                role = "world"
+                world.move()
+                role = "task"
+                rewards = task.step(world, active)
+                role = "communication"
+                senders, receivers = comm.pairs(world)
+                role = "evolution"
+                events = strategy.step(t + 1, rewards, senders, receivers)
+                self.step = t + 1
+                role = "observers"
+                if events.births is not None or events.evaluations is not None:
+                    self._emit(events)
+                if self.step % self.sample_every == 0 or self.step == self.steps:
+                    self.wall_time = time.perf_counter() - t0
+                    self._sample(active)
+        except (KeyboardInterrupt, ComponentFailed):
+            raise
+        except Exception as exc:
+            raise ComponentFailed(self._labels.get(role, role), exc) from exc
+        finally:
+            self.wall_time = time.perf_counter() - t0
+
+    def _sample(self, active) -> None:
+        measures = {"active_robots": float(np.count_nonzero(active))}
+        measures.update(self.task.sample())
+        self.pm.hook.swarmkit_sample(run=self, step=self.step, measures=measures)

@@ -1,0 +1,358 @@
+"""The world's hot kernels: uniform grid, ray casting, motion, proximity.
+
+All kernels are numba-compiled (`cache=True`) and make one pass per robot
+over a uniform grid whose cells are at least as large as the longest
+interaction (ray reach, collision, communication, item footprint), so every
+query looks at the robot's cell and its 8 neighbours only. Walls are line
+segments indexed once per cell; robots and items are discs.
+
+Conventions: positions in px, headings in radians, rays evenly spaced from
+the heading, measured from the body edge. A missing hit has distance
+`ray_range` and id -1.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+LAYER_WALLS, LAYER_ROBOTS, LAYER_ITEMS = 0, 1, 2
+N_LAYERS = 3
+
+
+@numba.njit(cache=True)
+def _cell(x, y, x0, y0, cs, gx, gy):
+    cx = int((x - x0) / cs)
+    cy = int((y - y0) / cs)
+    cx = min(max(cx, 0), gx - 1)
+    cy = min(max(cy, 0), gy - 1)
+    return cx, cy
+
+
+@numba.njit(cache=True)
+def build_grid(points, mask, x0, y0, cs, gx, gy):
+    """Counting sort of the masked points into cells: (start, order)."""
+    n = points.shape[0]
+    counts = np.zeros(gx * gy + 1, np.int64)
+    cells = np.empty(n, np.int64)
+    for i in range(n):
+        if mask[i]:
+            cx, cy = _cell(points[i, 0], points[i, 1], x0, y0, cs, gx, gy)
+            c = cy * gx + cx
+            cells[i] = c
+            counts[c + 1] += 1
+        else:
+            cells[i] = -1
+    for c in range(gx * gy):
+        counts[c + 1] += counts[c]
+    fill = counts[:-1].copy()
+    order = np.empty(counts[-1], np.int64)
+    for i in range(n):
+        c = cells[i]
+        if c >= 0:
+            order[fill[c]] = i
+            fill[c] += 1
+    return counts, order
+
+
+def wall_cells(segments, x0, y0, cs, gx, gy, margin):
+    """For each cell, the segments within `margin` of any point of the cell.
+
+    Built once per world (NumPy); conservative: a segment is listed when its
+    distance to the cell centre is at most margin + half the cell diagonal.
+    """
+    segments = np.asarray(segments, np.float64).reshape(-1, 4)
+    cx = x0 + (np.arange(gx) + 0.5) * cs
+    cy = y0 + (np.arange(gy) + 0.5) * cs
+    centres = np.stack(np.meshgrid(cx, cy), -1).reshape(-1, 2)  # row = cy*gx+cx
+    reach = margin + cs * math.sqrt(2) / 2
+    lists = [[] for _ in range(gx * gy)]
+    for s, seg in enumerate(segments):
+        d = point_segment_distance(centres, seg)
+        for c in np.nonzero(d <= reach)[0]:
+            lists[c].append(s)
+    start = np.zeros(gx * gy + 1, np.int64)
+    start[1:] = np.cumsum([len(x) for x in lists])
+    flat = np.array([s for x in lists for s in x], np.int64)
+    return start, flat
+
+
+def point_segment_distance(points, seg):
+    """Distance from each of `points` (k, 2) to the segment (ax, ay, bx, by)."""
+    a = np.asarray(seg[:2], np.float64)
+    e = np.asarray(seg[2:], np.float64) - a
+    w = np.asarray(points, np.float64) - a
+    ee = float(e @ e)
+    q = np.clip((w @ e) / ee, 0.0, 1.0) if ee > 0 else np.zeros(len(w))
+    return np.hypot(w[:, 0] - q * e[0], w[:, 1] - q * e[1])
+
+
+def segments_distance(p, segments) -> float:
+    """Smallest distance from the point `p` to any of the (S, 4) segments."""
+    a = segments[:, :2]
+    e = segments[:, 2:] - a
+    w = np.asarray(p, np.float64) - a
+    ee = np.einsum("ij,ij->i", e, e)
+    q = np.clip(np.einsum("ij,ij->i", w, e) / np.where(ee > 0, ee, 1.0), 0.0, 1.0)
+    d = w - q[:, None] * e
+    return float(np.sqrt(np.min(np.einsum("ij,ij->i", d, d))))
+
+
+@numba.njit(cache=True, inline="always")
+def _seg_dist2(px, py, ax, ay, bx, by):
+    ex = bx - ax
+    ey = by - ay
+    wx = px - ax
+    wy = py - ay
+    ee = ex * ex + ey * ey
+    q = 0.0
+    if ee > 0.0:
+        q = (wx * ex + wy * ey) / ee
+        q = min(max(q, 0.0), 1.0)
+    dx = wx - q * ex
+    dy = wy - q * ey
+    return dx * dx + dy * dy
+
+
+@numba.njit(cache=True)
+def cast_rays(
+    pos, heading, radius, n_rays, ray_range,
+    r_start, r_order, item_pos, item_radius, i_start, i_order,
+    segments, w_start, w_list, x0, y0, cs, gx, gy, dist, hit,
+):  # fmt: skip
+    """Cast every robot's rays against walls, robots and items.
+
+    Fills `dist[layer, robot, ray]` (distance from the body edge, capped at
+    `ray_range`) and `hit[layer, robot, ray]` (index of what was hit, -1).
+    """
+    n = pos.shape[0]
+    ux = np.empty(n_rays)
+    uy = np.empty(n_rays)
+    robot_reach2 = (2.0 * radius + ray_range) ** 2
+    item_reach2 = (radius + ray_range + item_radius) ** 2
+    for i in range(n):
+        px = pos[i, 0]
+        py = pos[i, 1]
+        for k in range(n_rays):
+            a = heading[i] + 2.0 * math.pi * k / n_rays
+            ux[k] = math.cos(a)
+            uy[k] = math.sin(a)
+            for layer in range(3):
+                dist[layer, i, k] = ray_range
+                hit[layer, i, k] = -1
+        cx, cy = _cell(px, py, x0, y0, cs, gx, gy)
+        c = cy * gx + cx
+        for idx in range(w_start[c], w_start[c + 1]):
+            s = w_list[idx]
+            ax = segments[s, 0]
+            ay = segments[s, 1]
+            ex = segments[s, 2] - ax
+            ey = segments[s, 3] - ay
+            for k in range(n_rays):
+                denom = ux[k] * ey - uy[k] * ex
+                if abs(denom) < 1e-12:
+                    continue
+                wx = ax - (px + radius * ux[k])
+                wy = ay - (py + radius * uy[k])
+                t = (wx * ey - wy * ex) / denom
+                q = (wx * uy[k] - wy * ux[k]) / denom
+                if 0.0 <= q <= 1.0 and 0.0 <= t < dist[0, i, k]:
+                    dist[0, i, k] = t
+                    hit[0, i, k] = s
+        for ny in range(max(cy - 1, 0), min(cy + 2, gy)):
+            for nx in range(max(cx - 1, 0), min(cx + 2, gx)):
+                cc = ny * gx + nx
+                for idx in range(r_start[cc], r_start[cc + 1]):
+                    j = r_order[idx]
+                    if j != i:
+                        _disc_rays(px, py, pos[j, 0], pos[j, 1], radius, radius,
+                                   robot_reach2, ux, uy, dist, hit, 1, i, j)  # fmt: skip
+                for idx in range(i_start[cc], i_start[cc + 1]):
+                    j = i_order[idx]
+                    _disc_rays(px, py, item_pos[j, 0], item_pos[j, 1], radius,
+                               item_radius, item_reach2, ux, uy, dist, hit, 2, i, j)  # fmt: skip
+
+
+@numba.njit(cache=True, inline="always")
+def _disc_rays(px, py, qx, qy, radius, disc_r, reach2, ux, uy, dist, hit, layer, i, j):
+    wx = qx - px
+    wy = qy - py
+    d2 = wx * wx + wy * wy
+    if d2 > reach2:
+        return
+    rr = disc_r * disc_r
+    for k in range(ux.shape[0]):
+        t = wx * ux[k] + wy * uy[k]
+        perp2 = d2 - t * t
+        if perp2 >= rr:
+            continue
+        h = math.sqrt(rr - perp2)
+        if t + h <= radius:
+            continue
+        d = max(t - h - radius, 0.0)
+        if d < dist[layer, i, k]:
+            dist[layer, i, k] = d
+            hit[layer, i, k] = j
+
+
+@numba.njit(cache=True)
+def move_robots(
+    pos, heading, speed, turn, radius,
+    r_start, r_order, item_pos, item_active, item_radius, i_start, i_order,
+    segments, w_start, w_list, x0, y0, cs, gx, gy, actual_speed, collided,
+):  # fmt: skip
+    """Turn, then move every robot in index order, resolving collisions.
+
+    A move that would overlap a wall, a robot or an active item is retried
+    once with the speed lowered by 1 px/step (Roborobo's rule); if that
+    collides too the robot stays put with speed 0. Rotation always applies.
+    """
+    n = pos.shape[0]
+    for i in range(n):
+        h = heading[i] + turn[i]
+        h = (h + math.pi) % (2.0 * math.pi) - math.pi
+        heading[i] = h
+        v = speed[i]
+        collided[i] = False
+        actual_speed[i] = 0.0
+        for attempt in range(2):
+            nx = pos[i, 0] + v * math.cos(h)
+            ny = pos[i, 1] + v * math.sin(h)
+            if not _collides(i, nx, ny, pos, radius, r_start, r_order, item_pos,
+                             item_active, item_radius, i_start, i_order, segments,
+                             w_start, w_list, x0, y0, cs, gx, gy):  # fmt: skip
+                pos[i, 0] = nx
+                pos[i, 1] = ny
+                actual_speed[i] = v
+                break
+            collided[i] = True
+            if abs(v) > 1.0:
+                v = v - math.copysign(1.0, v)
+            else:
+                break
+
+
+@numba.njit(cache=True)
+def _collides(
+    i, x, y, pos, radius, r_start, r_order, item_pos, item_active, item_radius,
+    i_start, i_order, segments, w_start, w_list, x0, y0, cs, gx, gy,
+):  # fmt: skip
+    cx, cy = _cell(x, y, x0, y0, cs, gx, gy)
+    c = cy * gx + cx
+    r2 = radius * radius
+    for idx in range(w_start[c], w_start[c + 1]):
+        s = w_list[idx]
+        if _seg_dist2(x, y, segments[s, 0], segments[s, 1],
+                      segments[s, 2], segments[s, 3]) < r2:  # fmt: skip
+            return True
+    rr = (2.0 * radius) ** 2
+    ri = (radius + item_radius) ** 2
+    for ny in range(max(cy - 1, 0), min(cy + 2, gy)):
+        for nx in range(max(cx - 1, 0), min(cx + 2, gx)):
+            cc = ny * gx + nx
+            for idx in range(r_start[cc], r_start[cc + 1]):
+                j = r_order[idx]
+                if j != i:
+                    dx = pos[j, 0] - x
+                    dy = pos[j, 1] - y
+                    if dx * dx + dy * dy < rr:
+                        return True
+            for idx in range(i_start[cc], i_start[cc + 1]):
+                j = i_order[idx]
+                if item_active[j]:
+                    dx = item_pos[j, 0] - x
+                    dy = item_pos[j, 1] - y
+                    if dx * dx + dy * dy < ri:
+                        return True
+    return False
+
+
+@numba.njit(cache=True)
+def _pairs_pass(pos, a_mask, other, b_start, b_order, r2, same, x0, y0, cs, gx, gy,
+                out_a, out_b, write):  # fmt: skip
+    count = 0
+    span = max(1, int(math.ceil(math.sqrt(r2) / cs)))
+    for i in range(pos.shape[0]):
+        if not a_mask[i]:
+            continue
+        px = pos[i, 0]
+        py = pos[i, 1]
+        cx, cy = _cell(px, py, x0, y0, cs, gx, gy)
+        for ny in range(max(cy - span, 0), min(cy + span + 1, gy)):
+            for nx in range(max(cx - span, 0), min(cx + span + 1, gx)):
+                cc = ny * gx + nx
+                for idx in range(b_start[cc], b_start[cc + 1]):
+                    j = b_order[idx]
+                    if same and j == i:
+                        continue
+                    dx = other[j, 0] - px
+                    dy = other[j, 1] - py
+                    if dx * dx + dy * dy < r2:
+                        if write:
+                            out_a[count] = i
+                            out_b[count] = j
+                        count += 1
+    return count
+
+
+@numba.njit(cache=True)
+def pairs_within(pos, a_mask, other, b_start, b_order, radius, same, x0, y0, cs, gx, gy):
+    """All (a, b) with |pos[a] - other[b]| < radius, via b's grid.
+
+    Any radius works: the search spans ceil(radius / cs) cells each way.
+
+    `a_mask` selects the query points; with `same=True` the two sets are the
+    same and a == b is skipped. Returns two int64 arrays, sorted by a.
+    """
+    r2 = radius * radius
+    empty = np.empty(0, np.int64)
+    total = _pairs_pass(pos, a_mask, other, b_start, b_order, r2, same,
+                        x0, y0, cs, gx, gy, empty, empty, False)  # fmt: skip
+    out_a = np.empty(total, np.int64)
+    out_b = np.empty(total, np.int64)
+    _pairs_pass(pos, a_mask, other, b_start, b_order, r2, same,
+                x0, y0, cs, gx, gy, out_a, out_b, True)  # fmt: skip
+    return out_a, out_b
+
+
+def brute_force_rays(pos, heading, radius, n_rays, ray_range, item_pos, item_radius,
+                     segments):  # fmt: skip
+    """Reference (slow, plain Python/NumPy) ray cast used by the tests."""
+    n = len(pos)
+    dist = np.full((N_LAYERS, n, n_rays), float(ray_range))
+    hit = np.full((N_LAYERS, n, n_rays), -1, np.int64)
+    for i in range(n):
+        for k in range(n_rays):
+            a = heading[i] + 2 * math.pi * k / n_rays
+            u = np.array([math.cos(a), math.sin(a)])
+            o = pos[i] + radius * u
+            for s, (ax, ay, bx, by) in enumerate(segments):
+                e = np.array([bx - ax, by - ay])
+                denom = u[0] * e[1] - u[1] * e[0]
+                if abs(denom) < 1e-12:
+                    continue
+                w = np.array([ax, ay]) - o
+                t = (w[0] * e[1] - w[1] * e[0]) / denom
+                q = (w[0] * u[1] - w[1] * u[0]) / denom
+                if 0 <= q <= 1 and 0 <= t < dist[0, i, k]:
+                    dist[0, i, k], hit[0, i, k] = t, s
+            for layer, centres, r in ((1, pos, radius), (2, item_pos, item_radius)):
+                for j, c in enumerate(centres):
+                    if layer == 1 and j == i:
+                        continue
+                    # solve |o + t u - c| = r for the smallest t >= 0 (or inside)
+                    w = o - c
+                    b = w @ u
+                    cc = w @ w - r * r
+                    disc = b * b - cc
+                    if disc <= 0:
+                        continue
+                    t0, t1 = -b - math.sqrt(disc), -b + math.sqrt(disc)
+                    if t1 <= 0:
+                        continue
+                    t = max(t0, 0.0)
+                    if t < dist[layer, i, k]:
+                        dist[layer, i, k], hit[layer, i, k] = t, j
+    return dist, hit

@@ -1,0 +1,95 @@
+"""The plugin contract: every hook swarmkit calls, one docstring each.
+
+Plugins implement these with `@swarmkit.hookimpl` in a module (or on an
+object registered for one run). Hooks are always called with keyword
+arguments; an implementation may accept any subset of the parameters.
+No hook is called per robot: registration hooks fire once per plugin
+manager, run events once per run, per sample or per step that has events.
+"""
+
+from __future__ import annotations
+
+import pluggy
+
+hookspec = pluggy.HookspecMarker("swarmkit")
+
+
+@hookspec
+def swarmkit_register_components():
+    """Register component classes (worlds, sensors, strategies, ...).
+
+    Called once when a plugin manager is built, in plugin load order
+    (built-ins, then entry points, then modules a scenario names).
+
+    :return: a list of component classes; each has `kind` (a key of
+        `swarmkit.components.KINDS`), a `name` unique within its kind, and a
+        `Params` attrs class. A name registered twice in one kind is an
+        error that names both plugins.
+
+    Calling mode: all implementations, results concatenated.
+    """
+
+
+@hookspec
+def swarmkit_run_start(run):
+    """A run is about to take its first step.
+
+    :param run: the `swarmkit.engine.Run`: resolved scenario, world, the
+        components, the output path, the seed.
+
+    Fires once per run, after every component is set up and the founders'
+    births were reported. Observers open files or progress displays here.
+    """
+
+
+@hookspec
+def swarmkit_sample(run, step, measures):
+    """The run reached a sampling point (every `sample_every` steps).
+
+    :param run: the running `Run`.
+    :param step: number of steps completed so far.
+    :param measures: dict of name -> float for this sample (the task's
+        `sample()` plus the engine's own, e.g. `active_robots`).
+
+    Fires every `scenario.sample_every` steps and at the last step.
+    """
+
+
+@hookspec
+def swarmkit_births(run, births):
+    """New genomes were born.
+
+    :param run: the running `Run`.
+    :param births: a `swarmkit.components.Births` (ids, robots, parents,
+        genomes, step); founders are reported with no parents before
+        `swarmkit_run_start`.
+
+    Fires once per step in which at least one genome was born.
+    """
+
+
+@hookspec
+def swarmkit_evaluations(run, evaluations):
+    """Some robots finished an evaluation (a generation).
+
+    :param run: the running `Run`.
+    :param evaluations: a `swarmkit.components.Evaluations` (robots, their
+        0-based generation, genome ids, fitness, step).
+
+    Fires once per step in which at least one evaluation ended.
+    """
+
+
+@hookspec
+def swarmkit_run_end(run, status, error):
+    """The run ended.
+
+    :param run: the `Run`.
+    :param status: "complete", "failed" or "interrupted".
+    :param error: None, or a one-line description ("component: message")
+        of what made the run fail.
+
+    Fires exactly once per run that fired `swarmkit_run_start`, also when a
+    component raised or the user pressed Ctrl-C. Observers must close files
+    here; an observer that raises here does not stop the others.
+    """

@@ -1,0 +1,170 @@
+"""The plugin manager and the component registry.
+
+Load order (documented in the plugin guide):
+
+1. every entry point in the group `swarmkit.plugins` — swarmkit's built-in
+   mechanisms are registered there exactly as a third-party package's are;
+   with `SWARMKIT_DISABLE_PLUGIN_AUTOLOAD=1` only swarmkit's own entry
+   points load;
+2. modules a scenario names in `scenario.plugins` (imported by name);
+3. plugins named in `scenario.block` or `SWARMKIT_BLOCK_PLUGINS`
+   (comma-separated) are blocked and never register.
+
+One manager is built per run or CLI invocation; there is no global one.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.metadata
+import os
+from collections.abc import Iterable
+
+import attrs
+import pluggy
+
+from . import hookspecs
+from .components import BASES, KINDS, Component
+from .errors import PluginError, closest
+
+ENTRY_POINT_GROUP = "swarmkit.plugins"
+hookimpl = pluggy.HookimplMarker("swarmkit")
+
+
+@attrs.frozen
+class Registered:
+    """One registered component class and the plugin that provided it."""
+
+    cls: type
+    plugin: str
+
+
+class Registry:
+    """Component classes by kind and name; unknown names fail loudly."""
+
+    def __init__(self, pm: pluggy.PluginManager | None = None) -> None:
+        self._by_kind: dict[str, dict[str, Registered]] = {k: {} for k in KINDS}
+        #: the plugin manager the components came from; runs fire events on it
+        self.pm = pm
+
+    def add(self, cls: type, plugin: str) -> None:
+        """Register `cls` (from `plugin`); duplicate names are an error."""
+        kind, name = getattr(cls, "kind", ""), getattr(cls, "name", "")
+        if kind not in KINDS:
+            raise PluginError(
+                f"plugin '{plugin}' registers {cls.__qualname__} with unknown "
+                f"kind {kind!r}; known kinds: {', '.join(KINDS)}."
+            )
+        if not name:
+            raise PluginError(
+                f"plugin '{plugin}' registers {cls.__qualname__} without a name."
+            )
+        base = BASES[kind]
+        if not (isinstance(cls, type) and issubclass(cls, Component)):
+            raise PluginError(
+                f"plugin '{plugin}' registers {cls!r} as a {kind}, but it is not "
+                f"a subclass of swarmkit.components.{base.__name__}."
+            )
+        if not attrs.has(cls.Params):
+            raise PluginError(
+                f"plugin '{plugin}': {kind} '{name}' has a Params that is not an "
+                f"attrs class."
+            )
+        known = self._by_kind[kind]
+        if name in known:
+            raise PluginError(
+                f"{kind} '{name}' is registered twice: by plugin "
+                f"'{known[name].plugin}' and by plugin '{plugin}'. Block one "
+                f"(scenario.block or SWARMKIT_BLOCK_PLUGINS)."
+            )
+        known[name] = Registered(cls, plugin)
+
+    def get(self, kind: str, name: str) -> Registered:
+        """The component `name` of `kind`; raises KeyError with a hint."""
+        known = self._by_kind[kind]
+        if name not in known:
+            raise KeyError(
+                f"unknown {kind} type {name!r}; known {kind} types: "
+                f"{', '.join(sorted(known)) or '(none)'}.{closest(name, known)}"
+            )
+        return known[name]
+
+    def names(self, kind: str) -> list[str]:
+        """Registered names of one kind, sorted."""
+        return sorted(self._by_kind[kind])
+
+    def items(self) -> Iterable[tuple[str, str, Registered]]:
+        """Every (kind, name, registered) triple, by kind then name."""
+        for kind in KINDS:
+            for name in sorted(self._by_kind[kind]):
+                yield kind, name, self._by_kind[kind][name]
+
+
+def _env_list(var: str) -> list[str]:
+    return [s.strip() for s in os.environ.get(var, "").split(",") if s.strip()]
+
+
+def make_manager(
+    modules: Iterable[str] = (), block: Iterable[str] = (), autoload: bool | None = None
+) -> pluggy.PluginManager:
+    """Build a fresh plugin manager: entry points, then `modules`.
+
+    :param modules: importable module names to register (scenario.plugins).
+    :param block: plugin names (entry point names or module names) to block.
+    :param autoload: load third-party entry points; default: unless
+        SWARMKIT_DISABLE_PLUGIN_AUTOLOAD is set.
+    """
+    pm = pluggy.PluginManager("swarmkit")
+    pm.add_hookspecs(hookspecs)
+    for name in [*block, *_env_list("SWARMKIT_BLOCK_PLUGINS")]:
+        pm.set_blocked(name)
+    if autoload is None:
+        autoload = not os.environ.get("SWARMKIT_DISABLE_PLUGIN_AUTOLOAD")
+    for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
+        own = ep.dist is not None and ep.dist.name == "swarmkit"
+        if not (own or autoload) or pm.is_blocked(ep.name):
+            continue
+        if pm.get_plugin(ep.name) is not None:
+            continue
+        try:
+            plugin = ep.load()
+        except Exception as exc:
+            dist = ep.dist.name if ep.dist else "?"
+            raise PluginError(
+                f"plugin '{ep.name}' (entry point {ep.value} of package {dist}) "
+                f"failed to import: {exc}. Fix or uninstall it, or block it "
+                f"with SWARMKIT_BLOCK_PLUGINS={ep.name}."
+            ) from None
+        pm.register(plugin, name=ep.name)
+    for module in modules:
+        if pm.is_blocked(module) or pm.get_plugin(module) is not None:
+            continue
+        try:
+            plugin = importlib.import_module(module)
+        except Exception as exc:
+            raise PluginError(
+                f"plugin module '{module}' (scenario.plugins) could not be "
+                f"imported: {exc}."
+            ) from None
+        pm.register(plugin, name=module)
+    try:
+        pm.check_pending()
+    except pluggy.PluginValidationError as exc:
+        raise PluginError(f"a plugin implements an unknown hook: {exc}") from None
+    return pm
+
+
+def build_registry(pm: pluggy.PluginManager) -> Registry:
+    """Collect every registered component class from `pm`."""
+    registry = Registry(pm)
+    for impl in pm.hook.swarmkit_register_components.get_hookimpls():
+        name = pm.get_name(impl.plugin) or str(impl.plugin)
+        try:
+            classes = impl.function()
+        except Exception as exc:
+            raise PluginError(
+                f"plugin '{name}' raised in swarmkit_register_components: {exc}"
+            ) from None
+        for cls in classes or ():
+            registry.add(cls, name)
+    return registry

@@ -1,0 +1,275 @@
+"""Scenarios: TOML -> validated attrs objects, overrides, the resolved dump.
+
+A scenario file has a `[scenario]` table (name, seed, steps, ...), one table
+per component (`[world]`, `[robot]`, `[[sensors]]`, `[actuator]`,
+`[controller]`, `[task]`, `[communication]`, `[evolution]`, `[[observers]]`),
+each with a `type` naming a registered component and that component's
+parameters, and an optional `[sweep]` table of dotted keys -> lists of values.
+
+Everything is checked before a run starts; every error names the file and
+the dotted key. The resolved scenario (all defaults filled in) is written
+back with tomli-w into every run file, so a run can be repeated from its log.
+"""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import attrs
+import tomli_w
+
+from .errors import PluginError, ScenarioError, closest
+from .params import (
+    ComponentSpec,
+    at_least,
+    build_params,
+    component,
+    param,
+    params_to_dict,
+    spec_to_dict,
+)
+from .plugins import Registry, build_registry, make_manager
+
+
+@attrs.frozen
+class ScenarioMeta:
+    """The `[scenario]` table: what the run is and how long it lasts."""
+
+    name: str = param("unnamed", help="name of the scenario (used in file names)")
+    description: str = param("", help="free text, kept in the run file")
+    seed: int = param(0, help="root seed; every component's generator derives from it")
+    steps: int = param(10_000, help="run length", unit="steps", validator=at_least(1))
+    sample_every: int = param(
+        100, help="interval between logged samples", unit="steps", validator=at_least(1)
+    )
+    replicates: int = param(
+        1, help="replicates per condition (used by the sweep runner)", validator=at_least(1)
+    )
+    plugins: tuple[str, ...] = param(
+        (), help="extra plugin modules to import and register for this scenario"
+    )
+    block: tuple[str, ...] = param(
+        (), help="plugin names (entry point or module) to block"
+    )
+
+
+@attrs.frozen
+class Setup:
+    """The components a scenario assembles (one table each)."""
+
+    world: ComponentSpec = component("world", "rectangular-arena", help="the arena")
+    robot: ComponentSpec = component("body", "circular", help="the robot body")
+    sensors: tuple[ComponentSpec, ...] = component(
+        "sensor", help="sensors, in input order", many=True
+    )
+    actuator: ComponentSpec = component(
+        "actuator", "differential-drive", help="maps outputs to commands"
+    )
+    controller: ComponentSpec = component(
+        "controller", "recurrent-perceptron", help="genome family and phenotype"
+    )
+    task: ComponentSpec = component("task", "item-collection", help="rewards")
+    communication: ComponentSpec = component(
+        "communication", "ray-contact", help="who can send genomes to whom"
+    )
+    evolution: ComponentSpec = component(
+        "strategy", "two-phase-medea", help="the on-board evolutionary algorithm"
+    )
+    observers: tuple[ComponentSpec, ...] = component(
+        "observer", help="extra observers of run events", many=True
+    )
+
+
+TOP_LEVEL = ("scenario", "sweep", *(f.name for f in attrs.fields(Setup)))
+
+
+@attrs.frozen
+class Scenario:
+    """A validated scenario: metadata, components, sweep axes, source."""
+
+    source: str
+    meta: ScenarioMeta
+    setup: Setup
+    sweep: dict[str, tuple]
+    registry: Registry = attrs.field(eq=False, repr=False)
+
+    def to_dict(self) -> dict:
+        """The resolved scenario (defaults filled in) as a TOML-ready dict."""
+        out: dict[str, Any] = {"scenario": params_to_dict(self.meta)}
+        if self.sweep:
+            out["sweep"] = {k: list(v) for k, v in self.sweep.items()}
+        for f in attrs.fields(Setup):
+            value = getattr(self.setup, f.name)
+            if isinstance(value, tuple):
+                out[f.name] = [spec_to_dict(v) for v in value]
+            else:
+                out[f.name] = spec_to_dict(value)
+        return out
+
+    def to_toml(self) -> str:
+        """The resolved scenario as TOML text."""
+        return tomli_w.dumps(self.to_dict())
+
+
+def read_toml(path: str | Path) -> dict:
+    """Parse a TOML file; errors name the file, line and column."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(
+            str(path), None, "no such scenario file. Check the path."
+        ) from None
+    except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
+        raise ScenarioError(str(path), None, f"cannot be read: {exc}") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(
+            str(path), None, f"is not valid TOML: {exc}. Fix the syntax there."
+        ) from None
+
+
+def parse_override(text: str, source: str = "--set") -> tuple[str, Any]:
+    """Parse `key=value`; the value is read as TOML, else kept as a string."""
+    if "=" not in text:
+        raise ScenarioError(source, text, "must have the form key=value")
+    key, raw = (s.strip() for s in text.split("=", 1))
+    if not key:
+        raise ScenarioError(source, text, "has an empty key")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return key, value
+
+
+def set_dotted(data: dict, key: str, value: Any, source: str) -> None:
+    """Set `data[a][b][c] = value` for key 'a.b.c' (tables created as needed)."""
+    parts = key.split(".")
+    node = data
+    for i, part in enumerate(parts[:-1]):
+        child = node.setdefault(part, {})
+        if not isinstance(child, dict):
+            raise ScenarioError(
+                source, ".".join(parts[: i + 1]), "is a value, not a table"
+            )
+        node = child
+    node[parts[-1]] = value
+
+
+def load_scenario(
+    scenario: str | Path | dict,
+    overrides: dict[str, Any] | list[str] | None = None,
+    *,
+    registry: Registry | None = None,
+) -> Scenario:
+    """Read, override and validate a scenario (a path or a dict).
+
+    :param overrides: dotted key -> value, or a list of "key=value" strings.
+    :param registry: use this registry instead of building one from the
+        scenario's plugin list (tests use it to register plugins directly).
+    """
+    if isinstance(scenario, dict):
+        source, data = "<scenario dict>", copy.deepcopy(scenario)
+    else:
+        source, data = str(scenario), read_toml(scenario)
+    for key, value in _overrides(overrides):
+        set_dotted(data, key, value, source)
+    return _build(data, source, registry)
+
+
+def _overrides(overrides) -> list[tuple[str, Any]]:
+    if not overrides:
+        return []
+    if isinstance(overrides, dict):
+        return list(overrides.items())
+    return [parse_override(o) for o in overrides]
+
+
+def _build(data: dict, source: str, registry: Registry | None) -> Scenario:
+    if not isinstance(data, dict):
+        raise ScenarioError(source, None, "must be a table at the top level")
+    for key in data:
+        if key not in TOP_LEVEL:
+            raise ScenarioError(
+                source,
+                key,
+                "is not a known top-level table." + closest(key, TOP_LEVEL)
+                + f" Known: {', '.join(TOP_LEVEL)}.",
+            )
+    meta_table = data.get("scenario", {})
+    if not isinstance(meta_table, dict):
+        raise ScenarioError(source, "scenario", "must be a table")
+    meta = build_params(ScenarioMeta, meta_table, "scenario", source, _no_component)
+    if registry is None:
+        try:
+            registry = build_registry(make_manager(meta.plugins, meta.block))
+        except PluginError as exc:
+            raise ScenarioError(source, "scenario.plugins", str(exc)) from None
+
+    def resolve(kind: str, table: Any, where: str) -> ComponentSpec:
+        if not isinstance(table, dict):
+            raise ScenarioError(source, where, f"must be a table with a 'type' ({kind})")
+        table = dict(table)
+        name = table.pop("type", None)
+        if name is None:
+            raise ScenarioError(
+                source,
+                f"{where}.type",
+                f"is missing; known {kind} types: {', '.join(registry.names(kind))}.",
+            )
+        try:
+            entry = registry.get(kind, name)
+        except KeyError as exc:
+            raise ScenarioError(source, f"{where}.type", exc.args[0]) from None
+        params = build_params(entry.cls.Params, table, where, source, resolve)
+        return ComponentSpec(kind, name, params, entry.plugin)
+
+    body = {k: v for k, v in data.items() if k not in ("scenario", "sweep")}
+    setup = build_params(Setup, body, "", source, resolve)
+    sweep = _check_sweep(data, source, registry)
+    return Scenario(source, meta, setup, sweep, registry)
+
+
+def _no_component(kind, table, where):
+    raise AssertionError("the scenario table has no components")
+
+
+def _check_sweep(data: dict, source: str, registry: Registry) -> dict[str, tuple]:
+    sweep = data.get("sweep", {})
+    if not isinstance(sweep, dict):
+        raise ScenarioError(source, "sweep", "must be a table of dotted key = [values]")
+    out = {}
+    for key, values in _flatten(sweep):
+        where = f"sweep.{key}"
+        if not isinstance(values, list) or not values:
+            raise ScenarioError(source, where, "must be a non-empty array of values")
+        if key.split(".")[0] in ("scenario", "sweep"):
+            if key != "scenario.seed":
+                raise ScenarioError(source, where, "cannot sweep the scenario table")
+        for value in values:
+            trial = copy.deepcopy(data)
+            trial.pop("sweep")
+            set_dotted(trial, key, value, source)
+            try:
+                _build(trial, source, registry)
+            except ScenarioError as exc:
+                raise ScenarioError(
+                    source, where, f"value {value!r} is invalid: {exc}"
+                ) from None
+        out[key] = tuple(values)
+    return out
+
+
+def _flatten(table: dict, prefix: str = ""):
+    """Sweep keys may be quoted dotted keys or nested tables."""
+    for key, value in table.items():
+        full = f"{prefix}.{key}" if prefix else key
+        if isinstance(value, dict):
+            yield from _flatten(value, full)
+        else:
+            yield full, value

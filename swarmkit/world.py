@@ -1,0 +1,248 @@
+"""Swarm state arrays and the world's bulk geometric queries.
+
+`World` is the base class of every world component. An arena plugin
+supplies its geometry — wall segments, the bounding box and a sampler of
+candidate positions — and `World` does the rest with the kernels of
+`swarmkit.geometry`: placement without overlap, one ray cast per step
+against every layer, motion with collisions, robot-robot and robot-item
+proximity, and item removal and respawn.
+
+State is structure-of-arrays, first axis = robot (or item) index:
+
+=================  ===========  ==============================================
+`pos`              (N, 2)       robot centres, px
+`heading`          (N,)         radians in [-pi, pi)
+`command_speed`    (N,)         desired translational speed, px/step (actuator)
+`command_turn`     (N,)         desired rotation, rad/step (actuator)
+`speed`            (N,)         speed actually travelled in the last step
+`collided`         (N,)         the last move was blocked (fully or partly)
+`ray_dist`         (3, N, R)    per layer (walls, robots, items), distance from
+                                the body edge to the first hit, = ray_range
+                                when nothing is hit
+`ray_hit`          (3, N, R)    index of the wall / robot / item hit, or -1
+`item_pos`         (M, 2)       item centres, px
+`item_active`      (M,)         the item is present (not waiting to respawn)
+=================  ===========  ==============================================
+"""
+
+from __future__ import annotations
+
+import math
+
+import attrs
+import numpy as np
+
+from . import geometry as geo
+from .components import Component
+from .params import at_least, param
+
+LAYERS = ("walls", "robots", "items")
+
+
+@attrs.frozen
+class ItemLayer:
+    """Parameters of a world's item layer (solid discs with a footprint)."""
+
+    count: int = param(0, help="number of items (kept constant by respawn)",
+                       validator=at_least(0))  # fmt: skip
+    radius: float = param(5.0, help="radius of the solid disc", unit="px",
+                          validator=at_least(0, strict=True))  # fmt: skip
+    footprint: float = param(12.0, help="a robot whose centre is closer than this "
+                             "is on the item", unit="px",
+                             validator=at_least(0, strict=True))  # fmt: skip
+    respawn_delay: int = param(0, help="steps before a collected item reappears",
+                               unit="steps", validator=at_least(0))  # fmt: skip
+
+
+class World(Component):
+    """Base class of every world: state arrays plus bulk geometric queries.
+
+    Subclasses implement `segments()`, `bounds()` and
+    `sample_points(k, rng)`; their `Params` should include an `items`
+    field of type `ItemLayer`.
+    """
+
+    kind = "world"
+    max_placement_tries = 1000
+
+    # -- what an arena plugin provides ------------------------------------
+    def segments(self) -> np.ndarray:
+        """Wall segments as an (S, 4) array of (x0, y0, x1, y1), px."""
+        raise NotImplementedError
+
+    def bounds(self) -> tuple[float, float, float, float]:
+        """Bounding box (xmin, ymin, xmax, ymax) of everything in the world."""
+        raise NotImplementedError
+
+    def sample_points(self, k: int, rng: np.random.Generator) -> np.ndarray:
+        """`k` uniform candidate positions inside the free region, (k, 2)."""
+        raise NotImplementedError
+
+    # -- set-up -----------------------------------------------------------
+    def setup(self, n_robots: int, body) -> None:
+        """Size the state arrays for `n_robots` robots of `body`."""
+        self.n = n_robots
+        self.radius = float(body.radius)
+        self.n_rays = int(body.rays)
+        self.ray_range = float(body.ray_range)
+        self.max_speed = 0.0  # raised by actuators in their setup
+        items: ItemLayer = getattr(self.params, "items", ItemLayer())
+        self.item_radius = float(items.radius)
+        self.item_footprint = float(items.footprint)
+        self.item_respawn_delay = int(items.respawn_delay)
+        self.pos = np.zeros((n_robots, 2))
+        self.heading = np.zeros(n_robots)
+        self.command_speed = np.zeros(n_robots)
+        self.command_turn = np.zeros(n_robots)
+        self.speed = np.zeros(n_robots)
+        self.collided = np.zeros(n_robots, bool)
+        self.ray_dist = np.zeros((3, n_robots, self.n_rays))
+        self.ray_hit = np.zeros((3, n_robots, self.n_rays), np.int64)
+        self.item_pos = np.zeros((items.count, 2))
+        self.item_active = np.zeros(items.count, bool)
+        self.item_timer = np.zeros(items.count, np.int64)
+        self._all = np.ones(n_robots, bool)
+
+    def reset(self) -> None:
+        """Build the grid and wall index, place robots then items."""
+        self._segments = np.ascontiguousarray(self.segments(), np.float64).reshape(-1, 4)
+        reach = max(
+            2 * self.radius + self.ray_range,
+            self.radius + self.ray_range + self.item_radius,
+            self.radius + self.item_footprint,
+        )
+        slack = 2 * max(self.max_speed, 1.0)
+        self.cell = float(max(reach, 2 * self.radius + slack))
+        xmin, ymin, xmax, ymax = self.bounds()
+        self._x0, self._y0 = xmin - self.cell, ymin - self.cell
+        self._gx = int(math.ceil((xmax - xmin) / self.cell)) + 2
+        self._gy = int(math.ceil((ymax - ymin) / self.cell)) + 2
+        margin = self.radius + max(self.ray_range, slack)
+        self._w_start, self._w_list = geo.wall_cells(
+            self._segments, self._x0, self._y0, self.cell, self._gx, self._gy, margin
+        )
+        self.heading[:] = self.rng.uniform(-math.pi, math.pi, self.n)
+        for i in range(self.n):
+            self.pos[i] = self._free_point(self.radius, robots=i)
+        self._robots_grid()
+        for j in range(len(self.item_pos)):
+            self._place_item(j)
+        self._items_grid()
+
+    # -- placement ----------------------------------------------------------
+    def _free_point(self, clearance: float, robots: int | None = None):
+        """A uniform free position with `clearance` from walls, robots, items."""
+        placed = self.pos[: self.n if robots is None else robots]
+        items = self.item_pos[self.item_active]
+        for _ in range(self.max_placement_tries):
+            p = self.sample_points(1, self.rng)[0]
+            if not self.is_free(p, clearance, placed, items):
+                continue
+            return p
+        raise RuntimeError(
+            f"could not find a free position after {self.max_placement_tries} "
+            f"tries: the arena is too crowded for {self.n} robots and "
+            f"{len(self.item_pos)} items"
+        )
+
+    def is_free(self, p, clearance, robots, items) -> bool:
+        """Whether a disc of radius `clearance` at `p` overlaps nothing."""
+        if len(self._segments) and geo.segments_distance(p, self._segments) < clearance:
+            return False
+        if len(robots) and np.min(np.sum((robots - p) ** 2, 1)) < (
+            clearance + self.radius
+        ) ** 2:
+            return False
+        reach = clearance + max(self.item_radius, self.item_footprint)
+        return not (len(items) and np.min(np.sum((items - p) ** 2, 1)) < reach**2)
+
+    def _place_item(self, j: int) -> bool:
+        clearance = max(self.item_radius, self.item_footprint)
+        items = self.item_pos[self.item_active]
+        for _ in range(self.max_placement_tries):
+            p = self.sample_points(1, self.rng)[0]
+            if self.is_free(p, clearance, self.pos, items):
+                self.item_pos[j] = p
+                self.item_active[j] = True
+                return True
+        return False  # tried again at the next step
+
+    # -- per-step queries --------------------------------------------------
+    def _grid_args(self):
+        return self._x0, self._y0, self.cell, self._gx, self._gy
+
+    def _robots_grid(self):
+        self._r_start, self._r_order = geo.build_grid(
+            self.pos, self._all, *self._grid_args()
+        )
+
+    def _items_grid(self):
+        self._i_start, self._i_order = geo.build_grid(
+            self.item_pos, self.item_active, *self._grid_args()
+        )
+
+    def sense(self) -> None:
+        """Cast every robot's rays against every layer (fills `ray_*`)."""
+        self._robots_grid()
+        geo.cast_rays(
+            self.pos, self.heading, self.radius, self.n_rays, self.ray_range,
+            self._r_start, self._r_order, self.item_pos, self.item_radius,
+            self._i_start, self._i_order, self._segments, self._w_start,
+            self._w_list, *self._grid_args(), self.ray_dist, self.ray_hit,
+        )  # fmt: skip
+
+    def move(self) -> None:
+        """Apply `command_speed` / `command_turn` with collisions."""
+        geo.move_robots(
+            self.pos, self.heading, self.command_speed, self.command_turn,
+            self.radius, self._r_start, self._r_order, self.item_pos,
+            self.item_active, self.item_radius, self._i_start, self._i_order,
+            self._segments, self._w_start, self._w_list, *self._grid_args(),
+            self.speed, self.collided,
+        )  # fmt: skip
+        self._r_start = None  # robots moved: the grid is stale
+
+    def robot_pairs(self, radius: float) -> tuple[np.ndarray, np.ndarray]:
+        """All ordered pairs (i, j), i != j, with centres closer than `radius`."""
+        if self._r_start is None:
+            self._robots_grid()
+        return geo.pairs_within(
+            self.pos, self._all, self.pos, self._r_start, self._r_order,
+            float(radius), True, *self._grid_args(),
+        )  # fmt: skip
+
+    def item_contacts(self, mask: np.ndarray | None = None, radius: float | None = None):
+        """(robot, item) pairs with the robot's centre on the item's footprint.
+
+        :param mask: robots to consider (default: all).
+        :param radius: distance threshold (default: the item footprint).
+        """
+        mask = self._all if mask is None else mask
+        radius = self.item_footprint if radius is None else radius
+        return geo.pairs_within(
+            self.pos, mask, self.item_pos, self._i_start, self._i_order,
+            float(radius), False, *self._grid_args(),
+        )  # fmt: skip
+
+    def remove_items(self, items: np.ndarray) -> None:
+        """Collect `items`: they vanish and respawn after the delay."""
+        if len(items) == 0:
+            return
+        self.item_active[items] = False
+        self.item_timer[items] = self.item_respawn_delay
+        if self.item_respawn_delay == 0:
+            for j in items:
+                self._place_item(j)
+        self._items_grid()
+
+    def respawn_items(self) -> None:
+        """Count down waiting items; place those whose delay is over."""
+        waiting = np.nonzero(~self.item_active)[0]
+        if len(waiting) == 0:
+            return
+        for j in waiting:
+            if self.item_timer[j] > 0:
+                self.item_timer[j] -= 1
+            if self.item_timer[j] == 0:
+                self._place_item(j)
+        self._items_grid()
