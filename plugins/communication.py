@@ -13,7 +13,7 @@ import attrs
 import numpy as np
 
 from swarmkit import Communication, NoParams, at_least, hookimpl, param
-from swarmkit.geometry import LAYER_ITEMS, LAYER_ROBOTS, LAYER_WALLS
+from swarmkit.geometry import LAYER_ROBOTS
 
 
 class RayContact(Communication):
@@ -23,11 +23,7 @@ class RayContact(Communication):
     Params = NoParams
 
     def pairs(self, world) -> tuple[np.ndarray, np.ndarray]:
-        d = world.ray_dist
-        first = (world.ray_hit[LAYER_ROBOTS] >= 0) & (
-            d[LAYER_ROBOTS] <= np.minimum(d[LAYER_WALLS], d[LAYER_ITEMS])
-        )
-        senders, rays = np.nonzero(first)
+        senders, rays = np.nonzero(world.ray_first_layer == LAYER_ROBOTS)
         receivers = world.ray_hit[LAYER_ROBOTS][senders, rays]
         return senders, receivers
 

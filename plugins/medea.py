@@ -43,6 +43,7 @@ from swarmkit import (
 )
 
 EVALUATING, LISTENING, INACTIVE = 0, 1, 2
+_NOTHING = StrategyEvents()
 
 
 def _fields(T_e, jitter, listen, store, self_ins, selection):  # noqa: N803
@@ -105,7 +106,10 @@ class EmbodiedEvolution(Strategy):
         n = run.n_robots
         self.n = n
         self.phase = np.zeros(n, np.int8)
-        self.timer = np.array([self._evaluation_length() for _ in range(n)])
+        # a phase ends at its deadline step; checking the earliest deadline
+        # keeps the common step (nobody's phase ends) to a comparison
+        self.deadline = np.array([self._evaluation_length() for _ in range(n)])
+        self._next_due = int(self.deadline.min())
         self.generation = np.zeros(n, np.int64)
         self.fitness = np.zeros(n)
         self.last_fitness = np.zeros(n)
@@ -137,16 +141,18 @@ class EmbodiedEvolution(Strategy):
             self.storing = np.ones(self.n, bool)
 
     def step(self, step, rewards, senders, receivers) -> StrategyEvents:
-        self.fitness += np.where(self.active, rewards, 0.0)
+        # the task rewards active (evaluating) robots only
+        self.fitness += rewards
         if len(senders):
             ok = self.broadcasting[senders] & self.storing[receivers]
             for s, r in zip(senders[ok].tolist(), receivers[ok].tolist(), strict=True):
                 self._store(r, int(self.ids[s]), float(self.fitness[s]), self.genomes[s])
-        self.timer -= 1
-        due = np.flatnonzero(self.timer <= 0)
-        if len(due) == 0:
-            return StrategyEvents()
-        return self._transitions(step, due)
+        if step < self._next_due:
+            return _NOTHING
+        due = np.flatnonzero(self.deadline <= step)
+        events = self._transitions(step, due)
+        self._next_due = int(self.deadline.min())
+        return events
 
     def _store(self, robot, gid, fitness, genome) -> None:
         entries = self.lists[robot]
@@ -172,7 +178,7 @@ class EmbodiedEvolution(Strategy):
             self.generation[ended] += 1
         listen = ended if self.params.listening_steps > 0 else ended[:0]
         self.phase[listen] = LISTENING
-        self.timer[listen] = self.params.listening_steps
+        self.deadline[listen] = step + self.params.listening_steps
         reproduce = np.setdiff1d(due, listen)
         births = self._reproduce(step, reproduce) if len(reproduce) else None
         self._set_masks()
@@ -187,7 +193,7 @@ class EmbodiedEvolution(Strategy):
                 entries[int(self.ids[r])] = (float(self.last_fitness[r]), self.genomes[r])
             if not entries:
                 self.phase[r] = INACTIVE  # original mEDEA: wait for a genome
-                self.timer[r] = self.params.evaluation_steps
+                self.deadline[r] = step + self.params.evaluation_steps
                 continue
             keys = list(entries)
             fitness = np.array([entries[k][0] for k in keys])
@@ -203,7 +209,7 @@ class EmbodiedEvolution(Strategy):
         for i, r in enumerate(chosen.tolist()):
             self.genomes[r] = children[i]
             self.ids[r] = ids[i]
-            self.timer[r] = self._evaluation_length()
+            self.deadline[r] = step + self._evaluation_length()
         self.phase[chosen] = EVALUATING
         self.fitness[chosen] = 0.0
         self.controller.load(chosen, children)

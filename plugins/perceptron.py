@@ -13,6 +13,7 @@ from __future__ import annotations
 from typing import Literal
 
 import attrs
+import numba
 import numpy as np
 
 from swarmkit import Controller, hookimpl, param
@@ -42,10 +43,11 @@ class RecurrentPerceptron(Controller):
         self.n_inputs = n_inputs + extra
         self.genome_size = self.n_inputs * n_outputs
         self.weights = np.zeros((n_robots, self.n_inputs, n_outputs))
-        self._x = np.zeros((n_robots, 1, self.n_inputs))
+        self._x = np.zeros((n_robots, self.n_inputs))
         if self.params.bias:
-            self._x[:, 0, n_inputs] = 1.0
-        self._prev = self._x[:, 0, self.n_inputs - n_outputs :]
+            self._x[:, n_inputs] = 1.0
+        self._prev = self._x[:, self.n_inputs - n_outputs :]
+        self._out = np.zeros((n_robots, n_outputs))
 
     def random_genomes(self, n: int) -> np.ndarray:
         shape = (n, self.genome_size)
@@ -59,11 +61,24 @@ class RecurrentPerceptron(Controller):
             self._prev[robots] = 0.0
 
     def forward(self, inputs: np.ndarray) -> np.ndarray:
-        self._x[:, 0, : self.n_sensors] = inputs
-        out = np.tanh(np.matmul(self._x, self.weights)[:, 0, :])
+        self._x[:, : self.n_sensors] = inputs
+        _forward(self._x, self.weights, self._out)
         if self.params.recurrent:
-            self._prev[:] = out
-        return out
+            self._prev[:] = self._out
+        return self._out
+
+
+@numba.njit(cache=True)
+def _forward(x, weights, out):
+    """out[n] = tanh(x[n] @ weights[n]) for every robot (one fused pass)."""
+    n_robots, n_in = x.shape
+    n_out = out.shape[1]
+    for n in range(n_robots):
+        for j in range(n_out):
+            acc = 0.0
+            for i in range(n_in):
+                acc += x[n, i] * weights[n, i, j]
+            out[n, j] = np.tanh(acc)
 
 
 @hookimpl

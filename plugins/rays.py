@@ -17,7 +17,7 @@ import attrs
 import numpy as np
 
 from swarmkit import Sensor, hookimpl, param
-from swarmkit.geometry import LAYER_ITEMS, LAYER_ROBOTS, LAYER_WALLS
+from swarmkit.geometry import LAYER_ITEMS, LAYER_ROBOTS, LAYER_WALLS  # noqa: F401
 
 
 @attrs.frozen
@@ -31,19 +31,26 @@ class RayParams:
 
 class _RaySensor(Sensor):
     Params = RayParams
+    #: the layers this sensor reports
     layers: tuple[int, ...] = ()
 
     def setup(self, world) -> None:
         self.width = world.n_rays
+        self._scale = 1.0 / world.ray_range
+        self._mask = np.zeros((world.n, world.n_rays), bool)
+        self._lut = np.zeros(256, bool)  # layer (int8 viewed as uint8) -> counts?
+        self._lut[list(self.layers)] = True
 
-    def read(self, world) -> np.ndarray:
-        mine = world.ray_dist[list(self.layers)].min(axis=0)
-        others = [k for k in (LAYER_WALLS, LAYER_ROBOTS, LAYER_ITEMS) if k not in self.layers]
-        seen = mine < world.ray_range
-        if others:
-            seen &= mine <= world.ray_dist[others].min(axis=0)
-        d = np.where(seen, mine, world.ray_range) / world.ray_range
-        return 1.0 - d if self.params.encoding == "proximity" else d
+    def read(self, world, out) -> None:
+        # a ray sees only the first thing it hits: "nothing" when that is
+        # another layer's object, or nothing within range
+        np.take(self._lut, world.ray_first_layer.view(np.uint8), out=self._mask)
+        np.multiply(world.ray_first_dist, self._scale, out=out)
+        if self.params.encoding == "proximity":
+            np.subtract(1.0, out, out=out)
+            out *= self._mask
+        else:
+            out[~self._mask] = 1.0
 
 
 class ObstacleRays(_RaySensor):

@@ -69,11 +69,12 @@ class Body(Component):
 
 
 class Sensor(Component):
-    """Reads the world into an `(N, width)` float array each step.
+    """Reads the world into `(N, width)` float readings each step.
 
     `setup(world)` is called once; afterwards `width` holds the number of
-    columns. `read(world)` must not keep references to the arrays it returns
-    across steps (the engine concatenates them).
+    columns. `read(world, out)` writes the current step's readings into
+    `out`, an `(N, width)` view of the controller's input array (sensors
+    appear in scenario order), so no per-step allocation is needed.
     """
 
     kind = "sensor"
@@ -82,8 +83,8 @@ class Sensor(Component):
     def setup(self, world: World) -> None:
         """Prepare for `world`; set `width`."""
 
-    def read(self, world: World) -> np.ndarray:
-        """Return the `(N, width)` readings for the current step."""
+    def read(self, world: World, out: np.ndarray) -> None:
+        """Write the `(N, width)` readings for the current step into `out`."""
         raise NotImplementedError
 
 

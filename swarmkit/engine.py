@@ -107,6 +107,8 @@ class Run:
         widths = [s.width for s in self.sensors]
         self._slices = np.cumsum([0, *widths])
         self._inputs = np.zeros((self.n_robots, int(self._slices[-1])))
+        self._views = [self._inputs[:, a:b] for a, b in
+                       zip(self._slices[:-1], self._slices[1:], strict=True)]  # fmt: skip
         self.controller = self.build(setup.controller, "controller")
         self._guard("controller", self.controller.setup, self.n_robots,
                     int(self._slices[-1]), self.actuator.width)  # fmt: skip
@@ -178,7 +180,7 @@ class Run:
                     self.pm.unregister(obs)
 
     def _loop(self) -> None:
-        world, sensors, slices = self.world, self.sensors, self._slices
+        world, sensors, views = self.world, self.sensors, self._views
         inputs, controller, actuator = self._inputs, self.controller, self.actuator
         task, comm, strategy = self.task, self.communication, self.strategy
         respawn = world.item_respawn_delay > 0
@@ -192,7 +194,7 @@ class Run:
                 world.sense()
                 for i, sensor in enumerate(sensors):
                     role = f"sensors[{i}]"
-                    inputs[:, slices[i] : slices[i + 1]] = sensor.read(world)
+                    sensor.read(world, views[i])
                 role = "controller"
                 outputs = controller.forward(inputs)
                 role = "actuator"

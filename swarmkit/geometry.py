@@ -89,17 +89,6 @@ def point_segment_distance(points, seg):
     return np.hypot(w[:, 0] - q * e[0], w[:, 1] - q * e[1])
 
 
-def segments_distance(p, segments) -> float:
-    """Smallest distance from the point `p` to any of the (S, 4) segments."""
-    a = segments[:, :2]
-    e = segments[:, 2:] - a
-    w = np.asarray(p, np.float64) - a
-    ee = np.einsum("ij,ij->i", e, e)
-    q = np.clip(np.einsum("ij,ij->i", w, e) / np.where(ee > 0, ee, 1.0), 0.0, 1.0)
-    d = w - q[:, None] * e
-    return float(np.sqrt(np.min(np.einsum("ij,ij->i", d, d))))
-
-
 @numba.njit(cache=True, inline="always")
 def _seg_dist2(px, py, ax, ay, bx, by):
     ex = bx - ax
@@ -116,18 +105,30 @@ def _seg_dist2(px, py, ax, ay, bx, by):
     return dx * dx + dy * dy
 
 
+def ray_directions(n_rays: int) -> tuple[np.ndarray, np.ndarray]:
+    """cos and sin of the ray angles relative to the heading."""
+    a = 2.0 * np.pi * np.arange(n_rays) / n_rays
+    return np.cos(a), np.sin(a)
+
+
 @numba.njit(cache=True)
 def cast_rays(
-    pos, heading, radius, n_rays, ray_range,
+    pos, heading, radius, ray_cos, ray_sin, ray_range,
     r_start, r_order, item_pos, item_radius, i_start, i_order,
-    segments, w_start, w_list, x0, y0, cs, gx, gy, dist, hit,
+    segments, w_start, w_list, x0, y0, cs, gx, gy, dist, hit, first_dist,
+    first_layer,
 ):  # fmt: skip
     """Cast every robot's rays against walls, robots and items.
 
-    Fills `dist[layer, robot, ray]` (distance from the body edge, capped at
-    `ray_range`) and `hit[layer, robot, ray]` (index of what was hit, -1).
+    Ray k points at heading + angle k, with (ray_cos, ray_sin) the cos and
+    sin of those relative angles (`ray_directions`). Fills
+    `dist[layer, robot, ray]` (distance from the body edge, capped at
+    `ray_range`) and `hit[layer, robot, ray]` (index of what was hit, -1),
+    and the first hit over all layers: `first_dist[robot, ray]` and
+    `first_layer[robot, ray]` (layer index, -1 when nothing is hit).
     """
     n = pos.shape[0]
+    n_rays = ray_cos.shape[0]
     ux = np.empty(n_rays)
     uy = np.empty(n_rays)
     robot_reach2 = (2.0 * radius + ray_range) ** 2
@@ -135,21 +136,22 @@ def cast_rays(
     for i in range(n):
         px = pos[i, 0]
         py = pos[i, 1]
+        c = math.cos(heading[i])
+        s = math.sin(heading[i])
         for k in range(n_rays):
-            a = heading[i] + 2.0 * math.pi * k / n_rays
-            ux[k] = math.cos(a)
-            uy[k] = math.sin(a)
+            ux[k] = c * ray_cos[k] - s * ray_sin[k]
+            uy[k] = s * ray_cos[k] + c * ray_sin[k]
             for layer in range(3):
                 dist[layer, i, k] = ray_range
                 hit[layer, i, k] = -1
         cx, cy = _cell(px, py, x0, y0, cs, gx, gy)
-        c = cy * gx + cx
-        for idx in range(w_start[c], w_start[c + 1]):
-            s = w_list[idx]
-            ax = segments[s, 0]
-            ay = segments[s, 1]
-            ex = segments[s, 2] - ax
-            ey = segments[s, 3] - ay
+        cell = cy * gx + cx
+        for idx in range(w_start[cell], w_start[cell + 1]):
+            w = w_list[idx]
+            ax = segments[w, 0]
+            ay = segments[w, 1]
+            ex = segments[w, 2] - ax
+            ey = segments[w, 3] - ay
             for k in range(n_rays):
                 denom = ux[k] * ey - uy[k] * ex
                 if abs(denom) < 1e-12:
@@ -160,19 +162,44 @@ def cast_rays(
                 q = (wx * uy[k] - wy * ux[k]) / denom
                 if 0.0 <= q <= 1.0 and 0.0 <= t < dist[0, i, k]:
                     dist[0, i, k] = t
-                    hit[0, i, k] = s
+                    hit[0, i, k] = w
+        # the three cells of a grid row are contiguous in the sorted order,
+        # so each row is one loop (fewer unpredictable branches than 3 cells)
+        x_lo = max(cx - 1, 0)
+        x_hi = min(cx + 1, gx - 1)
         for ny in range(max(cy - 1, 0), min(cy + 2, gy)):
-            for nx in range(max(cx - 1, 0), min(cx + 2, gx)):
-                cc = ny * gx + nx
-                for idx in range(r_start[cc], r_start[cc + 1]):
-                    j = r_order[idx]
-                    if j != i:
-                        _disc_rays(px, py, pos[j, 0], pos[j, 1], radius, radius,
-                                   robot_reach2, ux, uy, dist, hit, 1, i, j)  # fmt: skip
-                for idx in range(i_start[cc], i_start[cc + 1]):
-                    j = i_order[idx]
-                    _disc_rays(px, py, item_pos[j, 0], item_pos[j, 1], radius,
-                               item_radius, item_reach2, ux, uy, dist, hit, 2, i, j)  # fmt: skip
+            row = ny * gx
+            for idx in range(r_start[row + x_lo], r_start[row + x_hi + 1]):
+                j = r_order[idx]
+                if j != i:
+                    _disc_rays(px, py, pos[j, 0], pos[j, 1], radius, radius,
+                               robot_reach2, ux, uy, dist, hit, 1, i, j)  # fmt: skip
+            for idx in range(i_start[row + x_lo], i_start[row + x_hi + 1]):
+                j = i_order[idx]
+                _disc_rays(px, py, item_pos[j, 0], item_pos[j, 1], radius,
+                           item_radius, item_reach2, ux, uy, dist, hit, 2, i, j)  # fmt: skip
+        for k in range(n_rays):
+            best = ray_range
+            layer = -1
+            for lay in range(3):
+                if hit[lay, i, k] >= 0 and dist[lay, i, k] < best:
+                    best = dist[lay, i, k]
+                    layer = lay
+            first_dist[i, k] = best
+            first_layer[i, k] = layer
+
+
+@numba.njit(cache=True, inline="always")
+def _disc_hit(t, perp2, rr, radius, dist, hit, layer, i, k, j):
+    if perp2 >= rr:
+        return
+    h = math.sqrt(rr - perp2)
+    if t + h <= radius:
+        return
+    d = max(t - h - radius, 0.0)
+    if d < dist[layer, i, k]:
+        dist[layer, i, k] = d
+        hit[layer, i, k] = j
 
 
 @numba.njit(cache=True, inline="always")
@@ -183,18 +210,19 @@ def _disc_rays(px, py, qx, qy, radius, disc_r, reach2, ux, uy, dist, hit, layer,
     if d2 > reach2:
         return
     rr = disc_r * disc_r
-    for k in range(ux.shape[0]):
-        t = wx * ux[k] + wy * uy[k]
-        perp2 = d2 - t * t
-        if perp2 >= rr:
-            continue
-        h = math.sqrt(rr - perp2)
-        if t + h <= radius:
-            continue
-        d = max(t - h - radius, 0.0)
-        if d < dist[layer, i, k]:
-            dist[layer, i, k] = d
-            hit[layer, i, k] = j
+    n_rays = ux.shape[0]
+    if n_rays % 2 == 0:
+        # opposite rays share a line: one projection serves both
+        half = n_rays // 2
+        for k in range(half):
+            t = wx * ux[k] + wy * uy[k]
+            perp2 = d2 - t * t
+            _disc_hit(t, perp2, rr, radius, dist, hit, layer, i, k, j)
+            _disc_hit(-t, perp2, rr, radius, dist, hit, layer, i, k + half, j)
+    else:
+        for k in range(n_rays):
+            t = wx * ux[k] + wy * uy[k]
+            _disc_hit(t, d2 - t * t, rr, radius, dist, hit, layer, i, k, j)
 
 
 @numba.njit(cache=True)
@@ -210,9 +238,13 @@ def move_robots(
     collides too the robot stays put with speed 0. Rotation always applies.
     """
     n = pos.shape[0]
+    two_pi = 2.0 * math.pi
     for i in range(n):
         h = heading[i] + turn[i]
-        h = (h + math.pi) % (2.0 * math.pi) - math.pi
+        while h >= math.pi:
+            h -= two_pi
+        while h < -math.pi:
+            h += two_pi
         heading[i] = h
         v = speed[i]
         collided[i] = False
@@ -234,7 +266,7 @@ def move_robots(
                 break
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _collides(
     i, x, y, pos, radius, r_start, r_order, item_pos, item_active, item_radius,
     i_start, i_order, segments, w_start, w_list, x0, y0, cs, gx, gy,
@@ -249,23 +281,24 @@ def _collides(
             return True
     rr = (2.0 * radius) ** 2
     ri = (radius + item_radius) ** 2
+    x_lo = max(cx - 1, 0)
+    x_hi = min(cx + 1, gx - 1)
     for ny in range(max(cy - 1, 0), min(cy + 2, gy)):
-        for nx in range(max(cx - 1, 0), min(cx + 2, gx)):
-            cc = ny * gx + nx
-            for idx in range(r_start[cc], r_start[cc + 1]):
-                j = r_order[idx]
-                if j != i:
-                    dx = pos[j, 0] - x
-                    dy = pos[j, 1] - y
-                    if dx * dx + dy * dy < rr:
-                        return True
-            for idx in range(i_start[cc], i_start[cc + 1]):
-                j = i_order[idx]
-                if item_active[j]:
-                    dx = item_pos[j, 0] - x
-                    dy = item_pos[j, 1] - y
-                    if dx * dx + dy * dy < ri:
-                        return True
+        row = ny * gx
+        for idx in range(r_start[row + x_lo], r_start[row + x_hi + 1]):
+            j = r_order[idx]
+            if j != i:
+                dx = pos[j, 0] - x
+                dy = pos[j, 1] - y
+                if dx * dx + dy * dy < rr:
+                    return True
+        for idx in range(i_start[row + x_lo], i_start[row + x_hi + 1]):
+            j = i_order[idx]
+            if item_active[j]:
+                dx = item_pos[j, 0] - x
+                dy = item_pos[j, 1] - y
+                if dx * dx + dy * dy < ri:
+                    return True
     return False
 
 
@@ -280,20 +313,21 @@ def _pairs_pass(pos, a_mask, other, b_start, b_order, r2, same, x0, y0, cs, gx, 
         px = pos[i, 0]
         py = pos[i, 1]
         cx, cy = _cell(px, py, x0, y0, cs, gx, gy)
+        x_lo = max(cx - span, 0)
+        x_hi = min(cx + span, gx - 1)
         for ny in range(max(cy - span, 0), min(cy + span + 1, gy)):
-            for nx in range(max(cx - span, 0), min(cx + span + 1, gx)):
-                cc = ny * gx + nx
-                for idx in range(b_start[cc], b_start[cc + 1]):
-                    j = b_order[idx]
-                    if same and j == i:
-                        continue
-                    dx = other[j, 0] - px
-                    dy = other[j, 1] - py
-                    if dx * dx + dy * dy < r2:
-                        if write:
-                            out_a[count] = i
-                            out_b[count] = j
-                        count += 1
+            row = ny * gx
+            for idx in range(b_start[row + x_lo], b_start[row + x_hi + 1]):
+                j = b_order[idx]
+                if same and j == i:
+                    continue
+                dx = other[j, 0] - px
+                dy = other[j, 1] - py
+                if dx * dx + dy * dy < r2:
+                    if write:
+                        out_a[count] = i
+                        out_b[count] = j
+                    count += 1
     return count
 
 
@@ -315,6 +349,44 @@ def pairs_within(pos, a_mask, other, b_start, b_order, radius, same, x0, y0, cs,
     _pairs_pass(pos, a_mask, other, b_start, b_order, r2, same,
                 x0, y0, cs, gx, gy, out_a, out_b, True)  # fmt: skip
     return out_a, out_b
+
+
+@numba.njit(cache=True)
+def first_free(candidates, clearance, robots, robot_radius, n_robots, items,
+               item_mask, item_reach, segments):  # fmt: skip
+    """Index of the first candidate whose disc of radius `clearance` overlaps
+    no wall, none of the first `n_robots` robots and no masked item; -1 if none.
+    """
+    c2 = clearance * clearance
+    rr = (clearance + robot_radius) ** 2
+    ri = (clearance + item_reach) ** 2
+    for c in range(candidates.shape[0]):
+        x = candidates[c, 0]
+        y = candidates[c, 1]
+        free = True
+        for s in range(segments.shape[0]):
+            if _seg_dist2(x, y, segments[s, 0], segments[s, 1],
+                          segments[s, 2], segments[s, 3]) < c2:  # fmt: skip
+                free = False
+                break
+        if free:
+            for j in range(n_robots):
+                dx = robots[j, 0] - x
+                dy = robots[j, 1] - y
+                if dx * dx + dy * dy < rr:
+                    free = False
+                    break
+        if free:
+            for j in range(items.shape[0]):
+                if item_mask[j]:
+                    dx = items[j, 0] - x
+                    dy = items[j, 1] - y
+                    if dx * dx + dy * dy < ri:
+                        free = False
+                        break
+        if free:
+            return c
+    return -1
 
 
 def brute_force_rays(pos, heading, radius, n_rays, ray_range, item_pos, item_radius,

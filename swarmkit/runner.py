@@ -63,21 +63,17 @@ def check_output(path: Path, scenario: Scenario, overwrite: bool) -> bool:
             f"{folder}: the output folder cannot be written ({exc.strerror or exc}). "
             f"Choose another with --out."
         ) from None
-    if not path.exists():
+    if overwrite or not path.exists():
         return False
     try:
         old = RunData(path)
     except RunFileError:
-        if overwrite:
-            return False
         raise OutputError(
             f"{path} already exists and is not a readable swarmkit run file; "
             f"refusing to replace it. Use --overwrite, or another --out folder."
         ) from None
     if old.scenario_toml == scenario.to_toml():
         return old.status == "complete"
-    if overwrite:
-        return False
     raise OutputError(
         f"{path} holds a different run (its resolved scenario differs from this "
         f"one). Refusing to overwrite it: use --overwrite, or another --out folder."

@@ -20,6 +20,9 @@ State is structure-of-arrays, first axis = robot (or item) index:
                                 the body edge to the first hit, = ray_range
                                 when nothing is hit
 `ray_hit`          (3, N, R)    index of the wall / robot / item hit, or -1
+`ray_first_dist`   (N, R)       distance to the first hit over all layers
+`ray_first_layer`  (N, R)       int8 layer of that hit (0 walls, 1 robots,
+                                2 items), -1 when nothing is hit
 `item_pos`         (M, 2)       item centres, px
 `item_active`      (M,)         the item is present (not waiting to respawn)
 =================  ===========  ==============================================
@@ -84,6 +87,7 @@ class World(Component):
         self.n = n_robots
         self.radius = float(body.radius)
         self.n_rays = int(body.rays)
+        self._ray_cos, self._ray_sin = geo.ray_directions(self.n_rays)
         self.ray_range = float(body.ray_range)
         self.max_speed = 0.0  # raised by actuators in their setup
         items: ItemLayer = getattr(self.params, "items", ItemLayer())
@@ -98,6 +102,8 @@ class World(Component):
         self.collided = np.zeros(n_robots, bool)
         self.ray_dist = np.zeros((3, n_robots, self.n_rays))
         self.ray_hit = np.zeros((3, n_robots, self.n_rays), np.int64)
+        self.ray_first_dist = np.zeros((n_robots, self.n_rays))
+        self.ray_first_layer = np.zeros((n_robots, self.n_rays), np.int8)
         self.item_pos = np.zeros((items.count, 2))
         self.item_active = np.zeros(items.count, bool)
         self.item_timer = np.zeros(items.count, np.int64)
@@ -123,49 +129,50 @@ class World(Component):
         )
         self.heading[:] = self.rng.uniform(-math.pi, math.pi, self.n)
         for i in range(self.n):
-            self.pos[i] = self._free_point(self.radius, robots=i)
+            self._place_robot(i)
         self._robots_grid()
         for j in range(len(self.item_pos)):
             self._place_item(j)
         self._items_grid()
 
     # -- placement ----------------------------------------------------------
-    def _free_point(self, clearance: float, robots: int | None = None):
-        """A uniform free position with `clearance` from walls, robots, items."""
-        placed = self.pos[: self.n if robots is None else robots]
-        items = self.item_pos[self.item_active]
-        for _ in range(self.max_placement_tries):
-            p = self.sample_points(1, self.rng)[0]
-            if not self.is_free(p, clearance, placed, items):
-                continue
-            return p
-        raise RuntimeError(
-            f"could not find a free position after {self.max_placement_tries} "
-            f"tries: the arena is too crowded for {self.n} robots and "
-            f"{len(self.item_pos)} items"
-        )
+    placement_batch = 16
 
-    def is_free(self, p, clearance, robots, items) -> bool:
-        """Whether a disc of radius `clearance` at `p` overlaps nothing."""
-        if len(self._segments) and geo.segments_distance(p, self._segments) < clearance:
-            return False
-        if len(robots) and np.min(np.sum((robots - p) ** 2, 1)) < (
-            clearance + self.radius
-        ) ** 2:
-            return False
-        reach = clearance + max(self.item_radius, self.item_footprint)
-        return not (len(items) and np.min(np.sum((items - p) ** 2, 1)) < reach**2)
+    def _free_point(self, clearance: float, n_robots: int, item_reach: float):
+        """A uniform free position: candidates come from `sample_points` in
+        batches and the first whose disc of radius `clearance` overlaps no
+        wall, none of the first `n_robots` robots and no active item is taken.
+        Returns None after `max_placement_tries` candidates.
+        """
+        for _ in range(0, self.max_placement_tries, self.placement_batch):
+            candidates = self.sample_points(self.placement_batch, self.rng)
+            c = geo.first_free(
+                np.ascontiguousarray(candidates, np.float64), clearance, self.pos,
+                self.radius, n_robots, self.item_pos, self.item_active, item_reach,
+                self._segments,
+            )  # fmt: skip
+            if c >= 0:
+                return candidates[c]
+        return None
+
+    def _place_robot(self, i: int) -> None:
+        p = self._free_point(self.radius, i, 0.0)
+        if p is None:
+            raise RuntimeError(
+                f"could not place robot {i} after {self.max_placement_tries} tries: "
+                f"the arena is too crowded for {self.n} robots"
+            )
+        self.pos[i] = p
 
     def _place_item(self, j: int) -> bool:
+        # Roborobo: neither the solid disc nor the footprint may overlap anything
         clearance = max(self.item_radius, self.item_footprint)
-        items = self.item_pos[self.item_active]
-        for _ in range(self.max_placement_tries):
-            p = self.sample_points(1, self.rng)[0]
-            if self.is_free(p, clearance, self.pos, items):
-                self.item_pos[j] = p
-                self.item_active[j] = True
-                return True
-        return False  # tried again at the next step
+        p = self._free_point(clearance, self.n, clearance)
+        if p is None:
+            return False  # tried again at the next step
+        self.item_pos[j] = p
+        self.item_active[j] = True
+        return True
 
     # -- per-step queries --------------------------------------------------
     def _grid_args(self):
@@ -185,10 +192,12 @@ class World(Component):
         """Cast every robot's rays against every layer (fills `ray_*`)."""
         self._robots_grid()
         geo.cast_rays(
-            self.pos, self.heading, self.radius, self.n_rays, self.ray_range,
+            self.pos, self.heading, self.radius, self._ray_cos, self._ray_sin,
+            self.ray_range,
             self._r_start, self._r_order, self.item_pos, self.item_radius,
             self._i_start, self._i_order, self._segments, self._w_start,
             self._w_list, *self._grid_args(), self.ray_dist, self.ray_hit,
+            self.ray_first_dist, self.ray_first_layer,
         )  # fmt: skip
 
     def move(self) -> None:
