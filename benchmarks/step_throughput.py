@@ -25,7 +25,9 @@ import time
 import tomllib
 from pathlib import Path
 
-SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "selection-pressure.toml"
+SCENARIO = (
+    Path(__file__).resolve().parent.parent / "scenarios" / "selection-pressure.toml"
+)
 
 
 def scaled_scenario(n: int) -> dict:
@@ -58,15 +60,22 @@ def measure(n: int, steps: int, repeats: int) -> None:
         if r:  # r == 0 is the warm-up
             rates.append(n * steps / elapsed)
     peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(f"robots={n} robot_steps_per_s={statistics.median(rates):.0f} "
-          f"peak_mib={peak_mib:.0f}", flush=True)  # fmt: skip
+    print(
+        f"robots={n} robot_steps_per_s={statistics.median(rates):.0f} "
+        f"peak_mib={peak_mib:.0f}",
+        flush=True,
+    )
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[50, 200, 1000])
-    parser.add_argument("--robot-steps", type=int, default=2_000_000,
-                        help="robot-steps per timed run (steps = this / N)")  # fmt: skip
+    parser.add_argument(
+        "--robot-steps",
+        type=int,
+        default=2_000_000,
+        help="robot-steps per timed run (steps = this / N)",
+    )
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--one", type=int, help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -74,9 +83,19 @@ def main() -> None:
         measure(args.one, max(200, args.robot_steps // args.one), args.repeats)
         return
     for n in args.sizes:  # one process per size, so peak memory is per size
-        subprocess.run([sys.executable, __file__, "--one", str(n), "--robot-steps",
-                        str(args.robot_steps), "--repeats", str(args.repeats)],
-                       check=True)  # fmt: skip
+        subprocess.run(
+            [
+                sys.executable,
+                __file__,
+                "--one",
+                str(n),
+                "--robot-steps",
+                str(args.robot_steps),
+                "--repeats",
+                str(args.repeats),
+            ],
+            check=True,
+        )
 
 
 if __name__ == "__main__":

@@ -17,15 +17,21 @@ from swarmkit import ItemLayer, World, at_least, hookimpl, param
 class RectangularArenaParams:
     """Parameters of `rectangular-arena`."""
 
-    width: float = param(1024.0, help="arena width", unit="px",
-                         validator=at_least(1, strict=True))  # fmt: skip
-    height: float = param(1024.0, help="arena height", unit="px",
-                          validator=at_least(1, strict=True))  # fmt: skip
+    width: float = param(
+        1024.0, help="arena width", unit="px", validator=at_least(1, strict=True)
+    )
+    height: float = param(
+        1024.0, help="arena height", unit="px", validator=at_least(1, strict=True)
+    )
     walls: tuple[tuple[float, float, float, float], ...] = param(
         (), help="extra wall segments [x0, y0, x1, y1] inside the arena", unit="px"
     )
-    margin: float = param(10.0, help="placement keeps this far from the border",
-                          unit="px", validator=at_least(0))  # fmt: skip
+    margin: float = param(
+        10.0,
+        help="placement keeps this far from the border",
+        unit="px",
+        validator=at_least(0),
+    )
     items: ItemLayer = param(ItemLayer(), help="the item layer ([world.items])")
 
 

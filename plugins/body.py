@@ -9,6 +9,7 @@ from __future__ import annotations
 import attrs
 
 from swarmkit import Body, at_least, hookimpl, param
+from swarmkit.params import InvalidParam
 
 
 @attrs.frozen
@@ -16,12 +17,28 @@ class CircularBodyParams:
     """Parameters of the `circular` body."""
 
     count: int = param(50, help="number of robots", validator=at_least(1))
-    radius: float = param(6.0, help="body radius", unit="px",
-                          validator=at_least(0, strict=True))  # fmt: skip
-    rays: int = param(8, help="number of sensor rays, evenly spaced from the heading",
-                      validator=at_least(1))  # fmt: skip
-    ray_range: float = param(20.0, help="ray length from the body edge", unit="px",
-                             validator=at_least(0, strict=True))  # fmt: skip
+    radius: float = param(
+        6.0, help="body radius", unit="px", validator=at_least(0, strict=True)
+    )
+    rays: int = param(
+        8,
+        help="number of sensor rays (even), evenly spaced from the heading",
+        validator=at_least(2),
+    )
+    ray_range: float = param(
+        20.0,
+        help="ray length from the body edge",
+        unit="px",
+        validator=at_least(0, strict=True),
+    )
+
+    def __attrs_post_init__(self):
+        if self.rays % 2:
+            raise InvalidParam(
+                "rays",
+                f"must be even (opposite rays share one "
+                f"projection in the ray kernel); got {self.rays}",
+            )
 
 
 class CircularBody(Body):

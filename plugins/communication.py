@@ -13,7 +13,6 @@ import attrs
 import numpy as np
 
 from swarmkit import Communication, NoParams, at_least, hookimpl, param
-from swarmkit.geometry import LAYER_ROBOTS
 
 
 class RayContact(Communication):
@@ -23,17 +22,19 @@ class RayContact(Communication):
     Params = NoParams
 
     def pairs(self, world) -> tuple[np.ndarray, np.ndarray]:
-        senders, rays = np.nonzero(world.ray_first_layer == LAYER_ROBOTS)
-        receivers = world.ray_hit[LAYER_ROBOTS][senders, rays]
-        return senders, receivers
+        return world.ray_contacts()
 
 
 @attrs.frozen
 class DiscParams:
     """Parameters of `disc`."""
 
-    radius: float = param(40.0, help="communication range, centre to centre",
-                          unit="px", validator=at_least(0, strict=True))  # fmt: skip
+    radius: float = param(
+        40.0,
+        help="communication range, centre to centre",
+        unit="px",
+        validator=at_least(0, strict=True),
+    )
 
 
 class Disc(Communication):

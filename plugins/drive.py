@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import attrs
+import numba
 import numpy as np
 
 from swarmkit import Actuator, at_least, hookimpl, param
@@ -19,10 +20,15 @@ from swarmkit import Actuator, at_least, hookimpl, param
 class DifferentialDriveParams:
     """Parameters of `differential-drive`."""
 
-    max_speed: float = param(4.0, help="maximum translational speed", unit="px/step",
-                             validator=at_least(0, strict=True))  # fmt: skip
-    max_turn: float = param(30.0, help="maximum rotational speed", unit="deg/step",
-                            validator=at_least(0))  # fmt: skip
+    max_speed: float = param(
+        4.0,
+        help="maximum translational speed",
+        unit="px/step",
+        validator=at_least(0, strict=True),
+    )
+    max_turn: float = param(
+        30.0, help="maximum rotational speed", unit="deg/step", validator=at_least(0)
+    )
     backward: bool = param(True, help="allow negative translational speed")
 
 
@@ -38,11 +44,22 @@ class DifferentialDrive(Actuator):
         self._turn = math.radians(self.params.max_turn)
 
     def apply(self, outputs: np.ndarray, world) -> None:
-        v = outputs[:, 0]
-        if not self.params.backward:
-            v = np.maximum(v, 0.0)
-        np.multiply(v, self.params.max_speed, out=world.command_speed)
-        np.multiply(outputs[:, 1], self._turn, out=world.command_turn)
+        _commands(
+            outputs,
+            self.params.max_speed,
+            self._turn,
+            self.params.backward,
+            world.command_speed,
+            world.command_turn,
+        )
+
+
+@numba.njit(cache=True)
+def _commands(outputs, max_speed, max_turn, backward, speed, turn):
+    for i in range(outputs.shape[0]):
+        v = outputs[i, 0]
+        speed[i] = (v if backward or v > 0.0 else 0.0) * max_speed
+        turn[i] = outputs[i, 1] * max_turn
 
 
 @hookimpl

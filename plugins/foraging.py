@@ -24,18 +24,22 @@ class ItemCollection(Task):
         if len(world.item_pos) == 0:
             raise ValueError("item-collection needs items: set world.items.count > 0")
         self._rewards = np.zeros(world.n)
+        self._rewarded = np.zeros(0, np.int64)
         self.total = 0
         self._since_sample = 0
 
     def step(self, world, active: np.ndarray) -> np.ndarray:
-        self._rewards[:] = 0.0
+        self._rewards[self._rewarded] = 0.0  # cheaper than clearing all
         robots, items = world.item_contacts(active)
         if len(items):
             items, first = np.unique(items, return_index=True)
-            np.add.at(self._rewards, robots[first], 1.0)
+            self._rewarded = robots[first]  # the lowest index on each item
+            self._rewards[self._rewarded] = 1.0
             world.remove_items(items)
             self.total += len(items)
             self._since_sample += len(items)
+        else:
+            self._rewarded = robots
         return self._rewards
 
     def sample(self) -> dict[str, float]:

@@ -28,6 +28,7 @@ from __future__ import annotations
 from typing import Literal
 
 import attrs
+import numba
 import numpy as np
 
 from swarmkit import (
@@ -49,49 +50,90 @@ _NOTHING = StrategyEvents()
 def _fields(T_e, jitter, listen, store, self_ins, selection):  # noqa: N803
     """Build the attrs fields of one variant (same keys, other defaults)."""
     return {
-        "evaluation_steps": param(T_e, help="T_e, length of the evaluation phase",
-                                  unit="steps", validator=at_least(1)),
-        "evaluation_jitter": param(jitter, help="U: each evaluation lasts T_e - "
-                                   "U{0..jitter} steps, redrawn per robot and "
-                                   "generation", unit="steps", validator=at_least(0)),
-        "listening_steps": param(listen, help="T_l, length of the listening phase "
-                                 "(0 = none)", unit="steps", validator=at_least(0)),
-        "store_during": param(store, help="when received genomes are stored: "
-                              "evaluation, listening or always"),
-        "self_insemination": param(self_ins, help="add the robot's own genome to "
-                                   "its list before selection"),
-        "capacity": param(10_000, help="local list capacity; when full a newcomer "
-                          "replaces the least fit entry if at least as fit",
-                          validator=at_least(1)),
+        "evaluation_steps": param(
+            T_e,
+            help="T_e, length of the evaluation phase",
+            unit="steps",
+            validator=at_least(1),
+        ),
+        "evaluation_jitter": param(
+            jitter,
+            help="U: each evaluation lasts T_e - "
+            "U{0..jitter} steps, redrawn per robot and "
+            "generation",
+            unit="steps",
+            validator=at_least(0),
+        ),
+        "listening_steps": param(
+            listen,
+            help="T_l, length of the listening phase (0 = none)",
+            unit="steps",
+            validator=at_least(0),
+        ),
+        "store_during": param(
+            store,
+            help="when received genomes are stored: evaluation, listening or always",
+        ),
+        "self_insemination": param(
+            self_ins, help="add the robot's own genome to its list before selection"
+        ),
+        "capacity": param(
+            10_000,
+            help="local list capacity; when full a newcomer "
+            "replaces the least fit entry if at least as fit",
+            validator=at_least(1),
+        ),
         "selection": component("selection", selection, help="parent selection"),
         "variation": component("variation", "gaussian", help="mutation operator"),
-    }  # fmt: skip
+    }
 
 
 def _params_class(name, doc, **defaults):
     fields = _fields(**defaults)
     annotations = {
-        "evaluation_steps": int, "evaluation_jitter": int, "listening_steps": int,
+        "evaluation_steps": int,
+        "evaluation_jitter": int,
+        "listening_steps": int,
         "store_during": Literal["evaluation", "listening", "always"],
-        "self_insemination": bool, "capacity": int,
-        "selection": ComponentSpec, "variation": ComponentSpec,
-    }  # fmt: skip
+        "self_insemination": bool,
+        "capacity": int,
+        "selection": ComponentSpec,
+        "variation": ComponentSpec,
+    }
     ns = {"__annotations__": annotations, "__doc__": doc, **fields}
     return attrs.frozen(type(name, (), ns))
 
 
 VanillaParams = _params_class(
-    "VanillaParams", "Parameters of `vanilla-ee`.", T_e=800, jitter=0, listen=0,
-    store="evaluation", self_ins=True, selection="tournament",
-)  # fmt: skip
+    "VanillaParams",
+    "Parameters of `vanilla-ee`.",
+    T_e=800,
+    jitter=0,
+    listen=0,
+    store="evaluation",
+    self_ins=True,
+    selection="tournament",
+)
 TwoPhaseParams = _params_class(
-    "TwoPhaseParams", "Parameters of `two-phase-medea`.", T_e=2000, jitter=500,
-    listen=200, store="listening", self_ins=True, selection="tournament",
-)  # fmt: skip
+    "TwoPhaseParams",
+    "Parameters of `two-phase-medea`.",
+    T_e=2000,
+    jitter=500,
+    listen=200,
+    store="listening",
+    self_ins=True,
+    selection="tournament",
+)
 MedeaParams = _params_class(
-    "MedeaParams", "Parameters of `medea`.", T_e=800, jitter=0, listen=0,
-    store="always", self_ins=False, selection="random",
-)  # fmt: skip
+    "MedeaParams",
+    "Parameters of `medea`.",
+    T_e=800,
+    jitter=0,
+    listen=0,
+    store="always",
+    self_ins=False,
+    selection="random",
+)
 
 
 class EmbodiedEvolution(Strategy):
@@ -119,8 +161,9 @@ class EmbodiedEvolution(Strategy):
         self.active = np.ones(n, bool)
         self._set_masks()
         self.controller.load(np.arange(n), np.asarray(self.genomes))
-        births = Births(self.ids.copy(), np.arange(n), ((),) * n,
-                        tuple(self.genomes), 0)  # fmt: skip
+        births = Births(
+            self.ids.copy(), np.arange(n), ((),) * n, tuple(self.genomes), 0
+        )
         return StrategyEvents(births=births, loaded=np.arange(n))
 
     def _evaluation_length(self) -> int:
@@ -144,9 +187,17 @@ class EmbodiedEvolution(Strategy):
         # the task rewards active (evaluating) robots only
         self.fitness += rewards
         if len(senders):
-            ok = self.broadcasting[senders] & self.storing[receivers]
-            for s, r in zip(senders[ok].tolist(), receivers[ok].tolist(), strict=True):
-                self._store(r, int(self.ids[s]), float(self.fitness[s]), self.genomes[s])
+            ok = _deliverable(senders, receivers, self.broadcasting, self.storing)
+            if len(ok):
+                sent = senders[ok]
+                for s, r, gid, f in zip(
+                    sent.tolist(),
+                    receivers[ok].tolist(),
+                    self.ids[sent].tolist(),
+                    self.fitness[sent].tolist(),
+                    strict=True,
+                ):
+                    self._store(r, gid, f, self.genomes[s])
         if step < self._next_due:
             return _NOTHING
         due = np.flatnonzero(self.deadline <= step)
@@ -167,19 +218,25 @@ class EmbodiedEvolution(Strategy):
                 entries[gid] = (fitness, genome)
 
     def _transitions(self, step, due) -> StrategyEvents:
-        ended = due[self.phase[due] == EVALUATING]
+        was_evaluating = self.phase[due] == EVALUATING
+        ended = due[was_evaluating]
         evaluations = None
         if len(ended):
             evaluations = Evaluations(
-                ended.copy(), self.generation[ended].copy(), self.ids[ended].copy(),
-                self.fitness[ended].copy(), step,
-            )  # fmt: skip
+                ended,
+                self.generation[ended],
+                self.ids[ended],
+                self.fitness[ended],
+                step,
+            )  # fancy indexing copies: the arrays are the event's own
             self.last_fitness[ended] = self.fitness[ended]
             self.generation[ended] += 1
-        listen = ended if self.params.listening_steps > 0 else ended[:0]
-        self.phase[listen] = LISTENING
-        self.deadline[listen] = step + self.params.listening_steps
-        reproduce = np.setdiff1d(due, listen)
+        if self.params.listening_steps > 0:
+            self.phase[ended] = LISTENING
+            self.deadline[ended] = step + self.params.listening_steps
+            reproduce = due[~was_evaluating]
+        else:
+            reproduce = due
         births = self._reproduce(step, reproduce) if len(reproduce) else None
         self._set_masks()
         loaded = births.robots if births is not None else None
@@ -190,7 +247,10 @@ class EmbodiedEvolution(Strategy):
         for r in robots.tolist():
             entries = self.lists[r]
             if self.params.self_insemination:
-                entries[int(self.ids[r])] = (float(self.last_fitness[r]), self.genomes[r])
+                entries[int(self.ids[r])] = (
+                    float(self.last_fitness[r]),
+                    self.genomes[r],
+                )
             if not entries:
                 self.phase[r] = INACTIVE  # original mEDEA: wait for a genome
                 self.deadline[r] = step + self.params.evaluation_steps
@@ -213,8 +273,21 @@ class EmbodiedEvolution(Strategy):
         self.phase[chosen] = EVALUATING
         self.fitness[chosen] = 0.0
         self.controller.load(chosen, children)
-        return Births(ids, chosen, tuple((p,) for p, _ in parents),
-                      tuple(children), step)  # fmt: skip
+        return Births(
+            ids, chosen, tuple((p,) for p, _ in parents), tuple(children), step
+        )
+
+
+@numba.njit(cache=True)
+def _deliverable(senders, receivers, broadcasting, storing):
+    """Indices of the pairs whose sender broadcasts and receiver stores."""
+    ok = np.empty(senders.shape[0], np.int64)
+    m = 0
+    for p in range(senders.shape[0]):
+        if broadcasting[senders[p]] and storing[receivers[p]]:
+            ok[m] = p
+            m += 1
+    return ok[:m]
 
 
 class VanillaEE(EmbodiedEvolution):

@@ -19,8 +19,9 @@ from swarmkit import Variation, at_least, hookimpl, param
 class GaussianParams:
     """Parameters of `gaussian`."""
 
-    sigma: float = param(0.5, help="standard deviation of the Gaussian step",
-                         validator=at_least(0))  # fmt: skip
+    sigma: float = param(
+        0.5, help="standard deviation of the Gaussian step", validator=at_least(0)
+    )
     bounds: tuple[float, float] = param((-5.0, 5.0), help="weight range [low, high]")
     boundary: Literal["reflect", "clip", "none"] = param(
         "reflect", help="what happens past a bound: reflect (Roborobo), clip, none"
@@ -30,8 +31,10 @@ class GaussianParams:
         if not self.bounds[0] < self.bounds[1]:
             from swarmkit.params import InvalidParam
 
-            raise InvalidParam("bounds", f"must be [low, high] with low < high; got "
-                               f"{list(self.bounds)}")  # fmt: skip
+            raise InvalidParam(
+                "bounds",
+                f"must be [low, high] with low < high; got {list(self.bounds)}",
+            )
 
 
 def reflect(w: np.ndarray, lo: float, hi: float) -> np.ndarray:

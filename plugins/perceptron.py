@@ -10,6 +10,7 @@ i.e. in [-1, 1) (notes §1.4), or uniformly.
 
 from __future__ import annotations
 
+import math
 from typing import Literal
 
 import attrs
@@ -42,12 +43,11 @@ class RecurrentPerceptron(Controller):
         extra = int(self.params.bias) + (n_outputs if self.params.recurrent else 0)
         self.n_inputs = n_inputs + extra
         self.genome_size = self.n_inputs * n_outputs
-        self.weights = np.zeros((n_robots, self.n_inputs, n_outputs))
-        self._x = np.zeros((n_robots, self.n_inputs))
-        if self.params.bias:
-            self._x[:, n_inputs] = 1.0
-        self._prev = self._x[:, self.n_inputs - n_outputs :]
+        # stored output-major, (N, out, in), so the kernel's inner loop is
+        # contiguous; the genome itself is input-major (see the module doc)
+        self.weights = np.zeros((n_robots, n_outputs, self.n_inputs))
         self._out = np.zeros((n_robots, n_outputs))
+        self._prev = np.zeros((n_robots, n_outputs))
 
     def random_genomes(self, n: int) -> np.ndarray:
         shape = (n, self.genome_size)
@@ -56,29 +56,45 @@ class RecurrentPerceptron(Controller):
         return self.rng.uniform(-1.0, 1.0, shape)
 
     def load(self, robots: np.ndarray, genomes: np.ndarray) -> None:
-        self.weights[robots] = genomes.reshape(-1, self.n_inputs, self.n_outputs)
-        if self.params.recurrent:
-            self._prev[robots] = 0.0
+        w = np.asarray(genomes).reshape(-1, self.n_inputs, self.n_outputs)
+        self.weights[robots] = w.transpose(0, 2, 1)
+        self._prev[robots] = 0.0
 
     def forward(self, inputs: np.ndarray) -> np.ndarray:
-        self._x[:, : self.n_sensors] = inputs
-        _forward(self._x, self.weights, self._out)
-        if self.params.recurrent:
-            self._prev[:] = self._out
+        _forward(
+            inputs,
+            self.params.bias,
+            self.params.recurrent,
+            self._prev,
+            self.weights,
+            self._out,
+        )
         return self._out
 
 
 @numba.njit(cache=True)
-def _forward(x, weights, out):
-    """out[n] = tanh(x[n] @ weights[n]) for every robot (one fused pass)."""
-    n_robots, n_in = x.shape
+def _forward(inputs, bias, recurrent, prev, weights, out):
+    """out[n] = tanh(weights[n] @ [inputs[n], 1, prev[n]]); prev <- out."""
+    n_robots, n_sensors = inputs.shape
     n_out = out.shape[1]
     for n in range(n_robots):
         for j in range(n_out):
+            w = weights[n, j]
             acc = 0.0
-            for i in range(n_in):
-                acc += x[n, i] * weights[n, i, j]
-            out[n, j] = np.tanh(acc)
+            for i in range(n_sensors):
+                acc += inputs[n, i] * w[i]
+            col = n_sensors
+            if bias:
+                acc += w[col]
+                col += 1
+            if recurrent:
+                for r in range(n_out):
+                    acc += prev[n, r] * w[col + r]
+            # tanh via exp: same value to ~1e-16, 2-3x faster than libm's tanh
+            out[n, j] = 1.0 - 2.0 / (math.exp(2.0 * acc) + 1.0)
+        if recurrent:
+            for j in range(n_out):
+                prev[n, j] = out[n, j]
 
 
 @hookimpl

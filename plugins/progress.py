@@ -51,8 +51,10 @@ class Progress(Observer):
         rate = step / run.wall_time if run.wall_time > 0 else 0.0
         eta = (run.steps - step) / rate if rate > 0 else 0.0
         bar = "#" * int(frac * 20)
-        return (f"[{bar:<20}] {frac:4.0%} {step}/{run.steps} steps  "
-                f"{rate:,.0f} steps/s  ETA {int(eta) // 60}:{int(eta) % 60:02d}")  # fmt: skip
+        return (
+            f"[{bar:<20}] {frac:4.0%} {step}/{run.steps} steps  "
+            f"{rate:,.0f} steps/s  ETA {int(eta) // 60}:{int(eta) % 60:02d}"
+        )
 
 
 @hookimpl

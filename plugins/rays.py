@@ -14,6 +14,7 @@ from __future__ import annotations
 from typing import Literal
 
 import attrs
+import numba
 import numpy as np
 
 from swarmkit import Sensor, hookimpl, param
@@ -36,21 +37,34 @@ class _RaySensor(Sensor):
 
     def setup(self, world) -> None:
         self.width = world.n_rays
-        self._scale = 1.0 / world.ray_range
-        self._mask = np.zeros((world.n, world.n_rays), bool)
-        self._lut = np.zeros(256, bool)  # layer (int8 viewed as uint8) -> counts?
+        self._lut = np.zeros(3, np.bool_)
         self._lut[list(self.layers)] = True
 
     def read(self, world, out) -> None:
-        # a ray sees only the first thing it hits: "nothing" when that is
-        # another layer's object, or nothing within range
-        np.take(self._lut, world.ray_first_layer.view(np.uint8), out=self._mask)
-        np.multiply(world.ray_first_dist, self._scale, out=out)
-        if self.params.encoding == "proximity":
-            np.subtract(1.0, out, out=out)
-            out *= self._mask
-        else:
-            out[~self._mask] = 1.0
+        _read(
+            world.ray_first_dist,
+            world.ray_first_layer,
+            self._lut,
+            1.0 / world.ray_range,
+            self.params.encoding == "proximity",
+            out,
+        )
+
+
+@numba.njit(cache=True)
+def _read(first_dist, first_layer, layers, scale, proximity, out):
+    """Encode each ray's first hit if it belongs to one of `layers`.
+
+    A ray sees only the first thing it hits: it reads "nothing" when that is
+    another layer's object, or when nothing is within range.
+    """
+    n, n_rays = first_dist.shape
+    for i in range(n):
+        for k in range(n_rays):
+            layer = first_layer[i, k]
+            seen = layer >= 0 and layers[layer]
+            d = first_dist[i, k] * scale if seen else 1.0
+            out[i, k] = 1.0 - d if proximity else d
 
 
 class ObstacleRays(_RaySensor):

@@ -19,9 +19,10 @@ class TournamentParams:
     """Parameters of `tournament`."""
 
     pressure: float = param(
-        1.0, help="selection pressure theta_sp: tournament size floor(theta*|l|), >= 1",
+        1.0,
+        help="selection pressure theta_sp: tournament size floor(theta*|l|), >= 1",
         validator=between(0, 1),
-    )  # fmt: skip
+    )
 
 
 class Tournament(Selection):

@@ -37,13 +37,21 @@ def main():
 
 @main.command()
 @click.argument("scenario", type=click.Path(dir_okay=False))
-@click.option("--out", type=click.Path(file_okay=False), help="Output folder "
-              "(default: runs/<scenario name>).")  # fmt: skip
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False),
+    help="Output folder (default: runs/<scenario name>).",
+)
 @click.option("--seed", type=int, help="Root seed (default: scenario.seed).")
 @click.option("--steps", type=click.IntRange(min=1), help="Run length in steps.")
-@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
-              help="Override a scenario value, e.g. evolution.selection.pressure=0.5."
-              " Repeatable.")  # fmt: skip
+@click.option(
+    "--set",
+    "overrides",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="Override a scenario value, e.g. evolution.selection.pressure=0.5."
+    " Repeatable.",
+)
 @click.option("--overwrite", is_flag=True, help="Replace a different run in the way.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 @_clean_errors
@@ -55,13 +63,18 @@ def run(scenario, out, seed, steps, overrides, overwrite, quiet):
     sc = prepare_scenario(scenario, seed=seed, steps=steps, overrides=list(overrides))
     if sc.sweep:
         axes = ", ".join(sc.sweep)
-        click.echo(f"note: single run with the base values of the sweep axes ({axes}); "
-                   f"fix an axis with --set KEY=VALUE.", err=True)  # fmt: skip
+        click.echo(
+            f"note: single run with the base values of the sweep axes ({axes}); "
+            f"fix an axis with --set KEY=VALUE.",
+            err=True,
+        )
     result = execute(sc, out=out, overwrite=overwrite, progress=not quiet)
     data = RunData(result.path)
     if result.reused:
-        click.echo(f"{result.path} already holds this run (same scenario and seed, "
-                   f"complete); kept it. Use --overwrite to run it again.")  # fmt: skip
+        click.echo(
+            f"{result.path} already holds this run (same scenario and seed, "
+            f"complete); kept it. Use --overwrite to run it again."
+        )
     click.echo(summary_text(data))
 
 
@@ -98,8 +111,9 @@ def validate(scenario, overrides):
     sc = load_scenario(scenario, list(overrides))
     n = sc.setup.robot.params.count
     sweep = f", sweep over {', '.join(sc.sweep)}" if sc.sweep else ""
-    click.echo(f"{scenario}: valid ({sc.meta.name}: {n} robots, "
-               f"{sc.meta.steps} steps{sweep})")  # fmt: skip
+    click.echo(
+        f"{scenario}: valid ({sc.meta.name}: {n} robots, {sc.meta.steps} steps{sweep})"
+    )
 
 
 @main.command()
@@ -125,8 +139,10 @@ def plugins(kind):
         for f in fields_of(entry.cls.Params):
             default = "required" if f.default is attrs.NOTHING else _show(f.default)
             unit = f" [{f.metadata['unit']}]" if f.metadata.get("unit") else ""
-            click.echo(f"      {f.name}: {describe_type(f.type)} = {default}{unit}  "
-                       f"{f.metadata.get('help', '')}")  # fmt: skip
+            click.echo(
+                f"      {f.name}: {describe_type(f.type)} = {default}{unit}  "
+                f"{f.metadata.get('help', '')}"
+            )
 
 
 def _show(value) -> str:

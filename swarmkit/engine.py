@@ -74,7 +74,9 @@ class Run:
         never changes the random stream of another.
         """
         key = zlib.crc32(role.encode())
-        return np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(key,)))
+        return np.random.default_rng(
+            np.random.SeedSequence(self.seed, spawn_key=(key,))
+        )
 
     def build(self, spec: ComponentSpec, role: str):
         """Instantiate the component `spec` for `role` with its own generator."""
@@ -107,11 +109,18 @@ class Run:
         widths = [s.width for s in self.sensors]
         self._slices = np.cumsum([0, *widths])
         self._inputs = np.zeros((self.n_robots, int(self._slices[-1])))
-        self._views = [self._inputs[:, a:b] for a, b in
-                       zip(self._slices[:-1], self._slices[1:], strict=True)]  # fmt: skip
+        self._views = [
+            self._inputs[:, a:b]
+            for a, b in zip(self._slices[:-1], self._slices[1:], strict=True)
+        ]
         self.controller = self.build(setup.controller, "controller")
-        self._guard("controller", self.controller.setup, self.n_robots,
-                    int(self._slices[-1]), self.actuator.width)  # fmt: skip
+        self._guard(
+            "controller",
+            self.controller.setup,
+            self.n_robots,
+            int(self._slices[-1]),
+            self.actuator.width,
+        )
         self.task = self.build(setup.task, "task")
         self._guard("task", self.task.setup, self.world)
         self.communication = self.build(setup.communication, "communication")
@@ -200,9 +209,9 @@ class Run:
                 role = "actuator"
                 actuator.apply(outputs, world)
                 active = strategy.active
-                if not active.all():
-                    world.command_speed[~active] = 0.0
-                    world.command_turn[~active] = 0.0
+                if not active.all():  # inactive robots stand still
+                    world.command_speed *= active
+                    world.command_turn *= active
                 role = "world"
                 world.move()
                 role = "task"

@@ -113,26 +113,58 @@ def ray_directions(n_rays: int) -> tuple[np.ndarray, np.ndarray]:
 
 @numba.njit(cache=True)
 def cast_rays(
-    pos, heading, radius, ray_cos, ray_sin, ray_range,
-    r_start, r_order, item_pos, item_radius, i_start, i_order,
-    segments, w_start, w_list, x0, y0, cs, gx, gy, dist, hit, first_dist,
+    pos,
+    heading,
+    radius,
+    ray_cos,
+    ray_sin,
+    ray_range,
+    r_start,
+    r_order,
+    item_pos,
+    item_radius,
+    i_start,
+    i_order,
+    segments,
+    w_start,
+    w_list,
+    x0,
+    y0,
+    cs,
+    gx,
+    gy,
+    dist,
+    hit,
+    first_dist,
     first_layer,
-):  # fmt: skip
+    seen_by,
+    seen,
+):
     """Cast every robot's rays against walls, robots and items.
 
     Ray k points at heading + angle k, with (ray_cos, ray_sin) the cos and
-    sin of those relative angles (`ray_directions`). Fills
-    `dist[layer, robot, ray]` (distance from the body edge, capped at
+    sin of those relative angles (`ray_directions`; an even ray count is
+    assumed, so rays k and k + R/2 are opposite and share one projection).
+    Fills `dist[layer, robot, ray]` (distance from the body edge, capped at
     `ray_range`) and `hit[layer, robot, ray]` (index of what was hit, -1),
     and the first hit over all layers: `first_dist[robot, ray]` and
     `first_layer[robot, ray]` (layer index, -1 when nothing is hit).
+    The rays whose first hit is a robot are also listed as pairs
+    (`seen_by[m]` cast the ray, `seen[m]` was hit), m < the returned count.
     """
     n = pos.shape[0]
     n_rays = ray_cos.shape[0]
+    half = n_rays // 2
     ux = np.empty(n_rays)
     uy = np.empty(n_rays)
-    robot_reach2 = (2.0 * radius + ray_range) ** 2
-    item_reach2 = (radius + ray_range + item_radius) ** 2
+    # per-robot scratch in L1; written out once per robot
+    ld = np.empty((3, n_rays))
+    lh = np.empty((3, n_rays), np.int64)
+    reach_r2 = (2.0 * radius + ray_range) ** 2
+    reach_i2 = (radius + ray_range + item_radius) ** 2
+    rad_r2 = radius * radius
+    rad_i2 = item_radius * item_radius
+    n_seen = 0
     for i in range(n):
         px = pos[i, 0]
         py = pos[i, 1]
@@ -141,9 +173,8 @@ def cast_rays(
         for k in range(n_rays):
             ux[k] = c * ray_cos[k] - s * ray_sin[k]
             uy[k] = s * ray_cos[k] + c * ray_sin[k]
-            for layer in range(3):
-                dist[layer, i, k] = ray_range
-                hit[layer, i, k] = -1
+        ld[:] = ray_range
+        lh[:] = -1
         cx, cy = _cell(px, py, x0, y0, cs, gx, gy)
         cell = cy * gx + cx
         for idx in range(w_start[cell], w_start[cell + 1]):
@@ -160,85 +191,141 @@ def cast_rays(
                 wy = ay - (py + radius * uy[k])
                 t = (wx * ey - wy * ex) / denom
                 q = (wx * uy[k] - wy * ux[k]) / denom
-                if 0.0 <= q <= 1.0 and 0.0 <= t < dist[0, i, k]:
-                    dist[0, i, k] = t
-                    hit[0, i, k] = w
+                if 0.0 <= q <= 1.0 and 0.0 <= t < ld[0, k]:
+                    ld[0, k] = t
+                    lh[0, k] = w
         # the three cells of a grid row are contiguous in the sorted order,
         # so each row is one loop (fewer unpredictable branches than 3 cells)
         x_lo = max(cx - 1, 0)
         x_hi = min(cx + 1, gx - 1)
+        # robots (layer 1) and items (layer 2) are written out separately on
+        # purpose: choosing arrays inside the loop costs a reference-count
+        # update per assignment, which dominated this kernel
         for ny in range(max(cy - 1, 0), min(cy + 2, gy)):
             row = ny * gx
             for idx in range(r_start[row + x_lo], r_start[row + x_hi + 1]):
                 j = r_order[idx]
                 if j != i:
-                    _disc_rays(px, py, pos[j, 0], pos[j, 1], radius, radius,
-                               robot_reach2, ux, uy, dist, hit, 1, i, j)  # fmt: skip
+                    _disc(
+                        px,
+                        py,
+                        pos[j, 0] - px,
+                        pos[j, 1] - py,
+                        reach_r2,
+                        rad_r2,
+                        radius,
+                        ux,
+                        uy,
+                        half,
+                        ld,
+                        lh,
+                        1,
+                        j,
+                    )
             for idx in range(i_start[row + x_lo], i_start[row + x_hi + 1]):
                 j = i_order[idx]
-                _disc_rays(px, py, item_pos[j, 0], item_pos[j, 1], radius,
-                           item_radius, item_reach2, ux, uy, dist, hit, 2, i, j)  # fmt: skip
+                _disc(
+                    px,
+                    py,
+                    item_pos[j, 0] - px,
+                    item_pos[j, 1] - py,
+                    reach_i2,
+                    rad_i2,
+                    radius,
+                    ux,
+                    uy,
+                    half,
+                    ld,
+                    lh,
+                    2,
+                    j,
+                )
         for k in range(n_rays):
             best = ray_range
-            layer = -1
-            for lay in range(3):
-                if hit[lay, i, k] >= 0 and dist[lay, i, k] < best:
-                    best = dist[lay, i, k]
-                    layer = lay
+            first = -1
+            for layer in range(3):
+                dist[layer, i, k] = ld[layer, k]
+                hit[layer, i, k] = lh[layer, k]
+                if lh[layer, k] >= 0 and ld[layer, k] < best:
+                    best = ld[layer, k]
+                    first = layer
             first_dist[i, k] = best
-            first_layer[i, k] = layer
+            first_layer[i, k] = first
+            if first == 1:
+                seen_by[n_seen] = i
+                seen[n_seen] = lh[1, k]
+                n_seen += 1
+    return n_seen
 
 
 @numba.njit(cache=True, inline="always")
-def _disc_hit(t, perp2, rr, radius, dist, hit, layer, i, k, j):
-    if perp2 >= rr:
-        return
-    h = math.sqrt(rr - perp2)
-    if t + h <= radius:
-        return
-    d = max(t - h - radius, 0.0)
-    if d < dist[layer, i, k]:
-        dist[layer, i, k] = d
-        hit[layer, i, k] = j
-
-
-@numba.njit(cache=True, inline="always")
-def _disc_rays(px, py, qx, qy, radius, disc_r, reach2, ux, uy, dist, hit, layer, i, j):
-    wx = qx - px
-    wy = qy - py
+def _disc(px, py, wx, wy, reach2, rr, radius, ux, uy, half, ld, lh, layer, j):
+    """Intersect the rays with one disc at offset (wx, wy), radius sqrt(rr)."""
     d2 = wx * wx + wy * wy
     if d2 > reach2:
         return
-    rr = disc_r * disc_r
-    n_rays = ux.shape[0]
-    if n_rays % 2 == 0:
-        # opposite rays share a line: one projection serves both
-        half = n_rays // 2
-        for k in range(half):
-            t = wx * ux[k] + wy * uy[k]
-            perp2 = d2 - t * t
-            _disc_hit(t, perp2, rr, radius, dist, hit, layer, i, k, j)
-            _disc_hit(-t, perp2, rr, radius, dist, hit, layer, i, k + half, j)
-    else:
-        for k in range(n_rays):
-            t = wx * ux[k] + wy * uy[k]
-            _disc_hit(t, d2 - t * t, rr, radius, dist, hit, layer, i, k, j)
+    for k in range(half):
+        t = wx * ux[k] + wy * uy[k]
+        perp2 = d2 - t * t
+        if perp2 >= rr:
+            continue
+        h = math.sqrt(rr - perp2)
+        if t + h > radius:  # ray k
+            d = max(t - h - radius, 0.0)
+            if d < ld[layer, k]:
+                ld[layer, k] = d
+                lh[layer, k] = j
+        if h - t > radius:  # the opposite ray, k + half
+            d = max(-t - h - radius, 0.0)
+            if d < ld[layer, k + half]:
+                ld[layer, k + half] = d
+                lh[layer, k + half] = j
 
 
 @numba.njit(cache=True)
 def move_robots(
-    pos, heading, speed, turn, radius,
-    r_start, r_order, item_pos, item_active, item_radius, i_start, i_order,
-    segments, w_start, w_list, x0, y0, cs, gx, gy, actual_speed, collided,
-):  # fmt: skip
+    pos,
+    heading,
+    speed,
+    turn,
+    radius,
+    r_start,
+    r_order,
+    item_pos,
+    item_active,
+    item_radius,
+    item_footprint,
+    i_start,
+    i_order,
+    segments,
+    w_start,
+    w_list,
+    x0,
+    y0,
+    cs,
+    gx,
+    gy,
+    actual_speed,
+    collided,
+    on_item,
+):
     """Turn, then move every robot in index order, resolving collisions.
 
     A move that would overlap a wall, a robot or an active item is retried
     once with the speed lowered by 1 px/step (Roborobo's rule); if that
     collides too the robot stays put with speed 0. Rotation always applies.
+    Afterwards `on_item[i]` is the active item whose footprint holds robot
+    i's centre (distance < `item_footprint`), or -1.
+
+    The grids are those of the step's start; cells must be at least
+    2 * radius + 2 * max speed wide, so a robot that moved is still found.
     """
     n = pos.shape[0]
     two_pi = 2.0 * math.pi
+    rr = (2.0 * radius) ** 2
+    ri = (radius + item_radius) ** 2
+    r2 = radius * radius
+    fp2 = item_footprint * item_footprint
     for i in range(n):
         h = heading[i] + turn[i]
         while h >= math.pi:
@@ -246,17 +333,55 @@ def move_robots(
         while h < -math.pi:
             h += two_pi
         heading[i] = h
+        c = math.cos(h)
+        s = math.sin(h)
         v = speed[i]
         collided[i] = False
         actual_speed[i] = 0.0
-        for attempt in range(2):
-            nx = pos[i, 0] + v * math.cos(h)
-            ny = pos[i, 1] + v * math.sin(h)
-            if not _collides(i, nx, ny, pos, radius, r_start, r_order, item_pos,
-                             item_active, item_radius, i_start, i_order, segments,
-                             w_start, w_list, x0, y0, cs, gx, gy):  # fmt: skip
-                pos[i, 0] = nx
-                pos[i, 1] = ny
+        for _attempt in range(2):
+            x = pos[i, 0] + v * c
+            y = pos[i, 1] + v * s
+            blocked = False
+            cx, cy = _cell(x, y, x0, y0, cs, gx, gy)
+            cell = cy * gx + cx
+            for idx in range(w_start[cell], w_start[cell + 1]):
+                w = w_list[idx]
+                if (
+                    _seg_dist2(
+                        x,
+                        y,
+                        segments[w, 0],
+                        segments[w, 1],
+                        segments[w, 2],
+                        segments[w, 3],
+                    )
+                    < r2
+                ):
+                    blocked = True
+                    break
+            x_lo = max(cx - 1, 0)
+            x_hi = min(cx + 1, gx - 1)
+            ny = max(cy - 1, 0)
+            while not blocked and ny < min(cy + 2, gy):
+                row = ny * gx
+                for idx in range(r_start[row + x_lo], r_start[row + x_hi + 1]):
+                    j = r_order[idx]
+                    dx = pos[j, 0] - x
+                    dy = pos[j, 1] - y
+                    if j != i and dx * dx + dy * dy < rr:
+                        blocked = True
+                        break
+                for idx in range(i_start[row + x_lo], i_start[row + x_hi + 1]):
+                    j = i_order[idx]
+                    dx = item_pos[j, 0] - x
+                    dy = item_pos[j, 1] - y
+                    if item_active[j] and dx * dx + dy * dy < ri:
+                        blocked = True
+                        break
+                ny += 1
+            if not blocked:
+                pos[i, 0] = x
+                pos[i, 1] = y
                 actual_speed[i] = v
                 break
             collided[i] = True
@@ -264,47 +389,41 @@ def move_robots(
                 v = v - math.copysign(1.0, v)
             else:
                 break
-
-
-@numba.njit(cache=True, inline="always")
-def _collides(
-    i, x, y, pos, radius, r_start, r_order, item_pos, item_active, item_radius,
-    i_start, i_order, segments, w_start, w_list, x0, y0, cs, gx, gy,
-):  # fmt: skip
-    cx, cy = _cell(x, y, x0, y0, cs, gx, gy)
-    c = cy * gx + cx
-    r2 = radius * radius
-    for idx in range(w_start[c], w_start[c + 1]):
-        s = w_list[idx]
-        if _seg_dist2(x, y, segments[s, 0], segments[s, 1],
-                      segments[s, 2], segments[s, 3]) < r2:  # fmt: skip
-            return True
-    rr = (2.0 * radius) ** 2
-    ri = (radius + item_radius) ** 2
-    x_lo = max(cx - 1, 0)
-    x_hi = min(cx + 1, gx - 1)
-    for ny in range(max(cy - 1, 0), min(cy + 2, gy)):
-        row = ny * gx
-        for idx in range(r_start[row + x_lo], r_start[row + x_hi + 1]):
-            j = r_order[idx]
-            if j != i:
-                dx = pos[j, 0] - x
-                dy = pos[j, 1] - y
-                if dx * dx + dy * dy < rr:
-                    return True
-        for idx in range(i_start[row + x_lo], i_start[row + x_hi + 1]):
-            j = i_order[idx]
-            if item_active[j]:
+        # footprint contact at the final position
+        on_item[i] = -1
+        x = pos[i, 0]
+        y = pos[i, 1]
+        cx, cy = _cell(x, y, x0, y0, cs, gx, gy)
+        x_lo = max(cx - 1, 0)
+        x_hi = min(cx + 1, gx - 1)
+        for ny in range(max(cy - 1, 0), min(cy + 2, gy)):
+            row = ny * gx
+            for idx in range(i_start[row + x_lo], i_start[row + x_hi + 1]):
+                j = i_order[idx]
                 dx = item_pos[j, 0] - x
                 dy = item_pos[j, 1] - y
-                if dx * dx + dy * dy < ri:
-                    return True
-    return False
+                if item_active[j] and dx * dx + dy * dy < fp2:
+                    on_item[i] = j
 
 
 @numba.njit(cache=True)
-def _pairs_pass(pos, a_mask, other, b_start, b_order, r2, same, x0, y0, cs, gx, gy,
-                out_a, out_b, write):  # fmt: skip
+def _pairs_pass(
+    pos,
+    a_mask,
+    other,
+    b_start,
+    b_order,
+    r2,
+    same,
+    x0,
+    y0,
+    cs,
+    gx,
+    gy,
+    out_a,
+    out_b,
+    write,
+):
     count = 0
     span = max(1, int(math.ceil(math.sqrt(r2) / cs)))
     for i in range(pos.shape[0]):
@@ -332,7 +451,9 @@ def _pairs_pass(pos, a_mask, other, b_start, b_order, r2, same, x0, y0, cs, gx, 
 
 
 @numba.njit(cache=True)
-def pairs_within(pos, a_mask, other, b_start, b_order, radius, same, x0, y0, cs, gx, gy):
+def pairs_within(
+    pos, a_mask, other, b_start, b_order, radius, same, x0, y0, cs, gx, gy
+):
     """All (a, b) with |pos[a] - other[b]| < radius, via b's grid.
 
     Any radius works: the search spans ceil(radius / cs) cells each way.
@@ -342,18 +463,57 @@ def pairs_within(pos, a_mask, other, b_start, b_order, radius, same, x0, y0, cs,
     """
     r2 = radius * radius
     empty = np.empty(0, np.int64)
-    total = _pairs_pass(pos, a_mask, other, b_start, b_order, r2, same,
-                        x0, y0, cs, gx, gy, empty, empty, False)  # fmt: skip
+    total = _pairs_pass(
+        pos,
+        a_mask,
+        other,
+        b_start,
+        b_order,
+        r2,
+        same,
+        x0,
+        y0,
+        cs,
+        gx,
+        gy,
+        empty,
+        empty,
+        False,
+    )
     out_a = np.empty(total, np.int64)
     out_b = np.empty(total, np.int64)
-    _pairs_pass(pos, a_mask, other, b_start, b_order, r2, same,
-                x0, y0, cs, gx, gy, out_a, out_b, True)  # fmt: skip
+    _pairs_pass(
+        pos,
+        a_mask,
+        other,
+        b_start,
+        b_order,
+        r2,
+        same,
+        x0,
+        y0,
+        cs,
+        gx,
+        gy,
+        out_a,
+        out_b,
+        True,
+    )
     return out_a, out_b
 
 
 @numba.njit(cache=True)
-def first_free(candidates, clearance, robots, robot_radius, n_robots, items,
-               item_mask, item_reach, segments):  # fmt: skip
+def first_free(
+    candidates,
+    clearance,
+    robots,
+    robot_radius,
+    n_robots,
+    items,
+    item_mask,
+    item_reach,
+    segments,
+):
     """Index of the first candidate whose disc of radius `clearance` overlaps
     no wall, none of the first `n_robots` robots and no masked item; -1 if none.
     """
@@ -365,8 +525,12 @@ def first_free(candidates, clearance, robots, robot_radius, n_robots, items,
         y = candidates[c, 1]
         free = True
         for s in range(segments.shape[0]):
-            if _seg_dist2(x, y, segments[s, 0], segments[s, 1],
-                          segments[s, 2], segments[s, 3]) < c2:  # fmt: skip
+            if (
+                _seg_dist2(
+                    x, y, segments[s, 0], segments[s, 1], segments[s, 2], segments[s, 3]
+                )
+                < c2
+            ):
                 free = False
                 break
         if free:
@@ -389,8 +553,27 @@ def first_free(candidates, clearance, robots, robot_radius, n_robots, items,
     return -1
 
 
-def brute_force_rays(pos, heading, radius, n_rays, ray_range, item_pos, item_radius,
-                     segments):  # fmt: skip
+@numba.njit(cache=True)
+def masked_contacts(on_item, mask):
+    """(robots, items) for robots with `mask` whose `on_item` is >= 0."""
+    count = 0
+    for i in range(on_item.shape[0]):
+        if on_item[i] >= 0 and mask[i]:
+            count += 1
+    robots = np.empty(count, np.int64)
+    items = np.empty(count, np.int64)
+    m = 0
+    for i in range(on_item.shape[0]):
+        if on_item[i] >= 0 and mask[i]:
+            robots[m] = i
+            items[m] = on_item[i]
+            m += 1
+    return robots, items
+
+
+def brute_force_rays(
+    pos, heading, radius, n_rays, ray_range, item_pos, item_radius, segments
+):
     """Reference (slow, plain Python/NumPy) ray cast used by the tests."""
     n = len(pos)
     dist = np.full((N_LAYERS, n, n_rays), float(ray_range))

@@ -23,9 +23,13 @@ def build_phylogeny(lineage: dict, evaluations: dict) -> nx.DiGraph:
         fitness.update(zip(uniq.tolist(), (sums / counts).tolist(), strict=True))
     graph.add_nodes_from(
         (gid, {"robot": r, "birth_step": s, "fitness": fitness[gid]})
-        for gid, r, s in zip(ids.tolist(), lineage["robot"].tolist(),
-                             lineage["birth_step"].tolist(), strict=True)
-    )  # fmt: skip
+        for gid, r, s in zip(
+            ids.tolist(),
+            lineage["robot"].tolist(),
+            lineage["birth_step"].tolist(),
+            strict=True,
+        )
+    )
     edges = lineage.get("edges")
     if edges is not None and len(edges):
         graph.add_edges_from(map(tuple, edges.tolist()))

@@ -246,7 +246,9 @@ def build_params(cls, table: dict, where: str, source: str, resolve_component):
         name = getattr(exc, "field", None)
         if len(exc.args) > 1 and isinstance(exc.args[1], attrs.Attribute):
             name = exc.args[1].name
-        raise ScenarioError(source, _join(where, name) if name else where, str(exc)) from None
+        raise ScenarioError(
+            source, _join(where, name) if name else where, str(exc)
+        ) from None
 
 
 def params_to_dict(params) -> dict:

@@ -81,18 +81,29 @@ def check_output(path: Path, scenario: Scenario, overwrite: bool) -> bool:
 
 
 def run_scenario(
-    scenario, *, seed=None, out=None, overrides=None, steps=None,
-    overwrite=False, observers=(), progress=False,
-) -> Path:  # fmt: skip
+    scenario,
+    *,
+    seed=None,
+    out=None,
+    overrides=None,
+    steps=None,
+    overwrite=False,
+    observers=(),
+    progress=False,
+) -> Path:
     """Run one scenario into its run file; see `swarmkit.run`."""
     return execute(
         prepare_scenario(scenario, seed=seed, steps=steps, overrides=overrides),
-        out=out, overwrite=overwrite, observers=observers, progress=progress,
-    ).path  # fmt: skip
+        out=out,
+        overwrite=overwrite,
+        observers=observers,
+        progress=progress,
+    ).path
 
 
-def execute(scenario: Scenario, *, out=None, overwrite=False, observers=(),
-            progress=False) -> RunResult:  # fmt: skip
+def execute(
+    scenario: Scenario, *, out=None, overwrite=False, observers=(), progress=False
+) -> RunResult:
     """Run an already validated scenario; return a `RunResult`."""
     path = run_path(scenario, out)
     if check_output(path, scenario, overwrite):
@@ -105,8 +116,9 @@ def execute(scenario: Scenario, *, out=None, overwrite=False, observers=(),
     try:
         run.execute()
     except ComponentFailed as exc:
-        raise RunFailed(path, exc.component, f"{type(exc.original).__name__}: "
-                        f"{exc.original}") from exc.original  # fmt: skip
+        raise RunFailed(
+            path, exc.component, f"{type(exc.original).__name__}: {exc.original}"
+        ) from exc.original
     except KeyboardInterrupt:
         raise RunInterrupted(path, run.step) from None
     return RunResult(path)
@@ -120,5 +132,3 @@ def _progress_observer(scenario: Scenario):
     import numpy as np
 
     return entry.cls(entry.cls.Params(), np.random.default_rng(0))
-
-

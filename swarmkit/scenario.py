@@ -46,7 +46,9 @@ class ScenarioMeta:
         100, help="interval between logged samples", unit="steps", validator=at_least(1)
     )
     replicates: int = param(
-        1, help="replicates per condition (used by the sweep runner)", validator=at_least(1)
+        1,
+        help="replicates per condition (used by the sweep runner)",
+        validator=at_least(1),
     )
     plugins: tuple[str, ...] = param(
         (), help="extra plugin modules to import and register for this scenario"
@@ -198,7 +200,8 @@ def _build(data: dict, source: str, registry: Registry | None) -> Scenario:
             raise ScenarioError(
                 source,
                 key,
-                "is not a known top-level table." + closest(key, TOP_LEVEL)
+                "is not a known top-level table."
+                + closest(key, TOP_LEVEL)
                 + f" Known: {', '.join(TOP_LEVEL)}.",
             )
     meta_table = data.get("scenario", {})
@@ -213,7 +216,9 @@ def _build(data: dict, source: str, registry: Registry | None) -> Scenario:
 
     def resolve(kind: str, table: Any, where: str) -> ComponentSpec:
         if not isinstance(table, dict):
-            raise ScenarioError(source, where, f"must be a table with a 'type' ({kind})")
+            raise ScenarioError(
+                source, where, f"must be a table with a 'type' ({kind})"
+            )
         table = dict(table)
         name = table.pop("type", None)
         if name is None:
@@ -248,9 +253,8 @@ def _check_sweep(data: dict, source: str, registry: Registry) -> dict[str, tuple
         where = f"sweep.{key}"
         if not isinstance(values, list) or not values:
             raise ScenarioError(source, where, "must be a non-empty array of values")
-        if key.split(".")[0] in ("scenario", "sweep"):
-            if key != "scenario.seed":
-                raise ScenarioError(source, where, "cannot sweep the scenario table")
+        if key.split(".")[0] in ("scenario", "sweep") and key != "scenario.seed":
+            raise ScenarioError(source, where, "cannot sweep the scenario table")
         for value in values:
             trial = copy.deepcopy(data)
             trial.pop("sweep")

@@ -38,10 +38,15 @@ FORMAT_VERSION = 1
 STATUSES = ("running", "complete", "failed", "interrupted")
 
 _TABLES = {
-    "evaluations": {"robot": np.int32, "generation": np.int32, "genome": np.int64,
-                    "fitness": np.float64, "step": np.int64},
+    "evaluations": {
+        "robot": np.int32,
+        "generation": np.int32,
+        "genome": np.int64,
+        "fitness": np.float64,
+        "step": np.int64,
+    },
     "lineage": {"genome": np.int64, "robot": np.int32, "birth_step": np.int64},
-}  # fmt: skip
+}
 
 
 def _now() -> str:
@@ -69,11 +74,20 @@ class RunWriter:
         f = h5py.File(self.path, "w")
         self.file = f
         f.attrs.update(
-            format_version=FORMAT_VERSION, software="swarmkit",
-            swarmkit_version=__version__, scenario_name=run.scenario.meta.name,
-            seed=run.seed, robots=run.n_robots, steps=run.steps, steps_done=0,
-            status="running", error="", created=_now(), finished="", wall_time_s=0.0,
-        )  # fmt: skip
+            format_version=FORMAT_VERSION,
+            software="swarmkit",
+            swarmkit_version=__version__,
+            scenario_name=run.scenario.meta.name,
+            seed=run.seed,
+            robots=run.n_robots,
+            steps=run.steps,
+            steps_done=0,
+            status="running",
+            error="",
+            created=_now(),
+            finished="",
+            wall_time_s=0.0,
+        )
         f.create_dataset("scenario", data=run.scenario.to_toml())
         f["scenario"].attrs["meaning"] = "resolved scenario (TOML), defaults filled in"
         for name, cols in _TABLES.items():
@@ -169,8 +183,15 @@ class RunWriter:
 def _appendable(group, name, dtype, width=None):
     shape, maxshape = ((0,), (None,)) if width is None else ((0, width), (None, width))
     chunks = (4096,) if width is None else (4096, width)
-    return group.create_dataset(name, shape=shape, maxshape=maxshape, dtype=dtype,
-                                chunks=chunks, compression="gzip", compression_opts=4)  # fmt: skip
+    return group.create_dataset(
+        name,
+        shape=shape,
+        maxshape=maxshape,
+        dtype=dtype,
+        chunks=chunks,
+        compression="gzip",
+        compression_opts=4,
+    )
 
 
 def _append(ds, values) -> None:
@@ -181,8 +202,10 @@ def _append(ds, values) -> None:
 
 
 _MEANINGS = {
-    "evaluations/fitness": ("task fitness of one evaluation (items, for "
-                            "item-collection)", ""),
+    "evaluations/fitness": (
+        "task fitness of one evaluation (items, for item-collection)",
+        "",
+    ),
     "evaluations/step": ("step at which the evaluation ended", "steps"),
     "evaluations/generation": ("0-based generation of that robot", ""),
     "lineage/birth_step": ("step at which the genome was created", "steps"),
@@ -190,7 +213,7 @@ _MEANINGS = {
     "genomes/values": ("genomes back to back, row order of lineage/genome", ""),
     "genomes/offsets": ("genome i is values[offsets[i]:offsets[i+1]]", ""),
     "samples/step": ("steps completed at the sample", "steps"),
-}  # fmt: skip
+}
 
 
 def _describe(f) -> None:
@@ -250,7 +273,7 @@ class RunData:
 
     @property
     def robot_fitness(self) -> np.ndarray:
-        """(generations, robots) fitness of each robot's g-th evaluation, NaN if none."""
+        """(generations, robots): fitness of each robot's g-th evaluation, or NaN."""
         e = self._eval
         g = int(e["generation"].max()) + 1 if len(e["generation"]) else 0
         out = np.full((g, self.n_robots), np.nan)

@@ -16,6 +16,8 @@ State is structure-of-arrays, first axis = robot (or item) index:
 `command_turn`     (N,)         desired rotation, rad/step (actuator)
 `speed`            (N,)         speed actually travelled in the last step
 `collided`         (N,)         the last move was blocked (fully or partly)
+`on_item`          (N,)         item whose footprint holds the robot's centre
+                                after the last move, or -1
 `ray_dist`         (3, N, R)    per layer (walls, robots, items), distance from
                                 the body edge to the first hit, = ray_range
                                 when nothing is hit
@@ -46,15 +48,27 @@ LAYERS = ("walls", "robots", "items")
 class ItemLayer:
     """Parameters of a world's item layer (solid discs with a footprint)."""
 
-    count: int = param(0, help="number of items (kept constant by respawn)",
-                       validator=at_least(0))  # fmt: skip
-    radius: float = param(5.0, help="radius of the solid disc", unit="px",
-                          validator=at_least(0, strict=True))  # fmt: skip
-    footprint: float = param(12.0, help="a robot whose centre is closer than this "
-                             "is on the item", unit="px",
-                             validator=at_least(0, strict=True))  # fmt: skip
-    respawn_delay: int = param(0, help="steps before a collected item reappears",
-                               unit="steps", validator=at_least(0))  # fmt: skip
+    count: int = param(
+        0, help="number of items (kept constant by respawn)", validator=at_least(0)
+    )
+    radius: float = param(
+        5.0,
+        help="radius of the solid disc",
+        unit="px",
+        validator=at_least(0, strict=True),
+    )
+    footprint: float = param(
+        12.0,
+        help="a robot whose centre is closer than this is on the item",
+        unit="px",
+        validator=at_least(0, strict=True),
+    )
+    respawn_delay: int = param(
+        0,
+        help="steps before a collected item reappears",
+        unit="steps",
+        validator=at_least(0),
+    )
 
 
 class World(Component):
@@ -100,10 +114,14 @@ class World(Component):
         self.command_turn = np.zeros(n_robots)
         self.speed = np.zeros(n_robots)
         self.collided = np.zeros(n_robots, bool)
+        self.on_item = np.full(n_robots, -1, np.int64)
         self.ray_dist = np.zeros((3, n_robots, self.n_rays))
         self.ray_hit = np.zeros((3, n_robots, self.n_rays), np.int64)
         self.ray_first_dist = np.zeros((n_robots, self.n_rays))
         self.ray_first_layer = np.zeros((n_robots, self.n_rays), np.int8)
+        self._seen_by = np.zeros(n_robots * self.n_rays, np.int64)
+        self._seen = np.zeros(n_robots * self.n_rays, np.int64)
+        self._n_seen = 0
         self.item_pos = np.zeros((items.count, 2))
         self.item_active = np.zeros(items.count, bool)
         self.item_timer = np.zeros(items.count, np.int64)
@@ -111,7 +129,9 @@ class World(Component):
 
     def reset(self) -> None:
         """Build the grid and wall index, place robots then items."""
-        self._segments = np.ascontiguousarray(self.segments(), np.float64).reshape(-1, 4)
+        self._segments = np.ascontiguousarray(self.segments(), np.float64).reshape(
+            -1, 4
+        )
         reach = max(
             2 * self.radius + self.ray_range,
             self.radius + self.ray_range + self.item_radius,
@@ -147,10 +167,16 @@ class World(Component):
         for _ in range(0, self.max_placement_tries, self.placement_batch):
             candidates = self.sample_points(self.placement_batch, self.rng)
             c = geo.first_free(
-                np.ascontiguousarray(candidates, np.float64), clearance, self.pos,
-                self.radius, n_robots, self.item_pos, self.item_active, item_reach,
+                np.ascontiguousarray(candidates, np.float64),
+                clearance,
+                self.pos,
+                self.radius,
+                n_robots,
+                self.item_pos,
+                self.item_active,
+                item_reach,
                 self._segments,
-            )  # fmt: skip
+            )
             if c >= 0:
                 return candidates[c]
         return None
@@ -191,24 +217,67 @@ class World(Component):
     def sense(self) -> None:
         """Cast every robot's rays against every layer (fills `ray_*`)."""
         self._robots_grid()
-        geo.cast_rays(
-            self.pos, self.heading, self.radius, self._ray_cos, self._ray_sin,
+        self._n_seen = geo.cast_rays(
+            self.pos,
+            self.heading,
+            self.radius,
+            self._ray_cos,
+            self._ray_sin,
             self.ray_range,
-            self._r_start, self._r_order, self.item_pos, self.item_radius,
-            self._i_start, self._i_order, self._segments, self._w_start,
-            self._w_list, *self._grid_args(), self.ray_dist, self.ray_hit,
-            self.ray_first_dist, self.ray_first_layer,
-        )  # fmt: skip
+            self._r_start,
+            self._r_order,
+            self.item_pos,
+            self.item_radius,
+            self._i_start,
+            self._i_order,
+            self._segments,
+            self._w_start,
+            self._w_list,
+            *self._grid_args(),
+            self.ray_dist,
+            self.ray_hit,
+            self.ray_first_dist,
+            self.ray_first_layer,
+            self._seen_by,
+            self._seen,
+        )
+
+    def ray_contacts(self) -> tuple[np.ndarray, np.ndarray]:
+        """(robots, robots they see): each ray whose first hit is a robot.
+
+        Found by the ray cast of this step, so this costs nothing; a pair
+        appears once per ray (twice if two rays of one robot hit the same).
+        """
+        return self._seen_by[: self._n_seen], self._seen[: self._n_seen]
 
     def move(self) -> None:
-        """Apply `command_speed` / `command_turn` with collisions."""
+        """Apply `command_speed` / `command_turn` with collisions.
+
+        Also finds, for each robot, the item whose footprint holds its centre
+        after the move (`on_item`, -1 if none).
+        """
         geo.move_robots(
-            self.pos, self.heading, self.command_speed, self.command_turn,
-            self.radius, self._r_start, self._r_order, self.item_pos,
-            self.item_active, self.item_radius, self._i_start, self._i_order,
-            self._segments, self._w_start, self._w_list, *self._grid_args(),
-            self.speed, self.collided,
-        )  # fmt: skip
+            self.pos,
+            self.heading,
+            self.command_speed,
+            self.command_turn,
+            self.radius,
+            self._r_start,
+            self._r_order,
+            self.item_pos,
+            self.item_active,
+            self.item_radius,
+            self.item_footprint,
+            self._i_start,
+            self._i_order,
+            self._segments,
+            self._w_start,
+            self._w_list,
+            *self._grid_args(),
+            self.speed,
+            self.collided,
+            self.on_item,
+        )
         self._r_start = None  # robots moved: the grid is stale
 
     def robot_pairs(self, radius: float) -> tuple[np.ndarray, np.ndarray]:
@@ -216,22 +285,23 @@ class World(Component):
         if self._r_start is None:
             self._robots_grid()
         return geo.pairs_within(
-            self.pos, self._all, self.pos, self._r_start, self._r_order,
-            float(radius), True, *self._grid_args(),
-        )  # fmt: skip
+            self.pos,
+            self._all,
+            self.pos,
+            self._r_start,
+            self._r_order,
+            float(radius),
+            True,
+            *self._grid_args(),
+        )
 
-    def item_contacts(self, mask: np.ndarray | None = None, radius: float | None = None):
-        """(robot, item) pairs with the robot's centre on the item's footprint.
+    def item_contacts(self, mask: np.ndarray | None = None):
+        """(robots, items): robots whose centre is on an item's footprint.
 
         :param mask: robots to consider (default: all).
-        :param radius: distance threshold (default: the item footprint).
+        :return: two int arrays; one item per robot (footprints never overlap).
         """
-        mask = self._all if mask is None else mask
-        radius = self.item_footprint if radius is None else radius
-        return geo.pairs_within(
-            self.pos, mask, self.item_pos, self._i_start, self._i_order,
-            float(radius), False, *self._grid_args(),
-        )  # fmt: skip
+        return geo.masked_contacts(self.on_item, self._all if mask is None else mask)
 
     def remove_items(self, items: np.ndarray) -> None:
         """Collect `items`: they vanish and respawn after the delay."""
