@@ -37,6 +37,7 @@ class Registered:
 
     cls: type
     plugin: str
+    distribution: str = ""  # "name version" of the package that provided it
 
 
 class Registry:
@@ -47,7 +48,7 @@ class Registry:
         #: the plugin manager the components came from; runs fire events on it
         self.pm = pm
 
-    def add(self, cls: type, plugin: str) -> None:
+    def add(self, cls: type, plugin: str, distribution: str = "") -> None:
         """Register `cls` (from `plugin`); duplicate names are an error."""
         kind, name = getattr(cls, "kind", ""), getattr(cls, "name", "")
         if kind not in KINDS:
@@ -77,7 +78,7 @@ class Registry:
                 f"'{known[name].plugin}' and by plugin '{plugin}'. Block one "
                 f"(scenario.block or SWARMKIT_BLOCK_PLUGINS)."
             )
-        known[name] = Registered(cls, plugin)
+        known[name] = Registered(cls, plugin, distribution)
 
     def get(self, kind: str, name: str) -> Registered:
         """The component `name` of `kind`; raises KeyError with a hint."""
@@ -116,6 +117,8 @@ def make_manager(
     """
     pm = pluggy.PluginManager("swarmkit")
     pm.add_hookspecs(hookspecs)
+    distributions: dict[str, str] = {}
+    pm.swarmkit_distributions = distributions  # plugin name -> "package version"
     for name in [*block, *_env_list("SWARMKIT_BLOCK_PLUGINS")]:
         pm.set_blocked(name)
     if autoload is None:
@@ -136,6 +139,8 @@ def make_manager(
                 f"with SWARMKIT_BLOCK_PLUGINS={ep.name}."
             ) from None
         pm.register(plugin, name=ep.name)
+        if ep.dist is not None:
+            distributions[ep.name] = f"{ep.dist.name} {ep.dist.version}"
     for module in modules:
         if pm.is_blocked(module) or pm.get_plugin(module) is not None:
             continue
@@ -157,6 +162,7 @@ def make_manager(
 def build_registry(pm: pluggy.PluginManager) -> Registry:
     """Collect every registered component class from `pm`."""
     registry = Registry(pm)
+    distributions = getattr(pm, "swarmkit_distributions", {})
     for impl in pm.hook.swarmkit_register_components.get_hookimpls():
         name = pm.get_name(impl.plugin) or str(impl.plugin)
         try:
@@ -166,5 +172,5 @@ def build_registry(pm: pluggy.PluginManager) -> Registry:
                 f"plugin '{name}' raised in swarmkit_register_components: {exc}"
             ) from None
         for cls in classes or ():
-            registry.add(cls, name)
+            registry.add(cls, name, distributions.get(name, ""))
     return registry
