@@ -135,7 +135,9 @@ def plugins(kind):
         if k != current:
             click.echo(f"\n{k}: {KINDS[k]}")
             current = k
-        source = entry.plugin + (f", {entry.distribution}" if entry.distribution else "")
+        source = entry.plugin + (
+            f", {entry.distribution}" if entry.distribution else ""
+        )
         click.echo(f"  {name}  [plugin {source}]  {entry.cls.describe()}")
         for f in fields_of(entry.cls.Params):
             default = "required" if f.default is attrs.NOTHING else _show(f.default)

@@ -235,7 +235,8 @@ class RunData:
         if not self.path.exists():
             raise RunFileError(f"{self.path}: no such run file.")
         try:
-            with h5py.File(self.path, "r") as f:
+            # no lock: a run file may be read while its run is still writing
+            with h5py.File(self.path, "r", locking=False) as f:
                 attrs = dict(f.attrs)
                 if attrs.get("software") != "swarmkit" or "format_version" not in attrs:
                     raise RunFileError(
@@ -314,7 +315,7 @@ class RunData:
         i = int(rows[0])
         if i + 1 >= len(self._offsets):
             raise KeyError(f"{self.path}: genome {genome_id} was not flushed")
-        with h5py.File(self.path, "r") as f:
+        with h5py.File(self.path, "r", locking=False) as f:
             return f["genomes/values"][self._offsets[i] : self._offsets[i + 1]]
 
     def phylogeny(self):

@@ -1,0 +1,40 @@
+"""A plugin for the tests: a task that raises, or interrupts, at a given step."""
+
+from __future__ import annotations
+
+import attrs
+import numpy as np
+
+from swarmkit import Task, hookimpl, param
+
+
+@attrs.frozen
+class FailingParams:
+    """Parameters of `failing-task`."""
+
+    at_step: int = param(50, help="step at which to fail")
+    interrupt: bool = param(False, help="raise KeyboardInterrupt instead")
+
+
+class FailingTask(Task):
+    """Rewards nothing, then raises at `at_step`."""
+
+    name = "failing-task"
+    Params = FailingParams
+
+    def setup(self, world) -> None:
+        self.n = world.n
+        self.t = 0
+
+    def step(self, world, active):
+        self.t += 1
+        if self.t >= self.params.at_step:
+            if self.params.interrupt:
+                raise KeyboardInterrupt
+            raise ValueError("the sensor fell off")
+        return np.zeros(self.n)
+
+
+@hookimpl
+def swarmkit_register_components():
+    return [FailingTask]

@@ -1,0 +1,184 @@
+"""The world's numba kernels against brute force (hypothesis)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from swarmkit import geometry as geo
+
+SIDE = 200.0
+RADIUS, ITEM_R, RANGE = 6.0, 5.0, 20.0
+CELL = 2 * RADIUS + RANGE
+
+
+def _grid(points, mask=None):
+    mask = np.ones(len(points), bool) if mask is None else mask
+    x0 = y0 = -CELL
+    gx = gy = int(math.ceil(SIDE / CELL)) + 2
+    start, order = geo.build_grid(points.reshape(-1, 2), mask, x0, y0, CELL, gx, gy)
+    return start, order, (x0, y0, CELL, gx, gy)
+
+
+coords = st.floats(10, SIDE - 10, allow_nan=False)
+points = st.lists(st.tuples(coords, coords), min_size=1, max_size=25)
+segments = st.lists(st.tuples(coords, coords, coords, coords), min_size=0, max_size=5)
+
+
+def _cast(pos, heading, items, segs):
+    segs = np.array(segs, np.float64).reshape(-1, 4)
+    r_start, r_order, g = _grid(pos)
+    i_start, i_order, _ = _grid(items)
+    w_start, w_list = geo.wall_cells(segs, *g, RADIUS + RANGE)
+    n = len(pos)
+    dist = np.zeros((3, n, 8))
+    hit = np.zeros((3, n, 8), np.int64)
+    fd = np.zeros((n, 8))
+    fl = np.zeros((n, 8), np.int8)
+    seen_by = np.zeros(n * 8, np.int64)
+    seen = np.zeros(n * 8, np.int64)
+    cos, sin = geo.ray_directions(8)
+    count = geo.cast_rays(
+        pos, heading, RADIUS, cos, sin, RANGE, r_start, r_order, items, ITEM_R,
+        i_start, i_order, segs, w_start, w_list, *g, dist, hit, fd, fl, seen_by, seen,
+    )  # fmt: skip
+    return dist, hit, fd, fl, seen_by[:count], seen[:count], segs
+
+
+@settings(max_examples=150, deadline=None)
+@given(points, points, segments, st.lists(st.floats(-math.pi, math.pi), min_size=25))
+def test_ray_cast_matches_brute_force(robots, items, segs, headings):
+    # bodies never overlap in a world (placement and collisions prevent it)
+    pos = _non_overlapping(robots, 2 * RADIUS + 1e-6)
+    item_pos = _apart(_non_overlapping(items, 2 * ITEM_R), pos, RADIUS + ITEM_R + 1e-6)
+    heading = np.array(headings[: len(pos)], np.float64)
+    dist, hit, fd, fl, seen_by, seen, segs = _cast(pos, heading, item_pos, segs)
+    ref_dist, ref_hit = geo.brute_force_rays(
+        pos, heading, RADIUS, 8, RANGE, item_pos, ITEM_R, segs
+    )
+    np.testing.assert_allclose(dist, ref_dist, atol=1e-7)
+    # ids agree wherever the hit is not a near-tie between two objects
+    agree = (hit == ref_hit) | (np.abs(dist - ref_dist) < 1e-7)
+    assert agree.all()
+    # the first hit is the nearest layer's hit
+    nearest = np.where(ref_hit >= 0, ref_dist, np.inf).min(axis=0)
+    np.testing.assert_allclose(np.where(fl >= 0, fd, np.inf), nearest, atol=1e-7)
+    # robot contacts are exactly the rays whose first hit is a robot
+    rays = np.argwhere(fl == 1)
+    assert sorted(zip(seen_by.tolist(), seen.tolist(), strict=True)) == sorted(
+        (int(i), int(hit[1, i, k])) for i, k in rays
+    )
+
+
+def test_ray_hits_wall_at_known_distance():
+    # a robot at (50, 50) facing +x, a vertical wall at x = 70: 14 px from
+    # its edge; the 45-degree ray meets it at 20 * sqrt(2) - 6 > range
+    pos = np.array([[50.0, 50.0]])
+    dist, hit, fd, fl, *_ = _cast(
+        pos, np.zeros(1), np.array([[150.0, 150.0]]), [(70.0, 0.0, 70.0, 100.0)]
+    )
+    assert math.isclose(dist[0, 0, 0], 70 - 50 - RADIUS)
+    assert hit[0, 0, 0] == 0 and fl[0, 0] == 0
+    assert (hit[0, 0, 1:] == -1).all() and (fl[0, 1:] == -1).all()
+    assert (fd[0, 1:] == RANGE).all()
+
+
+def _move(pos, heading, speed, turn, items, segs):
+    segs = np.array(segs, np.float64).reshape(-1, 4)
+    r_start, r_order, g = _grid(pos)
+    i_start, i_order, _ = _grid(items)
+    w_start, w_list = geo.wall_cells(segs, *g, RADIUS + RANGE)
+    n = len(pos)
+    actual, collided = np.zeros(n), np.zeros(n, bool)
+    on_item = np.zeros(n, np.int64)
+    geo.move_robots(
+        pos, heading, speed, turn, RADIUS, r_start, r_order, items,
+        np.ones(len(items), bool), ITEM_R, 12.0, i_start, i_order, segs, w_start,
+        w_list, *g, actual, collided, on_item,
+    )  # fmt: skip
+    return actual, collided, on_item
+
+
+def _dist(a, b):
+    """(len(a), len(b)) matrix of distances."""
+    return np.linalg.norm(a[:, None, :] - b[None, :, :], axis=-1)
+
+
+def _non_overlapping(raw, min_gap):
+    kept = []
+    for p in raw:
+        if all(math.dist(p, q) >= min_gap for q in kept):
+            kept.append(p)
+    return np.array(kept, np.float64).reshape(-1, 2)
+
+
+def _apart(items, robots, gap):
+    """The items at least `gap` from every robot (one far away if none is)."""
+    keep = [p for p in items if np.min(np.hypot(*(robots - p).T)) >= gap]
+    return np.array(keep or [(-100.0, -100.0)], np.float64)
+
+
+@settings(max_examples=150, deadline=None)
+@given(points, st.lists(st.floats(-4, 4), min_size=25),
+       st.lists(st.floats(-0.5, 0.5), min_size=25), points)  # fmt: skip
+def test_moves_never_create_overlaps(raw, speeds, turns, raw_items):
+    pos = _non_overlapping(raw, 2 * RADIUS)
+    items = _apart(_non_overlapping(raw_items, 0), pos, RADIUS + ITEM_R)
+    segs = [
+        (0, 0, SIDE, 0),
+        (SIDE, 0, SIDE, SIDE),
+        (SIDE, SIDE, 0, SIDE),
+        (0, SIDE, 0, 0),
+    ]
+    n = len(pos)
+    heading = np.zeros(n)
+    speed = np.array(speeds[:n])
+    before = pos.copy()
+    actual, collided, on_item = _move(
+        pos, heading, speed, np.array(turns[:n]), items, segs
+    )
+    d = _dist(pos, pos)
+    np.fill_diagonal(d, np.inf)
+    assert (d >= 2 * RADIUS - 1e-9).all(), "robots overlap after the move"
+    dr = _dist(pos, items)
+    assert (dr >= RADIUS + ITEM_R - 1e-9).all(), "a robot overlaps an item"
+    travelled = np.hypot(*(pos - before).T)
+    np.testing.assert_allclose(travelled, np.abs(actual), atol=1e-9)
+    assert (np.abs(actual) <= np.abs(speed) + 1e-12).all()
+    assert (collided | np.isclose(actual, speed)).all()
+    # footprint contacts are the items within 12 px of the final position
+    for i in range(n):
+        near = np.flatnonzero(dr[i] < 12.0)
+        assert (on_item[i] in near) if len(near) else on_item[i] == -1
+
+
+@settings(max_examples=100, deadline=None)
+@given(points, points, st.floats(1, 90))
+def test_pairs_within_matches_brute_force(a, b, radius):
+    a = np.array(a, np.float64)
+    b = np.array(b, np.float64)
+    start, order, g = _grid(b)
+    ia, ib = geo.pairs_within(a, np.ones(len(a), bool), b, start, order, radius,
+                              False, *g)  # fmt: skip
+    d = _dist(a, b)
+    expected = sorted(map(tuple, np.argwhere(d < radius).tolist()))
+    assert sorted(zip(ia.tolist(), ib.tolist(), strict=True)) == expected
+
+
+@settings(max_examples=100, deadline=None)
+@given(points, points, st.floats(1, 30))
+def test_first_free_is_free_and_first(candidates, robots, clearance):
+    c = np.array(candidates, np.float64)
+    r = np.array(robots, np.float64)
+    segs = np.array([[0, 0, SIDE, 0]], np.float64)
+    items = np.zeros((0, 2))
+    k = geo.first_free(c, clearance, r, RADIUS, len(r), items, np.zeros(0, bool), 0.0,
+                       segs)  # fmt: skip
+    free = [
+        np.min(np.hypot(*(r - p).T)) >= clearance + RADIUS and p[1] >= clearance
+        for p in c
+    ]
+    assert k == (free.index(True) if any(free) else -1)

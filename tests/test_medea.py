@@ -1,0 +1,132 @@
+"""The embodied-evolution strategies (thesis Alg. 4.1, notes §1.1-1.2)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from swarmkit import testing
+from swarmkit_plugins.medea import EVALUATING, INACTIVE, LISTENING
+
+
+def make(strategy, **params):
+    scenario = testing.small_scenario()
+    scenario["evolution"] = {"type": strategy, **params}
+    return testing.build_run(scenario)
+
+
+def step(run, t, senders=(), receivers=(), rewards=None):
+    rewards = np.zeros(run.n_robots) if rewards is None else rewards
+    return run.strategy.step(t, rewards, np.array(senders, np.int64),
+                             np.array(receivers, np.int64))  # fmt: skip
+
+
+def test_local_list_deduplicates_by_genome_id_latest_fitness_wins():
+    run = make("vanilla-ee", evaluation_steps=50)
+    s = run.strategy
+    rewards = np.zeros(run.n_robots)
+    rewards[1] = 2.0
+    step(run, 1, [1, 1], [0, 0], rewards)  # the same genome twice in one step
+    step(run, 2, [1], [0], rewards)  # and again, fitter now
+    entries = s.lists[0]
+    assert list(entries) == [int(s.ids[1])]
+    assert entries[int(s.ids[1])][0] == 4.0  # the sender's current fitness
+    assert entries[int(s.ids[1])][1] is s.genomes[1]
+
+
+def test_self_insemination_and_list_emptied_each_generation():
+    run = make("vanilla-ee", evaluation_steps=5)
+    s = run.strategy
+    own = s.ids.copy()
+    for t in range(1, 5):
+        assert step(run, t).births is None
+    events = step(run, 5)
+    # nobody received anything: every parent is the robot's own genome
+    parents = [p[0] for p in events.births.parents]
+    assert parents == own[events.births.robots].tolist()
+    assert all(not entries for entries in s.lists)
+    assert set(events.births.ids.tolist()).isdisjoint(own.tolist())
+    assert (s.generation == 1).all()
+    assert events.evaluations.generations.tolist() == [0] * run.n_robots
+
+
+def test_selection_uses_the_list_including_the_own_genome():
+    run = make("vanilla-ee", evaluation_steps=3,
+               selection={"type": "tournament", "pressure": 1.0})  # fmt: skip
+    s = run.strategy
+    rewards = np.zeros(run.n_robots)
+    rewards[2] = 10.0  # robot 2 is the fittest and meets robot 0
+    step(run, 1, [2], [0], rewards)
+    step(run, 2, [], [], None)
+    events = step(run, 3)
+    parent_of = dict(zip(events.births.robots.tolist(),
+                         (p[0] for p in events.births.parents), strict=True))  # fmt: skip
+    assert parent_of[0] == parent_of[2]  # robot 0 copied robot 2's genome
+    child = events.births.genomes[events.births.robots.tolist().index(0)]
+    assert child.shape == (run.controller.genome_size,)
+
+
+def test_two_phase_evaluating_robots_do_not_store_listeners_do_not_send():
+    run = make("two-phase-medea", evaluation_steps=10, evaluation_jitter=0,
+               listening_steps=4)  # fmt: skip
+    s = run.strategy
+    for t in range(1, 10):
+        step(run, t, [1], [0])  # both evaluating: nothing is stored
+    assert not s.lists[0]
+    events = step(run, 10)
+    assert events.evaluations is not None and events.births is None
+    assert (s.phase == LISTENING).all() and not s.active.any()
+    step(run, 11, [1], [0])  # sender listening: not broadcast
+    assert not s.lists[0]
+    events = step(run, 14)
+    assert events.births is not None and (s.phase == EVALUATING).all()
+
+
+def test_two_phase_listener_stores_genomes_of_evaluating_robots():
+    run = make("two-phase-medea", evaluation_steps=10, evaluation_jitter=0,
+               listening_steps=4)  # fmt: skip
+    s = run.strategy
+    s.deadline[1] = 1000  # robot 1 keeps evaluating
+    s._next_due = int(s.deadline.min())
+    for t in range(1, 11):
+        step(run, t)
+    assert s.phase[0] == LISTENING and s.phase[1] == EVALUATING
+    step(run, 11, [1], [0])
+    assert int(s.ids[1]) in s.lists[0]
+
+
+def test_two_phase_evaluation_length_is_jittered_within_bounds():
+    run = make("two-phase-medea", evaluation_steps=2000, evaluation_jitter=500)
+    lengths = [run.strategy._evaluation_length() for _ in range(2000)]
+    assert min(lengths) >= 1500 and max(lengths) <= 2000
+    assert len(set(lengths)) > 300  # redrawn, not fixed
+
+
+def test_original_medea_without_genomes_goes_inactive():
+    run = make("medea", evaluation_steps=5)
+    s = run.strategy
+    for t in range(1, 5):
+        step(run, t, [3], [0])  # only robot 0 hears anyone
+    events = step(run, 5)
+    assert events.births.robots.tolist() == [0]
+    assert s.phase[0] == EVALUATING
+    assert (s.phase[1:] == INACTIVE).all() and not s.active[1:].any()
+
+
+def test_original_medea_parent_is_a_received_genome():
+    run = make("medea", evaluation_steps=5)
+    s = run.strategy
+    sender_id = int(s.ids[3])
+    for t in range(1, 5):
+        step(run, t, [3], [0])
+    events = step(run, 5)
+    assert events.births.parents == ((sender_id,),)
+
+
+@pytest.mark.parametrize("strategy", ["vanilla-ee", "two-phase-medea", "medea"])
+def test_founders_are_reported_with_no_parents(strategy):
+    scenario = testing.small_scenario()
+    scenario["evolution"] = {"type": strategy}
+    run = testing.build_run(scenario)
+    assert run.genomes_born == run.n_robots
+    assert len(set(run.strategy.ids.tolist())) == run.n_robots
