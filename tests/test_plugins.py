@@ -1,0 +1,140 @@
+"""The plugin contract: documented hooks, loud registries, blocking, the
+third-party example plugin installed as a package."""
+
+from __future__ import annotations
+
+import importlib.metadata
+import inspect
+from pathlib import Path
+
+import attrs
+import pytest
+
+import swarmkit
+from swarmkit import PluginError, ScenarioError, hookspecs, testing
+from swarmkit.params import fields_of
+from swarmkit.plugins import build_registry, make_manager
+from swarmkit.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parent.parent
+HOOKS = [name for name, fn in inspect.getmembers(hookspecs, inspect.isfunction)
+         if name.startswith("swarmkit_")]  # fmt: skip
+
+
+@pytest.mark.parametrize("name", HOOKS)
+def test_every_hook_is_documented(name):
+    fn = getattr(hookspecs, name)
+    doc = inspect.getdoc(fn) or ""
+    assert doc and doc.splitlines()[0].endswith("."), f"{name}: one-line summary"
+    for param in inspect.signature(fn).parameters:
+        assert f":param {param}:" in doc, f"{name}: parameter {param} undocumented"
+    assert "Fires" in doc or "Calling mode" in doc or "Called" in doc
+
+
+def test_every_registered_component_and_parameter_is_documented(registry):
+    for kind, name, entry in registry.items():
+        assert entry.cls.describe(), f"{kind} {name}: no docstring"
+        for f in fields_of(entry.cls.Params):
+            assert f.metadata.get("help"), f"{kind} {name}: {f.name} has no help"
+
+
+def test_builtins_come_from_the_entry_point_group():
+    eps = importlib.metadata.entry_points(group="swarmkit.plugins")
+    own = {ep.name for ep in eps if ep.dist and ep.dist.name == "swarmkit"}
+    assert {"arena", "rays", "medea", "selection", "mutation"} <= own
+    reg = build_registry(make_manager(autoload=False))
+    assert reg.get("strategy", "two-phase-medea").plugin == "medea"
+
+
+def test_duplicate_names_fail_loudly():
+    class Clash(swarmkit.Selection):
+        """A second 'best'."""
+
+        name = "best"
+
+    class Plugin:
+        @swarmkit.hookimpl
+        def swarmkit_register_components(self):
+            return [Clash]
+
+    with pytest.raises(PluginError, match="registered twice"):
+        testing.registry(Plugin())
+
+
+def test_misspelt_hook_fails_before_step_zero():
+    class Typo:
+        @swarmkit.hookimpl
+        def swarmkit_run_strat(self, run):
+            pass
+
+    pm = make_manager(autoload=False)
+    with pytest.raises(Exception, match="swarmkit_run_strat"):
+        pm.register(Typo())
+        pm.check_pending()
+
+
+def test_blocking_a_plugin(small, monkeypatch):
+    small["scenario"]["block"] = ["medea"]
+    with pytest.raises(ScenarioError, match="unknown strategy type"):
+        load_scenario(small)
+    small["scenario"]["block"] = []
+    monkeypatch.setenv("SWARMKIT_BLOCK_PLUGINS", "selection")
+    with pytest.raises(ScenarioError, match="unknown selection type"):
+        load_scenario(small)
+
+
+def test_scenario_plugin_modules_are_imported(small):
+    small["scenario"]["plugins"] = ["failing_plugin"]
+    small["task"] = {"type": "failing-task"}
+    assert load_scenario(small).setup.task.plugin == "failing_plugin"
+    small["scenario"]["plugins"] = ["no_such_plugin_module"]
+    with pytest.raises(ScenarioError, match="no_such_plugin_module"):
+        load_scenario(small)
+
+
+def test_params_are_frozen_attrs(registry):
+    for _, _, entry in registry.items():
+        assert attrs.has(entry.cls.Params)
+
+
+# -- the example third-party plugin (installed by the README's test command) --
+
+example = pytest.importorskip(
+    "swarmkit_example_plugin",
+    reason="install it: pip install -e examples/swarmkit-example-plugin",
+)
+
+
+def test_example_plugin_is_found_through_its_entry_point(monkeypatch, tmp_path):
+    monkeypatch.delenv("SWARMKIT_DISABLE_PLUGIN_AUTOLOAD")
+    reg = build_registry(make_manager())
+    assert reg.get("selection", "rank").plugin == "example"
+    assert reg.get("sensor", "light").distribution.startswith("swarmkit-example-plugin")
+    path = swarmkit.run(ROOT / "examples" / "swarmkit-example-plugin" / "scenario.toml",
+                        out=tmp_path, steps=600)  # fmt: skip
+    run = swarmkit.load(path)
+    assert run.status == "complete"
+    assert run.scenario["evolution"]["selection"]["type"] == "rank"
+    assert run.genome(0).shape == ((16 + 3 + 1 + 2) * 2,)  # the light adds 3 inputs
+
+
+def test_example_plugin_is_not_loaded_when_autoload_is_off(small):
+    small["evolution"]["selection"] = {"type": "rank"}
+    with pytest.raises(ScenarioError, match="unknown selection type 'rank'"):
+        load_scenario(small)
+
+
+def test_example_components_pass_the_conformance_kit():
+    testing.check_selection("rank", {"pressure": 2.0}, plugins=[example])
+    testing.check_sensor("light", plugins=[example])
+
+
+def test_example_rank_selection_probabilities():
+    import numpy as np
+
+    sel = example.RankSelection(example.RankParams(pressure=2.0), np.random.default_rng(0))
+    p = sel.probabilities(5)
+    assert np.isclose(p.sum(), 1) and p[0] == 0 and np.all(np.diff(p) > 0)
+    fitness = np.array([5.0, 1.0, 3.0, 4.0, 2.0])
+    counts = np.bincount([sel.select(fitness) for _ in range(5000)], minlength=5)
+    assert counts[1] == 0 and counts[0] > counts[3] > counts[2] > counts[4]
