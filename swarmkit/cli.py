@@ -118,14 +118,20 @@ def validate(scenario, overrides):
 
 @main.command()
 @click.option("--kind", help="Only this component kind.")
+@click.option("--markdown", is_flag=True, help="Print the scenario reference.")
 @_clean_errors
-def plugins(kind):
+def plugins(kind, markdown):
     """List every registered component by kind, with its parameters."""
     from .components import KINDS
     from .params import describe_type, fields_of
     from .plugins import build_registry, make_manager
 
     registry = build_registry(make_manager())
+    if markdown:
+        from .reference import scenario_reference
+
+        click.echo(scenario_reference(registry), nl=False)
+        return
     if kind and kind not in KINDS:
         raise click.ClickException(f"unknown kind {kind!r}; known: {', '.join(KINDS)}")
     current = None

@@ -208,12 +208,9 @@ class Run:
                 outputs = controller.forward(inputs)
                 role = "actuator"
                 actuator.apply(outputs, world)
-                active = strategy.active
-                if not active.all():  # inactive robots stand still
-                    world.command_speed *= active
-                    world.command_turn *= active
+                active = strategy.active  # inactive robots stand still
                 role = "world"
-                world.move()
+                world.move(active)
                 role = "task"
                 rewards = task.step(world, active)
                 role = "communication"

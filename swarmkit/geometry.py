@@ -288,6 +288,7 @@ def move_robots(
     heading,
     speed,
     turn,
+    active,
     radius,
     r_start,
     r_order,
@@ -314,6 +315,7 @@ def move_robots(
     A move that would overlap a wall, a robot or an active item is retried
     once with the speed lowered by 1 px/step (Roborobo's rule); if that
     collides too the robot stays put with speed 0. Rotation always applies.
+    Robots with `active[i]` False stand still (no turn, no move).
     Afterwards `on_item[i]` is the active item whose footprint holds robot
     i's centre (distance < `item_footprint`), or -1.
 
@@ -327,6 +329,25 @@ def move_robots(
     r2 = radius * radius
     fp2 = item_footprint * item_footprint
     for i in range(n):
+        if not active[i]:
+            actual_speed[i] = 0.0
+            collided[i] = False
+            _footprint(
+                i,
+                pos,
+                item_pos,
+                item_active,
+                fp2,
+                i_start,
+                i_order,
+                x0,
+                y0,
+                cs,
+                gx,
+                gy,
+                on_item,
+            )
+            continue
         h = heading[i] + turn[i]
         while h >= math.pi:
             h -= two_pi
@@ -389,21 +410,42 @@ def move_robots(
                 v = v - math.copysign(1.0, v)
             else:
                 break
-        # footprint contact at the final position
-        on_item[i] = -1
-        x = pos[i, 0]
-        y = pos[i, 1]
-        cx, cy = _cell(x, y, x0, y0, cs, gx, gy)
-        x_lo = max(cx - 1, 0)
-        x_hi = min(cx + 1, gx - 1)
-        for ny in range(max(cy - 1, 0), min(cy + 2, gy)):
-            row = ny * gx
-            for idx in range(i_start[row + x_lo], i_start[row + x_hi + 1]):
-                j = i_order[idx]
-                dx = item_pos[j, 0] - x
-                dy = item_pos[j, 1] - y
-                if item_active[j] and dx * dx + dy * dy < fp2:
-                    on_item[i] = j
+        _footprint(
+            i,
+            pos,
+            item_pos,
+            item_active,
+            fp2,
+            i_start,
+            i_order,
+            x0,
+            y0,
+            cs,
+            gx,
+            gy,
+            on_item,
+        )
+
+
+@numba.njit(cache=True, inline="always")
+def _footprint(
+    i, pos, item_pos, item_active, fp2, i_start, i_order, x0, y0, cs, gx, gy, on_item
+):
+    """on_item[i] = the active item whose footprint holds robot i's centre."""
+    on_item[i] = -1
+    x = pos[i, 0]
+    y = pos[i, 1]
+    cx, cy = _cell(x, y, x0, y0, cs, gx, gy)
+    x_lo = max(cx - 1, 0)
+    x_hi = min(cx + 1, gx - 1)
+    for ny in range(max(cy - 1, 0), min(cy + 2, gy)):
+        row = ny * gx
+        for idx in range(i_start[row + x_lo], i_start[row + x_hi + 1]):
+            j = i_order[idx]
+            dx = item_pos[j, 0] - x
+            dy = item_pos[j, 1] - y
+            if item_active[j] and dx * dx + dy * dy < fp2:
+                on_item[i] = j
 
 
 @numba.njit(cache=True)

@@ -233,9 +233,12 @@ def build_params(cls, table: dict, where: str, source: str, resolve_component):
         elif kind:
             if isinstance(value, str):
                 value = {"type": value}
-            elif isinstance(value, dict) and "type" not in value:
-                if isinstance(f.default, str):  # a table may omit its default type
-                    value = {"type": f.default, **value}
+            elif (
+                isinstance(value, dict)
+                and "type" not in value
+                and isinstance(f.default, str)
+            ):  # a table may omit its default type
+                value = {"type": f.default, **value}
             kwargs[f.name] = resolve_component(kind, value, key)
         elif isinstance(f.type, type) and attrs.has(f.type):
             if not isinstance(value, dict):

@@ -34,14 +34,22 @@ from .store import RunData, RunWriter
 
 SMALL = {
     "scenario": {"name": "small", "seed": 1, "steps": 400, "sample_every": 50},
-    "world": {"type": "rectangular-arena", "width": 200.0, "height": 200.0,
-              "items": {"count": 12}},
+    "world": {
+        "type": "rectangular-arena",
+        "width": 200.0,
+        "height": 200.0,
+        "items": {"count": 12},
+    },
     "robot": {"type": "circular", "count": 8},
     "sensors": [{"type": "obstacle-rays"}, {"type": "item-rays"}],
     "task": {"type": "item-collection"},
-    "evolution": {"type": "two-phase-medea", "evaluation_steps": 100,
-                  "evaluation_jitter": 20, "listening_steps": 20},
-}  # fmt: skip
+    "evolution": {
+        "type": "two-phase-medea",
+        "evaluation_steps": 100,
+        "evaluation_jitter": 20,
+        "listening_steps": 20,
+    },
+}
 
 
 def registry(*plugins, autoload: bool = False) -> Registry:

@@ -250,9 +250,10 @@ class World(Component):
         """
         return self._seen_by[: self._n_seen], self._seen[: self._n_seen]
 
-    def move(self) -> None:
+    def move(self, active: np.ndarray | None = None) -> None:
         """Apply `command_speed` / `command_turn` with collisions.
 
+        Robots with `active[i]` False (default: all active) stand still.
         Also finds, for each robot, the item whose footprint holds its centre
         after the move (`on_item`, -1 if none).
         """
@@ -261,6 +262,7 @@ class World(Component):
             self.heading,
             self.command_speed,
             self.command_turn,
+            self._all if active is None else active,
             self.radius,
             self._r_start,
             self._r_order,

@@ -41,16 +41,35 @@ def scenario_file(tmp_path, data=None, name="small.toml"):
 def test_run_prints_a_summary_and_writes_the_file(tmp_path):
     path = scenario_file(tmp_path)
     out = cli("run", path, "--out", tmp_path / "o", "--quiet").output
-    for line in ("generations", "swarm fitness   first", "items collected",
-                 "genomes born", "wall time", "small-seed1.h5"):  # fmt: skip
+    for line in (
+        "generations",
+        "swarm fitness   first",
+        "items collected",
+        "genomes born",
+        "wall time",
+        "small-seed1.h5",
+    ):
         assert line in out
     assert (tmp_path / "o" / "small-seed1.h5").exists()
 
 
 def test_run_options_seed_steps_set(tmp_path):
     path = scenario_file(tmp_path)
-    cli("run", path, "--out", tmp_path, "--seed", 9, "--steps", 150, "--quiet",
-        "--set", "evolution.selection.pressure=0.5", "--set", "robot.count=5")  # fmt: skip
+    cli(
+        "run",
+        path,
+        "--out",
+        tmp_path,
+        "--seed",
+        9,
+        "--steps",
+        150,
+        "--quiet",
+        "--set",
+        "evolution.selection.pressure=0.5",
+        "--set",
+        "robot.count=5",
+    )
     run = swarmkit.load(tmp_path / "small-seed9.h5")
     assert run.attrs["steps_done"] == 150 and run.n_robots == 5
     assert run.scenario["evolution"]["selection"]["pressure"] == 0.5
@@ -62,12 +81,21 @@ def test_same_run_again_is_kept_a_different_one_is_refused(tmp_path):
     again = cli("run", path, "--out", tmp_path, "--quiet").output
     assert "already holds this run" in again and "kept it" in again
     before = (tmp_path / "small-seed1.h5").read_bytes()
-    refused = cli("run", path, "--out", tmp_path, "--quiet", "--set", "robot.count=4",
-                  ok=False).output  # fmt: skip
+    refused = cli(
+        "run", path, "--out", tmp_path, "--quiet", "--set", "robot.count=4", ok=False
+    ).output
     assert "holds a different run" in refused and "--overwrite" in refused
     assert (tmp_path / "small-seed1.h5").read_bytes() == before  # nothing lost
-    cli("run", path, "--out", tmp_path, "--quiet", "--set", "robot.count=4",
-        "--overwrite")  # fmt: skip
+    cli(
+        "run",
+        path,
+        "--out",
+        tmp_path,
+        "--quiet",
+        "--set",
+        "robot.count=4",
+        "--overwrite",
+    )
     assert swarmkit.load(tmp_path / "small-seed1.h5").n_robots == 4
 
 
@@ -125,8 +153,16 @@ def test_validate_and_plugins():
 def test_info_prints_what_a_run_file_holds(tmp_path):
     path = swarmkit.run(testing.small_scenario(), out=tmp_path)
     out = cli("info", path).output
-    for key in ("scenario", "status", "complete", "steps", "robots", "generations",
-                "final swarm fitness", "swarmkit version"):  # fmt: skip
+    for key in (
+        "scenario",
+        "status",
+        "complete",
+        "steps",
+        "robots",
+        "generations",
+        "final swarm fitness",
+        "swarmkit version",
+    ):
         assert key in out
 
 
@@ -144,9 +180,13 @@ def test_info_on_foreign_truncated_missing_files(tmp_path):
 def _swarmkit(*args, **kwargs):
     env = {**os.environ, "PYTHONPATH": str(ROOT / "tests")}
     return subprocess.Popen(
-        [sys.executable, "-m", "swarmkit.cli", *map(str, args)], env=env,
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kwargs,
-    )  # fmt: skip
+        [sys.executable, "-m", "swarmkit.cli", *map(str, args)],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **kwargs,
+    )
 
 
 def test_plugin_failure_from_the_command_line(tmp_path):

@@ -42,9 +42,29 @@ def _cast(pos, heading, items, segs):
     seen = np.zeros(n * 8, np.int64)
     cos, sin = geo.ray_directions(8)
     count = geo.cast_rays(
-        pos, heading, RADIUS, cos, sin, RANGE, r_start, r_order, items, ITEM_R,
-        i_start, i_order, segs, w_start, w_list, *g, dist, hit, fd, fl, seen_by, seen,
-    )  # fmt: skip
+        pos,
+        heading,
+        RADIUS,
+        cos,
+        sin,
+        RANGE,
+        r_start,
+        r_order,
+        items,
+        ITEM_R,
+        i_start,
+        i_order,
+        segs,
+        w_start,
+        w_list,
+        *g,
+        dist,
+        hit,
+        fd,
+        fl,
+        seen_by,
+        seen,
+    )
     return dist, hit, fd, fl, seen_by[:count], seen[:count], segs
 
 
@@ -95,10 +115,28 @@ def _move(pos, heading, speed, turn, items, segs):
     actual, collided = np.zeros(n), np.zeros(n, bool)
     on_item = np.zeros(n, np.int64)
     geo.move_robots(
-        pos, heading, speed, turn, RADIUS, r_start, r_order, items,
-        np.ones(len(items), bool), ITEM_R, 12.0, i_start, i_order, segs, w_start,
-        w_list, *g, actual, collided, on_item,
-    )  # fmt: skip
+        pos,
+        heading,
+        speed,
+        turn,
+        np.ones(len(pos), bool),
+        RADIUS,
+        r_start,
+        r_order,
+        items,
+        np.ones(len(items), bool),
+        ITEM_R,
+        12.0,
+        i_start,
+        i_order,
+        segs,
+        w_start,
+        w_list,
+        *g,
+        actual,
+        collided,
+        on_item,
+    )
     return actual, collided, on_item
 
 
@@ -122,8 +160,12 @@ def _apart(items, robots, gap):
 
 
 @settings(max_examples=150, deadline=None)
-@given(points, st.lists(st.floats(-4, 4), min_size=25),
-       st.lists(st.floats(-0.5, 0.5), min_size=25), points)  # fmt: skip
+@given(
+    points,
+    st.lists(st.floats(-4, 4), min_size=25),
+    st.lists(st.floats(-0.5, 0.5), min_size=25),
+    points,
+)
 def test_moves_never_create_overlaps(raw, speeds, turns, raw_items):
     pos = _non_overlapping(raw, 2 * RADIUS)
     items = _apart(_non_overlapping(raw_items, 0), pos, RADIUS + ITEM_R)
@@ -161,8 +203,9 @@ def test_pairs_within_matches_brute_force(a, b, radius):
     a = np.array(a, np.float64)
     b = np.array(b, np.float64)
     start, order, g = _grid(b)
-    ia, ib = geo.pairs_within(a, np.ones(len(a), bool), b, start, order, radius,
-                              False, *g)  # fmt: skip
+    ia, ib = geo.pairs_within(
+        a, np.ones(len(a), bool), b, start, order, radius, False, *g
+    )
     d = _dist(a, b)
     expected = sorted(map(tuple, np.argwhere(d < radius).tolist()))
     assert sorted(zip(ia.tolist(), ib.tolist(), strict=True)) == expected
@@ -175,8 +218,9 @@ def test_first_free_is_free_and_first(candidates, robots, clearance):
     r = np.array(robots, np.float64)
     segs = np.array([[0, 0, SIDE, 0]], np.float64)
     items = np.zeros((0, 2))
-    k = geo.first_free(c, clearance, r, RADIUS, len(r), items, np.zeros(0, bool), 0.0,
-                       segs)  # fmt: skip
+    k = geo.first_free(
+        c, clearance, r, RADIUS, len(r), items, np.zeros(0, bool), 0.0, segs
+    )
     free = [
         np.min(np.hypot(*(r - p).T)) >= clearance + RADIUS and p[1] >= clearance
         for p in c

@@ -17,8 +17,9 @@ def make(strategy, **params):
 
 def step(run, t, senders=(), receivers=(), rewards=None):
     rewards = np.zeros(run.n_robots) if rewards is None else rewards
-    return run.strategy.step(t, rewards, np.array(senders, np.int64),
-                             np.array(receivers, np.int64))  # fmt: skip
+    return run.strategy.step(
+        t, rewards, np.array(senders, np.int64), np.array(receivers, np.int64)
+    )
 
 
 def test_local_list_deduplicates_by_genome_id_latest_fitness_wins():
@@ -51,24 +52,32 @@ def test_self_insemination_and_list_emptied_each_generation():
 
 
 def test_selection_uses_the_list_including_the_own_genome():
-    run = make("vanilla-ee", evaluation_steps=3,
-               selection={"type": "tournament", "pressure": 1.0})  # fmt: skip
-    s = run.strategy
+    run = make(
+        "vanilla-ee",
+        evaluation_steps=3,
+        selection={"type": "tournament", "pressure": 1.0},
+    )
     rewards = np.zeros(run.n_robots)
     rewards[2] = 10.0  # robot 2 is the fittest and meets robot 0
     step(run, 1, [2], [0], rewards)
     step(run, 2, [], [], None)
     events = step(run, 3)
-    parent_of = dict(zip(events.births.robots.tolist(),
-                         (p[0] for p in events.births.parents), strict=True))  # fmt: skip
+    parent_of = dict(
+        zip(
+            events.births.robots.tolist(),
+            (p[0] for p in events.births.parents),
+            strict=True,
+        )
+    )
     assert parent_of[0] == parent_of[2]  # robot 0 copied robot 2's genome
     child = events.births.genomes[events.births.robots.tolist().index(0)]
     assert child.shape == (run.controller.genome_size,)
 
 
 def test_two_phase_evaluating_robots_do_not_store_listeners_do_not_send():
-    run = make("two-phase-medea", evaluation_steps=10, evaluation_jitter=0,
-               listening_steps=4)  # fmt: skip
+    run = make(
+        "two-phase-medea", evaluation_steps=10, evaluation_jitter=0, listening_steps=4
+    )
     s = run.strategy
     for t in range(1, 10):
         step(run, t, [1], [0])  # both evaluating: nothing is stored
@@ -83,8 +92,9 @@ def test_two_phase_evaluating_robots_do_not_store_listeners_do_not_send():
 
 
 def test_two_phase_listener_stores_genomes_of_evaluating_robots():
-    run = make("two-phase-medea", evaluation_steps=10, evaluation_jitter=0,
-               listening_steps=4)  # fmt: skip
+    run = make(
+        "two-phase-medea", evaluation_steps=10, evaluation_jitter=0, listening_steps=4
+    )
     s = run.strategy
     s.deadline[1] = 1000  # robot 1 keeps evaluating
     s._next_due = int(s.deadline.min())

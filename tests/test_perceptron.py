@@ -42,8 +42,9 @@ def test_batched_forward_equals_per_robot_reference(genomes, inputs):
     net.load(np.arange(3), genomes)
     batched = np.array([net.forward(x).copy() for x in inputs])  # (steps, robots, 2)
     for r in range(3):
-        np.testing.assert_allclose(batched[:, r], reference(genomes[r], inputs[:, r]),
-                                   atol=1e-12)  # fmt: skip
+        np.testing.assert_allclose(
+            batched[:, r], reference(genomes[r], inputs[:, r]), atol=1e-12
+        )
 
 
 def test_genome_order_is_input_major():

@@ -17,8 +17,11 @@ from swarmkit.plugins import build_registry, make_manager
 from swarmkit.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
-HOOKS = [name for name, fn in inspect.getmembers(hookspecs, inspect.isfunction)
-         if name.startswith("swarmkit_")]  # fmt: skip
+HOOKS = [
+    name
+    for name, fn in inspect.getmembers(hookspecs, inspect.isfunction)
+    if name.startswith("swarmkit_")
+]
 
 
 @pytest.mark.parametrize("name", HOOKS)
@@ -110,8 +113,11 @@ def test_example_plugin_is_found_through_its_entry_point(monkeypatch, tmp_path):
     reg = build_registry(make_manager())
     assert reg.get("selection", "rank").plugin == "example"
     assert reg.get("sensor", "light").distribution.startswith("swarmkit-example-plugin")
-    path = swarmkit.run(ROOT / "examples" / "swarmkit-example-plugin" / "scenario.toml",
-                        out=tmp_path, steps=600)  # fmt: skip
+    path = swarmkit.run(
+        ROOT / "examples" / "swarmkit-example-plugin" / "scenario.toml",
+        out=tmp_path,
+        steps=600,
+    )
     run = swarmkit.load(path)
     assert run.status == "complete"
     assert run.scenario["evolution"]["selection"]["type"] == "rank"
@@ -132,7 +138,9 @@ def test_example_components_pass_the_conformance_kit():
 def test_example_rank_selection_probabilities():
     import numpy as np
 
-    sel = example.RankSelection(example.RankParams(pressure=2.0), np.random.default_rng(0))
+    sel = example.RankSelection(
+        example.RankParams(pressure=2.0), np.random.default_rng(0)
+    )
     p = sel.probabilities(5)
     assert np.isclose(p.sum(), 1) and p[0] == 0 and np.all(np.diff(p) > 0)
     fitness = np.array([5.0, 1.0, 3.0, 4.0, 2.0])

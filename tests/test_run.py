@@ -14,8 +14,13 @@ from swarmkit import RunFailed, RunFileError, RunInterrupted, testing
 def datasets(path) -> dict:
     out = {}
     with h5py.File(path) as f:
-        f.visititems(lambda name, obj: out.__setitem__(name, obj[()])
-                     if isinstance(obj, h5py.Dataset) else None)  # fmt: skip
+        f.visititems(
+            lambda name, obj: (
+                out.__setitem__(name, obj[()])
+                if isinstance(obj, h5py.Dataset)
+                else None
+            )
+        )
     return out
 
 
@@ -75,8 +80,9 @@ def test_same_seed_identical_datasets_different_seed_differs(tmp_path, small):
 
 
 def test_overrides_and_steps(tmp_path, small):
-    path = swarmkit.run(small, out=tmp_path, steps=120,
-                        overrides={"evolution.selection.pressure": 0.5})  # fmt: skip
+    path = swarmkit.run(
+        small, out=tmp_path, steps=120, overrides={"evolution.selection.pressure": 0.5}
+    )
     run = swarmkit.load(path)
     assert run.attrs["steps_done"] == 120
     assert run.scenario["evolution"]["selection"]["pressure"] == 0.5

@@ -81,8 +81,14 @@ def test_unknown_top_level_table(small):
 
 
 def test_overrides_set_nested_values_and_components(small):
-    sc = load_scenario(small, ["evolution.selection.pressure=0.25",
-                               "scenario.steps=77", "world.items.count=3"])  # fmt: skip
+    sc = load_scenario(
+        small,
+        [
+            "evolution.selection.pressure=0.25",
+            "scenario.steps=77",
+            "world.items.count=3",
+        ],
+    )
     assert sc.setup.evolution.params.selection.params.pressure == 0.25
     assert sc.meta.steps == 77 and sc.setup.world.params.items.count == 3
     sc = load_scenario(small, {"evolution.selection.type": "best"})
@@ -144,8 +150,14 @@ def test_valid_values_round_trip_through_the_resolved_toml(
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.one_of(st.text(max_size=5), st.lists(st.integers(), max_size=3), st.none(),
-                 st.floats(allow_nan=True)))  # fmt: skip
+@given(
+    st.one_of(
+        st.text(max_size=5),
+        st.lists(st.integers(), max_size=3),
+        st.none(),
+        st.floats(allow_nan=True),
+    )
+)
 def test_any_wrong_value_gives_a_scenario_error_not_a_crash(value):
     data = testing.small_scenario()
     data["evolution"]["evaluation_steps"] = value

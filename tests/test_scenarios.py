@@ -34,7 +34,11 @@ def test_selection_pressure_is_thesis_scale():
     assert s.robot.params.count == 50 and s.world.params.items.count == 150
     assert sc.meta.steps == 500_000
     ev = s.evolution.params
-    assert (ev.evaluation_steps, ev.evaluation_jitter, ev.listening_steps) == (2000, 500, 200)
+    assert (ev.evaluation_steps, ev.evaluation_jitter, ev.listening_steps) == (
+        2000,
+        500,
+        200,
+    )
     assert ev.variation.params.sigma == 0.5
     assert sc.sweep["evolution.selection.pressure"] == (0.0, 0.25, 0.5, 0.75, 1.0)
     assert [x.type for x in s.sensors] == ["obstacle-rays", "item-rays"]
@@ -42,6 +46,8 @@ def test_selection_pressure_is_thesis_scale():
 
 
 def test_quickstart_is_a_real_run_in_seconds(tmp_path):
-    run = swarmkit.load(swarmkit.run(ROOT / "scenarios" / "quickstart.toml", out=tmp_path))
+    run = swarmkit.load(
+        swarmkit.run(ROOT / "scenarios" / "quickstart.toml", out=tmp_path)
+    )
     assert run.status == "complete" and run.generations >= 20
     assert run.summary["items collected"] > 0

@@ -20,8 +20,13 @@ QUICKSTART = Path(__file__).resolve().parent.parent / "scenarios" / "quickstart.
 
 
 def final_fitness(theta: float, seed: int, out) -> float:
-    path = swarmkit.run(QUICKSTART, seed=seed, steps=15_000, out=out,
-                        overrides={"evolution.selection.pressure": theta})  # fmt: skip
+    path = swarmkit.run(
+        QUICKSTART,
+        seed=seed,
+        steps=15_000,
+        out=out,
+        overrides={"evolution.selection.pressure": theta},
+    )
     sf = swarmkit.load(path).swarm_fitness
     assert len(sf) >= 20
     return float(sf[-5:].mean())  # mean swarm fitness of the last 5 generations

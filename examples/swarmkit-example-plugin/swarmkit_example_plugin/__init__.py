@@ -6,7 +6,6 @@ module through the `swarmkit.plugins` entry point in pyproject.toml.
 
 from __future__ import annotations
 
-
 import attrs
 import numpy as np
 
