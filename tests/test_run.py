@@ -135,3 +135,16 @@ def test_load_rejects_foreign_and_truncated_files(tmp_path, small):
 def test_conformance_build_run(small):
     run = testing.build_run(small)
     assert run.world.pos.shape == (8, 2)
+
+
+def test_disc_communication_spreads_genomes(tmp_path, small):
+    small["communication"] = {"type": "disc", "radius": 400.0}  # everyone hears all
+    small["evolution"] = {"type": "vanilla-ee", "evaluation_steps": 50,
+                          "selection": {"type": "random"}}  # fmt: skip
+    run = testing.build_run(small)
+    senders, receivers = run.communication.pairs(run.world)
+    assert len(senders) == 8 * 7  # every ordered pair, both directions
+    assert not (senders == receivers).any()
+    for t in range(1, 50):
+        run.strategy.step(t, np.zeros(8), senders, receivers)
+    assert all(len(entries) == 7 for entries in run.strategy.lists)
