@@ -47,93 +47,94 @@ EVALUATING, LISTENING, INACTIVE = 0, 1, 2
 _NOTHING = StrategyEvents()
 
 
-def _fields(T_e, jitter, listen, store, self_ins, selection):  # noqa: N803
-    """Build the attrs fields of one variant (same keys, other defaults)."""
-    return {
-        "evaluation_steps": param(
-            T_e,
-            help="T_e, length of the evaluation phase",
-            unit="steps",
-            validator=at_least(1),
-        ),
-        "evaluation_jitter": param(
-            jitter,
-            help="U: each evaluation lasts T_e - "
-            "U{0..jitter} steps, redrawn per robot and "
-            "generation",
-            unit="steps",
-            validator=at_least(0),
-        ),
-        "listening_steps": param(
-            listen,
-            help="T_l, length of the listening phase (0 = none)",
-            unit="steps",
-            validator=at_least(0),
-        ),
-        "store_during": param(
-            store,
-            help="when received genomes are stored: evaluation, listening or always",
-        ),
-        "self_insemination": param(
-            self_ins, help="add the robot's own genome to its list before selection"
-        ),
-        "capacity": param(
-            10_000,
-            help="local list capacity; when full a newcomer "
-            "replaces the least fit entry if at least as fit",
-            validator=at_least(1),
-        ),
-        "selection": component("selection", selection, help="parent selection"),
-        "variation": component("variation", "gaussian", help="mutation operator"),
-    }
+Store = Literal["evaluation", "listening", "always"]
 
 
-def _params_class(name, doc, **defaults):
-    fields = _fields(**defaults)
-    annotations = {
-        "evaluation_steps": int,
-        "evaluation_jitter": int,
-        "listening_steps": int,
-        "store_during": Literal["evaluation", "listening", "always"],
-        "self_insemination": bool,
-        "capacity": int,
-        "selection": ComponentSpec,
-        "variation": ComponentSpec,
-    }
-    ns = {"__annotations__": annotations, "__doc__": doc, **fields}
-    return attrs.frozen(type(name, (), ns))
+@attrs.frozen
+class VanillaParams:
+    """Parameters of `vanilla-ee` (the other variants change only defaults)."""
+
+    evaluation_steps: int = param(
+        800,
+        help="T_e, length of the evaluation phase",
+        unit="steps",
+        validator=at_least(1),
+    )
+    evaluation_jitter: int = param(
+        0,
+        help="U: each evaluation lasts T_e - U{0..jitter} steps, redrawn per "
+        "robot and generation",
+        unit="steps",
+        validator=at_least(0),
+    )
+    listening_steps: int = param(
+        0,
+        help="T_l, length of the listening phase (0 = none)",
+        unit="steps",
+        validator=at_least(0),
+    )
+    store_during: Store = param(
+        "evaluation",
+        help="when received genomes are stored: evaluation, listening or always",
+    )
+    self_insemination: bool = param(
+        True, help="add the robot's own genome to its list before selection"
+    )
+    capacity: int = param(
+        10_000,
+        help="local list capacity; when full a newcomer replaces the least "
+        "fit entry if at least as fit",
+        validator=at_least(1),
+    )
+    selection: ComponentSpec = component(
+        "selection", "tournament", help="parent selection"
+    )
+    variation: ComponentSpec = component(
+        "variation", "gaussian", help="mutation operator"
+    )
 
 
-VanillaParams = _params_class(
-    "VanillaParams",
-    "Parameters of `vanilla-ee`.",
-    T_e=800,
-    jitter=0,
-    listen=0,
-    store="evaluation",
-    self_ins=True,
-    selection="tournament",
-)
-TwoPhaseParams = _params_class(
-    "TwoPhaseParams",
-    "Parameters of `two-phase-medea`.",
-    T_e=2000,
-    jitter=500,
-    listen=200,
-    store="listening",
-    self_ins=True,
-    selection="tournament",
-)
-MedeaParams = _params_class(
-    "MedeaParams",
-    "Parameters of `medea`.",
-    T_e=800,
-    jitter=0,
-    listen=0,
-    store="always",
-    self_ins=False,
-    selection="random",
-)
+@attrs.frozen
+class TwoPhaseParams(VanillaParams):
+    """Parameters of `two-phase-medea` (thesis Table 5.1 defaults)."""
+
+    evaluation_steps: int = param(
+        2000,
+        help="T_e, length of the evaluation phase",
+        unit="steps",
+        validator=at_least(1),
+    )
+    evaluation_jitter: int = param(
+        500,
+        help="U: each evaluation lasts T_e - U{0..jitter} steps, redrawn per "
+        "robot and generation",
+        unit="steps",
+        validator=at_least(0),
+    )
+    listening_steps: int = param(
+        200,
+        help="T_l, length of the listening phase (0 = none)",
+        unit="steps",
+        validator=at_least(0),
+    )
+    store_during: Store = param(
+        "listening",
+        help="when received genomes are stored: evaluation, listening or always",
+    )
+
+
+@attrs.frozen
+class MedeaParams(VanillaParams):
+    """Parameters of `medea` (Bredeche's original: no task signal)."""
+
+    store_during: Store = param(
+        "always",
+        help="when received genomes are stored: evaluation, listening or always",
+    )
+    self_insemination: bool = param(
+        False, help="add the robot's own genome to its list before selection"
+    )
+    selection: ComponentSpec = component("selection", "random", help="parent selection")
 
 
 class EmbodiedEvolution(Strategy):

@@ -61,8 +61,10 @@ def run(scenario, out, seed, steps, overrides, overwrite, quiet):
     from .store import RunData
 
     sc = prepare_scenario(scenario, seed=seed, steps=steps, overrides=list(overrides))
-    if sc.sweep:
-        axes = ", ".join(sc.sweep)
+    fixed = {o.split("=", 1)[0].strip() for o in overrides}
+    unfixed = [axis for axis in sc.sweep if axis not in fixed]
+    if unfixed:
+        axes = ", ".join(unfixed)
         click.echo(
             f"note: single run with the base values of the sweep axes ({axes}); "
             f"fix an axis with --set KEY=VALUE.",

@@ -212,7 +212,7 @@ class Evaluations:
     step: int
 
 
-@attrs.define
+@attrs.frozen
 class StrategyEvents:
     """What a strategy step changed: births, evaluations, new controllers."""
 

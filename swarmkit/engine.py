@@ -8,6 +8,9 @@ or displays — the HDF5 store and the progress bar are observers.
 
 from __future__ import annotations
 
+import contextlib
+import signal
+import threading
 import time
 import zlib
 from collections.abc import Iterable
@@ -17,6 +20,28 @@ import numpy as np
 from .components import StrategyEvents
 from .params import ComponentSpec
 from .scenario import Scenario
+
+
+@contextlib.contextmanager
+def _deferred_interrupts(run: Run):
+    """Turn the first Ctrl-C into `run.interrupt_requested` (checked every
+    step), so the run stops between steps rather than inside a numba kernel
+    or an HDF5 write; a second Ctrl-C interrupts at once. Only in the main
+    thread (elsewhere signals cannot be handled)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        if run.interrupt_requested or run.status != "running":
+            raise KeyboardInterrupt
+        run.interrupt_requested = True
+
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 class ComponentFailed(Exception):
@@ -65,6 +90,8 @@ class Run:
         self.body = setup.robot.params
         self.n_robots = int(self.body.count)
         self._labels: dict[str, str] = {}
+        #: set by Ctrl-C (SIGINT): the run stops cleanly at the next step
+        self.interrupt_requested = False
 
     # -- services for components -----------------------------------------------
     def rng(self, role: str) -> np.random.Generator:
@@ -159,23 +186,24 @@ class Run:
         """
         started = False
         error = None
-        try:
-            self._setup()
-            self.status = "running"
-            self.pm.hook.swarmkit_run_start(run=self)
-            started = True
-            self._loop()
-            self.status = "complete"
-        except KeyboardInterrupt:
-            self.status = "interrupted"
-            raise
-        except ComponentFailed as exc:
-            self.status = "failed"
-            error = str(exc)
-            raise
-        finally:
-            if started or self.status in ("failed", "interrupted"):
-                self._end(error, started)
+        with _deferred_interrupts(self):
+            try:
+                self._setup()
+                self.status = "running"
+                self.pm.hook.swarmkit_run_start(run=self)
+                started = True
+                self._loop()
+                self.status = "complete"
+            except KeyboardInterrupt:
+                self.status = "interrupted"
+                raise
+            except ComponentFailed as exc:
+                self.status = "failed"
+                error = str(exc)
+                raise
+            finally:
+                if started or self.status in ("failed", "interrupted"):
+                    self._end(error, started)
         return self.status
 
     def _end(self, error, started) -> None:
@@ -197,6 +225,8 @@ class Run:
         t0 = time.perf_counter()
         try:
             for t in range(self.step, self.steps):
+                if self.interrupt_requested:
+                    raise KeyboardInterrupt
                 role = "world"
                 if respawn:
                     world.respawn_items()

@@ -216,7 +216,7 @@ def test_ctrl_c_closes_the_file_as_interrupted(tmp_path):
     assert running.status == "running"
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130 and "Traceback" not in err
+    assert proc.returncode == 130 and "Traceback" not in err, err
     assert "interrupted" in err
     run = swarmkit.load(path)
     assert run.status == "interrupted"

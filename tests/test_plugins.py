@@ -146,3 +146,20 @@ def test_example_rank_selection_probabilities():
     fitness = np.array([5.0, 1.0, 3.0, 4.0, 2.0])
     counts = np.bincount([sel.select(fitness) for _ in range(5000)], minlength=5)
     assert counts[1] == 0 and counts[0] > counts[3] > counts[2] > counts[4]
+
+
+def test_everything_a_run_needs_pickles(registry, small):
+    # process pools and Dask workers ship scenarios and parameters by pickle
+    import pickle
+
+    sc = load_scenario(small, registry=registry)
+    assert pickle.loads(pickle.dumps(sc.setup)) == sc.setup
+    for _, _, entry in registry.items():
+        params = (
+            entry.cls.Params()
+            if not fields_of(entry.cls.Params)
+            or all(f.default is not attrs.NOTHING for f in fields_of(entry.cls.Params))
+            else None
+        )
+        if params is not None:
+            assert pickle.loads(pickle.dumps(params)) == params
