@@ -90,9 +90,12 @@ def point_segment_distance(points, seg):
 
 
 @numba.njit(cache=True, inline="always")
-def _seg_dist2(px, py, ax, ay, bx, by):
-    ex = bx - ax
-    ey = by - ay
+def _seg_dist2(px, py, segments, s):
+    """Squared distance from (px, py) to segment s of the (S, 4) array."""
+    ax = segments[s, 0]
+    ay = segments[s, 1]
+    ex = segments[s, 2] - ax
+    ey = segments[s, 3] - ay
     wx = px - ax
     wy = py - ay
     ee = ex * ex + ey * ey
@@ -329,87 +332,59 @@ def move_robots(
     r2 = radius * radius
     fp2 = item_footprint * item_footprint
     for i in range(n):
-        if not active[i]:
-            actual_speed[i] = 0.0
-            collided[i] = False
-            _footprint(
-                i,
-                pos,
-                item_pos,
-                item_active,
-                fp2,
-                i_start,
-                i_order,
-                x0,
-                y0,
-                cs,
-                gx,
-                gy,
-                on_item,
-            )
-            continue
-        h = heading[i] + turn[i]
-        while h >= math.pi:
-            h -= two_pi
-        while h < -math.pi:
-            h += two_pi
-        heading[i] = h
-        c = math.cos(h)
-        s = math.sin(h)
-        v = speed[i]
-        collided[i] = False
         actual_speed[i] = 0.0
-        for _attempt in range(2):
-            x = pos[i, 0] + v * c
-            y = pos[i, 1] + v * s
-            blocked = False
-            cx, cy = _cell(x, y, x0, y0, cs, gx, gy)
-            cell = cy * gx + cx
-            for idx in range(w_start[cell], w_start[cell + 1]):
-                w = w_list[idx]
-                if (
-                    _seg_dist2(
-                        x,
-                        y,
-                        segments[w, 0],
-                        segments[w, 1],
-                        segments[w, 2],
-                        segments[w, 3],
-                    )
-                    < r2
-                ):
-                    blocked = True
+        collided[i] = False
+        if active[i]:  # inactive robots stand still
+            h = heading[i] + turn[i]
+            while h >= math.pi:
+                h -= two_pi
+            while h < -math.pi:
+                h += two_pi
+            heading[i] = h
+            c = math.cos(h)
+            s = math.sin(h)
+            v = speed[i]
+            for _attempt in range(2):
+                x = pos[i, 0] + v * c
+                y = pos[i, 1] + v * s
+                blocked = False
+                cx, cy = _cell(x, y, x0, y0, cs, gx, gy)
+                cell = cy * gx + cx
+                for idx in range(w_start[cell], w_start[cell + 1]):
+                    w = w_list[idx]
+                    if _seg_dist2(x, y, segments, w) < r2:
+                        blocked = True
+                        break
+                x_lo = max(cx - 1, 0)
+                x_hi = min(cx + 1, gx - 1)
+                ny = max(cy - 1, 0)
+                while not blocked and ny < min(cy + 2, gy):
+                    row = ny * gx
+                    for idx in range(r_start[row + x_lo], r_start[row + x_hi + 1]):
+                        j = r_order[idx]
+                        dx = pos[j, 0] - x
+                        dy = pos[j, 1] - y
+                        if j != i and dx * dx + dy * dy < rr:
+                            blocked = True
+                            break
+                    for idx in range(i_start[row + x_lo], i_start[row + x_hi + 1]):
+                        j = i_order[idx]
+                        dx = item_pos[j, 0] - x
+                        dy = item_pos[j, 1] - y
+                        if item_active[j] and dx * dx + dy * dy < ri:
+                            blocked = True
+                            break
+                    ny += 1
+                if not blocked:
+                    pos[i, 0] = x
+                    pos[i, 1] = y
+                    actual_speed[i] = v
                     break
-            x_lo = max(cx - 1, 0)
-            x_hi = min(cx + 1, gx - 1)
-            ny = max(cy - 1, 0)
-            while not blocked and ny < min(cy + 2, gy):
-                row = ny * gx
-                for idx in range(r_start[row + x_lo], r_start[row + x_hi + 1]):
-                    j = r_order[idx]
-                    dx = pos[j, 0] - x
-                    dy = pos[j, 1] - y
-                    if j != i and dx * dx + dy * dy < rr:
-                        blocked = True
-                        break
-                for idx in range(i_start[row + x_lo], i_start[row + x_hi + 1]):
-                    j = i_order[idx]
-                    dx = item_pos[j, 0] - x
-                    dy = item_pos[j, 1] - y
-                    if item_active[j] and dx * dx + dy * dy < ri:
-                        blocked = True
-                        break
-                ny += 1
-            if not blocked:
-                pos[i, 0] = x
-                pos[i, 1] = y
-                actual_speed[i] = v
-                break
-            collided[i] = True
-            if abs(v) > 1.0:
-                v = v - math.copysign(1.0, v)
-            else:
-                break
+                collided[i] = True
+                if abs(v) > 1.0:
+                    v = v - math.copysign(1.0, v)
+                else:
+                    break
         _footprint(
             i,
             pos,
@@ -567,12 +542,7 @@ def first_free(
         y = candidates[c, 1]
         free = True
         for s in range(segments.shape[0]):
-            if (
-                _seg_dist2(
-                    x, y, segments[s, 0], segments[s, 1], segments[s, 2], segments[s, 3]
-                )
-                < c2
-            ):
+            if _seg_dist2(x, y, segments, s) < c2:
                 free = False
                 break
         if free:
