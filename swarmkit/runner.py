@@ -104,8 +104,20 @@ def run_scenario(
 def execute(
     scenario: Scenario, *, out=None, overwrite=False, observers=(), progress=False
 ) -> RunResult:
-    """Run an already validated scenario; return a `RunResult`."""
-    path = run_path(scenario, out)
+    """Run an already validated scenario into its default file under `out`."""
+    return execute_at(
+        scenario,
+        run_path(scenario, out),
+        overwrite=overwrite,
+        observers=observers,
+        progress=progress,
+    )
+
+
+def execute_at(
+    scenario: Scenario, path: Path, *, overwrite=False, observers=(), progress=False
+) -> RunResult:
+    """Run an already validated scenario into the run file `path`."""
     if check_output(path, scenario, overwrite):
         return RunResult(path, reused=True)
     path.with_suffix(".toml").write_text(scenario.to_toml(), encoding="utf-8")

@@ -1,0 +1,368 @@
+"""Experiments: every sweep condition x every replicate, into one folder.
+
+A scenario whose `[sweep]` has axes left open (not fixed with `--set`), or
+that asks for more than one replicate, is an *experiment*. Its folder holds
+
+    OUT/experiment.toml        the resolved scenario with its [sweep] table
+    OUT/index.csv              one row per run: condition, replicate, seed,
+                               axis values, file, status, error
+    OUT/<condition>/rep-NNN.h5 one run file per (condition, replicate), with
+                               its resolved single-run scenario beside it
+
+Conditions are named from the axis values (`pressure=0.5`). The seed of a
+run comes from the scenario seed and the run's position in the grid — the
+index of each axis value in the scenario's `[sweep]` lists and the
+replicate number — through `numpy.random.SeedSequence`, never from the
+worker that runs it, so any executor gives identical files. Re-running the
+command keeps complete runs and redoes the rest; narrowing the axes or the
+replicates runs a subset of the same grid.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import itertools
+import math
+import re
+import tomllib
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import attrs
+import numpy as np
+import tomli_w
+
+from .errors import OutputError, ScenarioError
+from .scenario import Scenario, set_dotted
+
+INDEX_COLUMNS = ("condition", "replicate", "seed", "file", "status", "error")
+
+
+@attrs.frozen
+class PlannedRun:
+    """One (condition, replicate) of an experiment."""
+
+    condition: str
+    values: tuple[tuple[str, Any], ...]  # (dotted key, value) per axis
+    replicate: int
+    seed: int
+    file: str  # relative to the experiment folder
+    scenario: dict = attrs.field(eq=False, repr=False)  # resolved, single run
+
+
+def condition_label(values: Sequence[tuple[str, Any]]) -> str:
+    """`pressure=0.5,sigma=0.1` from the axis values (short keys if unique)."""
+    if not values:
+        return "base"
+    short = [key.rsplit(".", 1)[-1] for key, _ in values]
+    keys = short if len(set(short)) == len(short) else [key for key, _ in values]
+    text = ",".join(f"{k}={_fmt(v)}" for k, (_, v) in zip(keys, values, strict=True))
+    return re.sub(r"[^\w.,=+-]", "_", text)
+
+
+def _fmt(value) -> str:
+    if isinstance(value, float) and value.is_integer():
+        return f"{value:.1f}"
+    return str(value)
+
+
+def run_seed(seed: int, position: Sequence[int], replicate: int) -> int:
+    """The seed of the run at `position` in the grid (non-negative, 63-bit)."""
+    seq = np.random.SeedSequence(seed, spawn_key=(*position, replicate))
+    return int(seq.generate_state(1, np.uint64)[0] >> np.uint64(1))
+
+
+def is_experiment(scenario: Scenario, fixed: Sequence[str] = ()) -> bool:
+    """True if the scenario has open sweep axes or several replicates."""
+    open_axes = [k for k in scenario.sweep if k not in fixed]
+    return bool(open_axes) or scenario.meta.replicates > 1
+
+
+def plan(
+    scenario: Scenario,
+    *,
+    fixed: Sequence[str] = (),
+    axes: dict[str, list] | None = None,
+    replicates: int | None = None,
+) -> list[PlannedRun]:
+    """Every run of the experiment, in grid order.
+
+    :param fixed: sweep keys fixed by overrides (their base value is used,
+        and must be one of the axis values).
+    :param axes: narrowed axes, key -> subset of the scenario's values.
+    :param replicates: replicate count (default: `scenario.replicates`).
+    """
+    base = scenario.to_dict()
+    sweep = {k: list(v) for k, v in scenario.sweep.items()}
+    chosen: dict[str, list[int]] = {k: list(range(len(v))) for k, v in sweep.items()}
+    for key in fixed:
+        if key in sweep:
+            value = _get(base, key)
+            chosen[key] = [_position(sweep, key, value, "--set")]
+    for key, values in (axes or {}).items():
+        if key not in sweep:
+            raise ScenarioError(
+                scenario.source,
+                f"sweep.{key}",
+                f"is not a sweep axis; axes: {', '.join(sweep) or '(none)'}",
+            )
+        chosen[key] = [_position(sweep, key, v, "--axis") for v in values]
+    n_rep = scenario.meta.replicates if replicates is None else replicates
+    base.pop("sweep", None)
+    keys = list(sweep)
+    runs = []
+    for position in itertools.product(*(chosen[k] for k in keys)):
+        values = tuple((k, sweep[k][i]) for k, i in zip(keys, position, strict=True))
+        label = condition_label(values)
+        for rep in range(n_rep):
+            seed = run_seed(scenario.meta.seed, position, rep)
+            data = copy.deepcopy(base)
+            for key, value in values:
+                set_dotted(data, key, value, scenario.source)
+            data["scenario"]["seed"] = seed
+            data["scenario"]["replicates"] = 1
+            file = f"{label}/rep-{rep:03d}.h5"
+            runs.append(PlannedRun(label, values, rep, seed, file, data))
+    return runs
+
+
+def _get(data: dict, key: str):
+    node = data
+    for part in key.split("."):
+        node = node[part]
+    return node
+
+
+def _position(sweep: dict, key: str, value, option: str) -> int:
+    values = sweep[key]
+    for i, v in enumerate(values):
+        if v == value:
+            return i
+    raise ScenarioError(
+        option,
+        key,
+        f"{value!r} is not one of the sweep values {values}; a run's seed comes "
+        f"from its position in the grid, so narrow to those values",
+    )
+
+
+def identity(scenario: Scenario) -> str:
+    """What makes two experiments the same: the resolved scenario without
+    the replicate count and without the base values of the sweep axes."""
+    data = scenario.to_dict()
+    data["scenario"].pop("replicates", None)
+    for key in scenario.sweep:
+        parent = _get(data, key.rsplit(".", 1)[0]) if "." in key else data
+        parent.pop(key.rsplit(".", 1)[-1], None)
+    return tomli_w.dumps(data)
+
+
+def prepare_folder(folder: Path, scenario: Scenario, overwrite: bool) -> None:
+    """Create or check the experiment folder; refuse one of another experiment."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / ".swarmkit-write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise OutputError(
+            f"{folder}: the output folder cannot be written "
+            f"({exc.strerror or exc}). Choose another with --out."
+        ) from None
+    marker = folder / "experiment.toml"
+    if marker.exists() and not overwrite:
+        from .scenario import load_scenario
+
+        try:
+            theirs = identity(load_scenario(marker, registry=scenario.registry))
+        except ScenarioError as exc:
+            raise OutputError(
+                f"{folder} holds an experiment whose scenario no longer loads "
+                f"({exc}); use another --out folder, or --overwrite."
+            ) from None
+        mine = identity(scenario)
+        if theirs != mine:
+            raise OutputError(
+                f"{folder} holds another experiment "
+                f"({_first_difference(theirs, mine)}); refusing to mix its runs "
+                f"with these. Use another --out folder, or --overwrite to start "
+                f"this experiment there."
+            )
+    elif not marker.exists() and any(folder.glob("*.h5")) and not overwrite:
+        raise OutputError(
+            f"{folder} already holds run files that are not part of an "
+            f"experiment; use another --out folder, or --overwrite."
+        )
+    marker.write_text(scenario.to_toml())
+
+
+def _first_difference(theirs: str, mine: str) -> str:
+    a, b = _flat(tomllib.loads(theirs)), _flat(tomllib.loads(mine))
+    for key in sorted(set(a) | set(b)):
+        if a.get(key) != b.get(key):
+            return f"{key} is {a.get(key)!r} there, {b.get(key)!r} here"
+    return "it differs"
+
+
+def _flat(data, prefix=""):
+    out = {}
+    if isinstance(data, dict):
+        for k, v in data.items():
+            out.update(_flat(v, f"{prefix}{k}."))
+    elif isinstance(data, list) and data and isinstance(data[0], dict):
+        for i, v in enumerate(data):
+            out.update(_flat(v, f"{prefix[:-1]}[{i}]."))
+    else:
+        out[prefix[:-1]] = data
+    return out
+
+
+def write_index(folder: Path, runs: list[PlannedRun], status: dict[str, tuple]) -> None:
+    """Rewrite index.csv (atomically): every planned run and its status."""
+    axes = [k for k, _ in runs[0].values] if runs else []
+    rows = []
+    old = read_index(folder)
+    for row in old:  # keep runs of this experiment that are not in this plan
+        if row["file"] not in {r.file for r in runs}:
+            rows.append(row)
+    for r in runs:
+        st, err = status.get(r.file, ("planned", ""))
+        row = {
+            "condition": r.condition,
+            "replicate": r.replicate,
+            "seed": r.seed,
+            "file": r.file,
+            "status": st,
+            "error": err,
+        }
+        row.update({k: v for k, v in r.values})
+        rows.append(row)
+    tmp = folder / ".index.csv.tmp"
+    with tmp.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=[*INDEX_COLUMNS, *axes])
+        writer.writeheader()
+        writer.writerows(rows)
+    tmp.replace(folder / "index.csv")
+
+
+def read_index(folder: Path) -> list[dict]:
+    """The rows of index.csv ([] if there is none)."""
+    path = Path(folder) / "index.csv"
+    if not path.exists():
+        return []
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def eta_text(seconds: float) -> str:
+    """h:mm:ss (or m:ss)."""
+    if not math.isfinite(seconds):
+        return "?"
+    s = int(seconds)
+    return (
+        f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}"
+        if s >= 3600
+        else (f"{s // 60}:{s % 60:02d}")
+    )
+
+
+@attrs.frozen
+class ExperimentResult:
+    """What `run_experiment` did."""
+
+    folder: Path
+    total: int
+    complete: int
+    failed: int
+    interrupted: int
+    skipped: int  # complete before this invocation, kept
+    errors: tuple[tuple[str, str], ...] = ()  # (file, error) of failed runs
+
+
+def run_experiment(
+    scenario: Scenario,
+    *,
+    out=None,
+    fixed: Sequence[str] = (),
+    axes: dict[str, list] | None = None,
+    replicates: int | None = None,
+    executor: str = "local",
+    jobs: int = 1,
+    scheduler: str | None = None,
+    overwrite: bool = False,
+    progress=None,
+) -> ExperimentResult:
+    """Run every planned run not yet complete; see the module docstring.
+
+    :param progress: optional callable receiving a dict (done, running,
+        failed, total, eta_s) after each run.
+    """
+    from .errors import RunFileError
+    from .executors import make_executor
+    from .scenario import load_scenario
+    from .store import RunData
+
+    folder = Path(out) if out is not None else Path("runs") / scenario.meta.name
+    runs = plan(scenario, fixed=fixed, axes=axes, replicates=replicates)
+    prepare_folder(folder, scenario, overwrite)
+    status: dict[str, tuple[str, str]] = {}
+    todo = []
+    for r in runs:
+        path = folder / r.file
+        resolved = load_scenario(r.scenario, registry=scenario.registry).to_toml()
+        if path.exists():
+            try:
+                old = RunData(path)
+                if old.status == "complete" and old.scenario_toml == resolved:
+                    status[r.file] = ("complete", "")
+                    continue
+            except RunFileError:
+                pass  # unreadable: run it again
+        todo.append({"scenario": r.scenario, "path": str(path)})
+    skipped = len(runs) - len(todo)
+    write_index(folder, runs, status)
+    by_path = {str(folder / r.file): r.file for r in runs}
+    counts = {"complete": 0, "failed": 0, "interrupted": 0}
+    errors = []
+    walls: list[float] = []
+    ex = make_executor(executor, jobs, scheduler) if todo else None
+    try:
+        for outcome in ex.results(todo) if ex else ():
+            file = by_path[outcome["path"]]
+            status[file] = (outcome["status"], outcome.get("error", ""))
+            counts[outcome["status"]] = counts.get(outcome["status"], 0) + 1
+            if outcome["status"] == "failed":
+                errors.append((file, outcome.get("error", "")))
+            walls.append(outcome.get("wall_s", 0.0))
+            write_index(folder, runs, status)
+            if progress is not None:
+                finished = sum(counts.values())
+                remaining = len(todo) - finished
+                eta = (
+                    np.mean(walls) * remaining / max(1, ex.workers)
+                    if walls
+                    else math.inf
+                )
+                progress(
+                    {
+                        "done": skipped + counts["complete"],
+                        "failed": counts["failed"],
+                        "running": min(ex.workers, remaining),
+                        "total": len(runs),
+                        "eta_s": eta,
+                    }
+                )
+    finally:
+        if ex is not None:
+            ex.close()
+    return ExperimentResult(
+        folder,
+        len(runs),
+        skipped + counts["complete"],
+        counts["failed"],
+        counts["interrupted"],
+        skipped,
+        tuple(errors),
+    )
