@@ -70,6 +70,13 @@ def load(path):
     return RunData(path)
 
 
+def load_experiment(path):
+    """Open an experiment folder; return a `swarmkit.report.Experiment`."""
+    from .report import Experiment
+
+    return Experiment(path)
+
+
 __all__ = [
     "Actuator",
     "Births",
@@ -102,6 +109,7 @@ __all__ = [
     "component",
     "hookimpl",
     "load",
+    "load_experiment",
     "param",
     "run",
 ]

@@ -53,21 +53,84 @@ def main():
     " Repeatable.",
 )
 @click.option("--overwrite", is_flag=True, help="Replace a different run in the way.")
-@click.option("--quiet", is_flag=True, help="No progress bar.")
+@click.option("--quiet", is_flag=True, help="No progress display.")
+@click.option(
+    "--replicates",
+    type=click.IntRange(min=1),
+    help="Replicates per condition (default: scenario.replicates).",
+)
+@click.option(
+    "--axis",
+    "axes",
+    multiple=True,
+    metavar="KEY=V1,V2",
+    help="Run only these values of a sweep axis. Repeatable.",
+)
+@click.option(
+    "--jobs",
+    type=click.IntRange(min=1),
+    default=1,
+    show_default=True,
+    help="Runs at a time (local processes, or local Dask workers).",
+)
+@click.option(
+    "--executor",
+    type=click.Choice(["local", "dask"]),
+    default="local",
+    show_default=True,
+    help="Where the runs of an experiment execute.",
+)
+@click.option(
+    "--scheduler",
+    metavar="ADDR",
+    help="Dask scheduler, tcp://HOST:PORT (default: a local cluster).",
+)
 @_clean_errors
-def run(scenario, out, seed, steps, overrides, overwrite, quiet):
-    """Run SCENARIO once; write its HDF5 run file and print a summary."""
+def run(
+    scenario,
+    out,
+    seed,
+    steps,
+    overrides,
+    overwrite,
+    quiet,
+    replicates,
+    axes,
+    jobs,
+    executor,
+    scheduler,
+):
+    """Run SCENARIO: one run, or every sweep condition x replicate.
+
+    A scenario with open sweep axes, or more than one replicate, is an
+    experiment: all its runs go into one folder (--out), with an index;
+    running it again keeps finished runs and redoes the others.
+    """
+    from .experiment import is_experiment
     from .runner import execute, prepare_scenario
     from .store import RunData
 
     sc = prepare_scenario(scenario, seed=seed, steps=steps, overrides=list(overrides))
-    fixed = {o.split("=", 1)[0].strip() for o in overrides}
-    unfixed = [axis for axis in sc.sweep if axis not in fixed]
-    if unfixed:
-        axes = ", ".join(unfixed)
+    fixed = [o.split("=", 1)[0].strip() for o in overrides]
+    narrowed = dict(_parse_axis(a) for a in axes)
+    multi = replicates is not None and replicates > 1
+    if multi or narrowed or is_experiment(sc, fixed):
+        _run_experiment(
+            sc,
+            out,
+            fixed,
+            narrowed,
+            replicates,
+            jobs,
+            executor,
+            scheduler,
+            overwrite,
+            quiet,
+        )
+        return
+    if executor == "dask" or scheduler:
         click.echo(
-            f"note: single run with the base values of the sweep axes ({axes}); "
-            f"fix an axis with --set KEY=VALUE.",
+            "note: a single run executes here; --executor applies to experiments.",
             err=True,
         )
     result = execute(sc, out=out, overwrite=overwrite, progress=not quiet)
@@ -78,6 +141,68 @@ def run(scenario, out, seed, steps, overrides, overwrite, quiet):
             f"complete); kept it. Use --overwrite to run it again."
         )
     click.echo(summary_text(data))
+
+
+def _parse_axis(text: str) -> tuple[str, list]:
+    import tomllib
+
+    from .errors import ScenarioError
+
+    if "=" not in text:
+        raise ScenarioError("--axis", text, "must have the form KEY=V1,V2,...")
+    key, raw = (t.strip() for t in text.split("=", 1))
+    try:
+        values = tomllib.loads(f"v = [{raw}]")["v"]
+    except tomllib.TOMLDecodeError:
+        values = [v.strip() for v in raw.split(",")]
+    return key, values
+
+
+def _run_experiment(
+    sc, out, fixed, axes, replicates, jobs, executor, scheduler, overwrite, quiet
+):
+    from .experiment import eta_text, run_experiment
+
+    tty = sys.stderr.isatty()
+
+    def progress(p):
+        if quiet:
+            return
+        text = (
+            f"runs {p['done']}/{p['total']} done, {p['running']} running, "
+            f"{p['failed']} failed, ETA {eta_text(p['eta_s'])}"
+        )
+        click.echo(("\r" + text + " " * 8) if tty else text, err=True, nl=not tty)
+
+    result = run_experiment(
+        sc,
+        out=out,
+        fixed=fixed,
+        axes=axes,
+        replicates=replicates,
+        executor=executor,
+        jobs=jobs,
+        scheduler=scheduler,
+        overwrite=overwrite,
+        progress=progress,
+    )
+    if tty and not quiet:
+        click.echo("", err=True)
+    kept = f" ({result.skipped} already complete, kept)" if result.skipped else ""
+    click.echo(
+        f"experiment {result.folder}: {result.total} runs, "
+        f"{result.complete} complete{kept}, {result.failed} failed, "
+        f"{result.interrupted} interrupted"
+    )
+    click.echo(
+        f"index {result.folder / 'index.csv'}; report with: swarmkit report "
+        f"{result.folder}"
+    )
+    if result.failed:
+        lines = [f"  {file}: {error}" for file, error in result.errors]
+        raise click.ClickException(
+            f"{result.failed} run(s) failed; the others went on:\n" + "\n".join(lines)
+        )
 
 
 def summary_text(data) -> str:
@@ -164,6 +289,44 @@ def _show(value) -> str:
     if hasattr(value, "__attrs_attrs__"):
         return "{table}"
     return repr(value)
+
+
+@main.command()
+@click.argument("experiment", type=click.Path(file_okay=False))
+@click.option(
+    "--budget",
+    type=click.FloatRange(0, 1, min_open=True, max_open=True),
+    default=0.9,
+    show_default=True,
+    help="Fraction of the generations before the final window (f_c, f_b).",
+)
+@click.option(
+    "--target",
+    "target_frac",
+    default=0.75,
+    show_default=True,
+    type=click.FloatRange(0, 1, min_open=True),
+    help="Target as a fraction of the maximum over all runs (g_f, f_a).",
+)
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False),
+    help="Where to write CSV and figures (default: EXPERIMENT/report).",
+)
+@click.option("--no-plots", is_flag=True, help="Skip the figures.")
+@_clean_errors
+def report(experiment, budget, target_frac, out, no_plots):
+    """Online measures, statistics and figures of an EXPERIMENT folder."""
+    from .report import write_report
+
+    text, _ = write_report(
+        experiment,
+        budget=budget,
+        target_frac=target_frac,
+        out=out,
+        plots=False if no_plots else None,
+    )
+    click.echo(text)
 
 
 @main.command()

@@ -139,8 +139,9 @@ class Dask(Executor):
         futures = self.client.map(run_task, tasks, pure=False)
         by_key = {f.key: t for f, t in zip(futures, tasks, strict=True)}
         try:
-            for future in distributed.as_completed(futures):
-                yield _outcome(future, by_key[future.key])
+            with self.client.as_current():
+                for future in distributed.as_completed(futures):
+                    yield _outcome(future, by_key[future.key])
         except BaseException:
             self.client.cancel(futures)
             raise

@@ -1,0 +1,253 @@
+"""Experiments read back: runs by condition, online measures, statistics.
+
+`load_experiment(folder)` reads an experiment folder (see
+`swarmkit.experiment`); `write_report` computes the thesis's online measures
+per run (`swarmkit.metrics`), a median / interquartile table per condition
+and the pairwise two-sided Mann–Whitney U tests, and writes them as CSV
+(and as figures with the `plot` extra).
+
+Runs of different lengths are aligned by truncating every run to the
+shortest one's generation count (the report says so); incomplete runs and
+unreadable files are skipped, named and counted.
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from . import metrics
+from .errors import RunFileError, SwarmkitError
+from .experiment import read_index
+from .store import RunData
+
+
+class Experiment:
+    """The runs of one experiment folder, grouped by condition.
+
+    Attributes: `folder`, `scenario` (the experiment's resolved scenario,
+    a dict), `axes` (sweep keys), `conditions` (labels, in grid order),
+    `runs` (label -> list of `RunData`, complete runs only), `skipped`
+    (list of (file, reason)), `generations` (the common generation count),
+    `lengths` (label -> generation count of each run).
+    """
+
+    def __init__(self, folder):
+        import tomllib
+
+        self.folder = Path(folder)
+        marker = self.folder / "experiment.toml"
+        if not marker.exists():
+            raise SwarmkitError(
+                f"{self.folder}: not an experiment folder (no experiment.toml); "
+                f"run one with swarmkit run SCENARIO --replicates N."
+            )
+        self.scenario = tomllib.loads(marker.read_text())
+        self.axes = list(self.scenario.get("sweep", {}))
+        rows = read_index(self.folder)
+        self.conditions: list[str] = []
+        self.values: dict[str, dict[str, str]] = {}
+        self.runs: dict[str, list[RunData]] = {}
+        self.skipped: list[tuple[str, str]] = []
+        for row in rows:
+            label = row["condition"]
+            if label not in self.runs:
+                self.conditions.append(label)
+                self.runs[label] = []
+                self.values[label] = {k: row.get(k, "") for k in self.axes}
+            path = self.folder / row["file"]
+            try:
+                run = RunData(path)
+            except RunFileError as exc:
+                self.skipped.append((row["file"], str(exc).split(": ", 1)[-1]))
+                continue
+            if run.status != "complete":
+                self.skipped.append((row["file"], f"status {run.status}"))
+                continue
+            self.runs[label].append(run)
+        self.lengths = {
+            c: [len(r.swarm_fitness) for r in rs] for c, rs in self.runs.items()
+        }
+        all_lengths = [n for ns in self.lengths.values() for n in ns]
+        self.generations = min(all_lengths) if all_lengths else 0
+
+    @property
+    def truncated(self) -> bool:
+        """Whether some runs have more generations than `generations`."""
+        return any(n > self.generations for ns in self.lengths.values() for n in ns)
+
+    def swarm_fitness(self, condition: str) -> np.ndarray:
+        """(runs, generations) swarm fitness of a condition, aligned."""
+        g = self.generations
+        runs = self.runs[condition]
+        if not runs:
+            return np.zeros((0, g))
+        return np.stack([r.swarm_fitness[:g] for r in runs])
+
+    def measures(
+        self, budget: float = 0.9, target_frac: float = 0.75
+    ) -> tuple[dict[str, dict[str, np.ndarray]], float]:
+        """Per condition, the four online measures of each run; and the target."""
+        groups = {c: self.swarm_fitness(c) for c in self.conditions if self.runs[c]}
+        if not groups or self.generations == 0:
+            raise SwarmkitError(
+                f"{self.folder}: no complete run with at least one generation to "
+                f"report on ({len(self.skipped)} skipped)."
+            )
+        target = metrics.target_of(groups, target_frac)
+        return (
+            {c: metrics.online_measures(f, target, budget) for c, f in groups.items()},
+            target,
+        )
+
+
+def load_experiment(folder) -> Experiment:
+    """Read an experiment folder."""
+    return Experiment(folder)
+
+
+def write_report(
+    folder, *, budget: float = 0.9, target_frac: float = 0.75, out=None, plots=None
+) -> tuple[str, Path]:
+    """Compute the report of an experiment; return (text, report folder).
+
+    Writes `measures.csv` (one row per run), `summary.csv` (median and
+    quartiles per condition and measure), `mann_whitney.csv` (every pair of
+    conditions per measure) and, if matplotlib is installed and `plots` is
+    not False, `swarm_fitness.png/.pdf` and `measures.png/.pdf`.
+    """
+    exp = load_experiment(folder)
+    per_condition, target = exp.measures(budget, target_frac)
+    out = Path(out) if out is not None else exp.folder / "report"
+    out.mkdir(parents=True, exist_ok=True)
+    lines = [
+        f"experiment {exp.folder}: {len(exp.conditions)} conditions, "
+        f"{sum(len(r) for r in exp.runs.values())} complete runs"
+        + (f", {len(exp.skipped)} skipped" if exp.skipped else ""),
+        f"generations {exp.generations}"
+        + (" (runs truncated to the shortest)" if exp.truncated else ""),
+        f"budget {budget:g} (b = generation "
+        f"{metrics.budget_index(exp.generations, budget)}), target "
+        f"{target_frac:g} x max = {target:g}",
+    ]
+    for file, reason in exp.skipped:
+        lines.append(f"  skipped {file}: {reason}")
+    _write_measures(out / "measures.csv", exp, per_condition)
+    summary = _summary(per_condition)
+    _write_rows(out / "summary.csv", summary)
+    lines += ["", _format_summary(summary)]
+    tests = _tests(per_condition)
+    _write_rows(out / "mann_whitney.csv", tests)
+    lines += ["", _format_tests(tests)]
+    if plots is not False:
+        try:
+            from .plots import plot_experiment
+        except ImportError:
+            if plots:
+                raise SwarmkitError(
+                    "figures need the plot extra: pip install 'swarmkit[plot]'"
+                ) from None
+        else:
+            files = plot_experiment(exp, per_condition, target, budget, out)
+            lines += ["", "figures: " + ", ".join(str(f) for f in files)]
+    lines.append(
+        f"CSV: {out / 'measures.csv'}, {out / 'summary.csv'}, "
+        f"{out / 'mann_whitney.csv'}"
+    )
+    return "\n".join(lines), out
+
+
+def _write_measures(path, exp, per_condition):
+    rows = []
+    for c, m in per_condition.items():
+        for i, run in enumerate(exp.runs[c]):
+            row = {
+                "condition": c,
+                "file": str(run.path.relative_to(exp.folder)),
+                "seed": run.attrs["seed"],
+            }
+            row.update(exp.values[c])
+            row.update({k: float(m[k][i]) for k in metrics.MEASURES})
+            rows.append(row)
+    _write_rows(path, rows)
+
+
+def _summary(per_condition) -> list[dict]:
+    rows = []
+    for c, m in per_condition.items():
+        for k in metrics.MEASURES:
+            q1, med, q3 = metrics.quartiles(m[k])
+            rows.append(
+                {
+                    "condition": c,
+                    "measure": k,
+                    "runs": len(m[k]),
+                    "median": med,
+                    "q1": q1,
+                    "q3": q3,
+                    "iqr": q3 - q1,
+                }
+            )
+    return rows
+
+
+def _tests(per_condition) -> list[dict]:
+    rows = []
+    for k in metrics.MEASURES:
+        samples = {c: m[k] for c, m in per_condition.items()}
+        for a, b, u, p in metrics.pairwise_mann_whitney(samples):
+            rows.append(
+                {
+                    "measure": k,
+                    "a": a,
+                    "b": b,
+                    "U": u,
+                    "p": p,
+                    "significant": bool(p < metrics.SIGNIFICANCE),
+                }
+            )
+    return rows
+
+
+def _write_rows(path: Path, rows: list[dict]) -> None:
+    if not rows:
+        path.write_text("")
+        return
+    with path.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def _format_summary(rows) -> str:
+    conditions = list(dict.fromkeys(r["condition"] for r in rows))
+    width = max(12, *(len(c) for c in conditions))
+    out = [
+        f"{'condition':<{width}} runs"
+        + "".join(f"  {k + ' median [IQR]':>26}" for k in metrics.MEASURES)
+    ]
+    for c in conditions:
+        cells = {r["measure"]: r for r in rows if r["condition"] == c}
+        line = f"{c:<{width}} {cells['f_c']['runs']:>4}"
+        for k in metrics.MEASURES:
+            cell = cells[k]
+            text = f"{cell['median']:.4g} [{cell['q1']:.4g}, {cell['q3']:.4g}]"
+            line += f"  {text:>26}"
+        out.append(line)
+    return "\n".join(out)
+
+
+def _format_tests(rows) -> str:
+    if not rows:
+        return "Mann-Whitney U: a single condition, nothing to compare."
+    out = [f"Mann-Whitney U, two-sided (* p < {metrics.SIGNIFICANCE})"]
+    for k in metrics.MEASURES:
+        for r in (r for r in rows if r["measure"] == k):
+            mark = "*" if r["significant"] else " "
+            out.append(
+                f"  {k:<4} {r['a']} vs {r['b']}: U = {r['U']:g}, "
+                f"p = {r['p']:.3g} {mark}"
+            )
+    return "\n".join(out)
