@@ -38,6 +38,7 @@ def test_docs_link_to_existing_files():
 
 
 def test_user_guide_python_example_runs(tmp_path, monkeypatch):
+    # ```python blocks are executed; ```py ones need data the test does not make
     guide = (ROOT / "docs" / "user-guide.md").read_text()
     blocks = re.findall(r"```python\n(.*?)```", guide, re.S)
     assert blocks
