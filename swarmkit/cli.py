@@ -174,18 +174,26 @@ def _run_experiment(
         )
         click.echo(("\r" + text + " " * 8) if tty else text, err=True, nl=not tty)
 
-    result = run_experiment(
-        sc,
-        out=out,
-        fixed=fixed,
-        axes=axes,
-        replicates=replicates,
-        executor=executor,
-        jobs=jobs,
-        scheduler=scheduler,
-        overwrite=overwrite,
-        progress=progress,
-    )
+    try:
+        result = run_experiment(
+            sc,
+            out=out,
+            fixed=fixed,
+            axes=axes,
+            replicates=replicates,
+            executor=executor,
+            jobs=jobs,
+            scheduler=scheduler,
+            overwrite=overwrite,
+            progress=progress,
+        )
+    except KeyboardInterrupt:
+        click.echo(
+            "\nswarmkit: interrupted; complete runs are kept, interrupted ones are "
+            "closed and readable. Run the same command again to finish.",
+            err=True,
+        )
+        sys.exit(130)
     if tty and not quiet:
         click.echo("", err=True)
     kept = f" ({result.skipped} already complete, kept)" if result.skipped else ""

@@ -8,9 +8,6 @@ or displays — the HDF5 store and the progress bar are observers.
 
 from __future__ import annotations
 
-import contextlib
-import signal
-import threading
 import time
 import zlib
 from collections.abc import Iterable
@@ -18,30 +15,9 @@ from collections.abc import Iterable
 import numpy as np
 
 from .components import StrategyEvents
+from .interrupts import InterruptState, deferred_sigint
 from .params import ComponentSpec
 from .scenario import Scenario
-
-
-@contextlib.contextmanager
-def _deferred_interrupts(run: Run):
-    """Turn the first Ctrl-C into `run.interrupt_requested` (checked every
-    step), so the run stops between steps rather than inside a numba kernel
-    or an HDF5 write; a second Ctrl-C interrupts at once. Only in the main
-    thread (elsewhere signals cannot be handled)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def handler(signum, frame):
-        if run.interrupt_requested or run.status != "running":
-            raise KeyboardInterrupt
-        run.interrupt_requested = True
-
-    previous = signal.signal(signal.SIGINT, handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
 
 
 class ComponentFailed(Exception):
@@ -90,8 +66,7 @@ class Run:
         self.body = setup.robot.params
         self.n_robots = int(self.body.count)
         self._labels: dict[str, str] = {}
-        #: set by Ctrl-C (SIGINT): the run stops cleanly at the next step
-        self.interrupt_requested = False
+        self._interrupt = InterruptState()  # Ctrl-C: stop at the next step
 
     # -- services for components -----------------------------------------------
     def rng(self, role: str) -> np.random.Generator:
@@ -186,9 +161,12 @@ class Run:
         """
         started = False
         error = None
-        with _deferred_interrupts(self):
+        with deferred_sigint() as interrupt:
+            self._interrupt = interrupt
+            interrupt.immediate = True  # during set-up, Ctrl-C stops at once
             try:
                 self._setup()
+                interrupt.immediate = False
                 self.status = "running"
                 self.pm.hook.swarmkit_run_start(run=self)
                 started = True
@@ -225,7 +203,7 @@ class Run:
         t0 = time.perf_counter()
         try:
             for t in range(self.step, self.steps):
-                if self.interrupt_requested:
+                if self._interrupt.requested:
                     raise KeyboardInterrupt
                 role = "world"
                 if respawn:

@@ -16,6 +16,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from .errors import SwarmkitError
+from .interrupts import absorb_sigint, deferred_sigint
 
 SCHEDULER_TIMEOUT_S = 5
 
@@ -26,7 +27,7 @@ class ExecutorError(SwarmkitError):
 
 def run_task(task: dict) -> dict:
     """Run one task {"scenario": dict, "path": str}; return its outcome dict."""
-    from .errors import RunFailed
+    from .errors import RunFailed, RunInterrupted
     from .runner import execute_at
     from .scenario import load_scenario
 
@@ -38,7 +39,7 @@ def run_task(task: dict) -> dict:
         outcome["status"] = "complete"
     except RunFailed as exc:
         outcome["error"] = str(exc)
-    except KeyboardInterrupt:
+    except (RunInterrupted, KeyboardInterrupt):
         outcome["status"] = "interrupted"
     except Exception as exc:  # a task must report, never raise
         outcome["error"] = f"{type(exc).__name__}: {exc}"
@@ -67,28 +68,48 @@ class InProcess(Executor):
 
     def results(self, tasks):
         for task in tasks:
-            yield run_task(task)
+            outcome = run_task(task)
+            yield outcome
+            if outcome["status"] == "interrupted":  # Ctrl-C: stop the experiment
+                raise KeyboardInterrupt
 
 
 class ProcessPool(Executor):
-    """A local process pool of `jobs` workers (spawned, not forked)."""
+    """A local process pool of `jobs` workers (spawned, not forked).
+
+    On Ctrl-C, runs not yet started are cancelled and the running ones stop
+    at their next step (status interrupted); their outcomes are still
+    reported before KeyboardInterrupt is raised.
+    """
 
     name = "process pool"
 
     def __init__(self, jobs: int):
         self.workers = jobs
         ctx = multiprocessing.get_context("spawn")
-        self.pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx)
+        self.pool = cf.ProcessPoolExecutor(
+            max_workers=jobs, mp_context=ctx, initializer=absorb_sigint
+        )
 
     def results(self, tasks):
         futures = {self.pool.submit(run_task, t): t for t in tasks}
-        try:
-            for future in cf.as_completed(futures):
-                yield _outcome(future, futures[future])
-        except BaseException:
-            for future in futures:
-                future.cancel()
-            raise
+        pending = set(futures)
+        with deferred_sigint() as interrupt:
+            stopping = False
+            while pending:
+                done, pending = cf.wait(
+                    pending, timeout=0.25, return_when=cf.FIRST_COMPLETED
+                )
+                if interrupt.requested and not stopping:
+                    stopping = True  # cancel what has not started; the
+                    for future in pending:  # running runs stop at their
+                        future.cancel()  # next step (their own handler)
+                    pending = {f for f in pending if not f.cancelled()}
+                for future in done:
+                    if not future.cancelled():
+                        yield _outcome(future, futures[future])
+        if stopping:
+            raise KeyboardInterrupt
 
     def close(self):
         self.pool.shutdown(wait=True, cancel_futures=True)

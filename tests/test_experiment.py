@@ -24,7 +24,7 @@ AXIS = "evolution.selection.pressure"
 
 
 def scenario(**changes):
-    data = testing.small_scenario(scenario__steps=300, **changes)
+    data = testing.small_scenario(**{"scenario__steps": 300, **changes})
     data["sweep"] = {AXIS: [0.0, 0.5, 1.0]}
     return data
 
@@ -263,3 +263,46 @@ def test_single_run_when_every_axis_is_fixed(tmp_path):
     )
     assert res.exit_code == 0, res.output
     assert Path(tmp_path / "small-seed3.h5").exists()
+
+
+def test_ctrl_c_stops_an_experiment_and_keeps_what_finished(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    data = scenario(scenario__steps=20000)
+    path = tmp_path / "exp.toml"
+    path.write_text(tomli_w.dumps(data))
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "swarmkit.cli",
+            "run",
+            str(path),
+            "--replicates",
+            "4",
+            "--jobs",
+            "2",
+            "--out",
+            str(tmp_path / "e"),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:  # wait until some runs are complete
+        if sum(r["status"] == "complete" for r in read_index(tmp_path / "e")) >= 1:
+            break
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C reaches the whole process group
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "interrupted" in err
+    statuses = [r["status"] for r in read_index(tmp_path / "e")]
+    assert "complete" in statuses and len(statuses) == 12
+    again = run_experiment(load_scenario(data), out=tmp_path / "e", replicates=4)
+    assert again.complete == 12 and again.skipped == statuses.count("complete")
