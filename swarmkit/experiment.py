@@ -159,43 +159,47 @@ def identity(scenario: Scenario) -> str:
     return tomli_w.dumps(data)
 
 
-def prepare_folder(folder: Path, scenario: Scenario, overwrite: bool) -> None:
-    """Create or check the experiment folder; refuse one of another experiment."""
+def check_folder(folder: Path, scenario: Scenario, overwrite: bool) -> None:
+    """Refuse a folder that holds another experiment (reads only)."""
+    marker = folder / "experiment.toml"
+    if overwrite or not folder.exists():
+        return
+    if not marker.exists():
+        if any(folder.rglob("*.h5")):
+            raise OutputError(
+                f"{folder} already holds run files that are not part of an "
+                f"experiment; use another --out folder, or --overwrite."
+            )
+        return
+    from .scenario import load_scenario
+
+    try:
+        theirs = identity(load_scenario(marker, registry=scenario.registry))
+    except ScenarioError as exc:
+        raise OutputError(
+            f"{folder} holds an experiment whose scenario no longer loads "
+            f"({exc}); use another --out folder, or --overwrite."
+        ) from None
+    mine = identity(scenario)
+    if theirs != mine:
+        raise OutputError(
+            f"{folder} holds another experiment "
+            f"({_first_difference(theirs, mine)}); refusing to mix its runs "
+            f"with these. Use another --out folder, or --overwrite to start "
+            f"this experiment there."
+        )
+
+
+def create_folder(folder: Path, scenario: Scenario) -> None:
+    """Create the folder (checking it is writable) and write experiment.toml."""
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        probe = folder / ".swarmkit-write-test"
-        probe.write_text("")
-        probe.unlink()
+        (folder / "experiment.toml").write_text(scenario.to_toml())
     except OSError as exc:
         raise OutputError(
             f"{folder}: the output folder cannot be written "
             f"({exc.strerror or exc}). Choose another with --out."
         ) from None
-    marker = folder / "experiment.toml"
-    if marker.exists() and not overwrite:
-        from .scenario import load_scenario
-
-        try:
-            theirs = identity(load_scenario(marker, registry=scenario.registry))
-        except ScenarioError as exc:
-            raise OutputError(
-                f"{folder} holds an experiment whose scenario no longer loads "
-                f"({exc}); use another --out folder, or --overwrite."
-            ) from None
-        mine = identity(scenario)
-        if theirs != mine:
-            raise OutputError(
-                f"{folder} holds another experiment "
-                f"({_first_difference(theirs, mine)}); refusing to mix its runs "
-                f"with these. Use another --out folder, or --overwrite to start "
-                f"this experiment there."
-            )
-    elif not marker.exists() and any(folder.glob("*.h5")) and not overwrite:
-        raise OutputError(
-            f"{folder} already holds run files that are not part of an "
-            f"experiment; use another --out folder, or --overwrite."
-        )
-    marker.write_text(scenario.to_toml())
 
 
 def _first_difference(theirs: str, mine: str) -> str:
@@ -306,7 +310,7 @@ def run_experiment(
 
     folder = Path(out) if out is not None else Path("runs") / scenario.meta.name
     runs = plan(scenario, fixed=fixed, axes=axes, replicates=replicates)
-    prepare_folder(folder, scenario, overwrite)
+    check_folder(folder, scenario, overwrite)
     status: dict[str, tuple[str, str]] = {}
     todo = []
     for r in runs:
@@ -322,13 +326,16 @@ def run_experiment(
                 pass  # unreadable: run it again
         todo.append({"scenario": r.scenario, "path": str(path)})
     skipped = len(runs) - len(todo)
-    write_index(folder, runs, status)
+    # start the executor before writing anything: a scheduler that does not
+    # answer leaves no half-made folder behind
+    ex = make_executor(executor, jobs, scheduler) if todo else None
     by_path = {str(folder / r.file): r.file for r in runs}
     counts = {"complete": 0, "failed": 0, "interrupted": 0}
     errors = []
     walls: list[float] = []
-    ex = make_executor(executor, jobs, scheduler) if todo else None
     try:
+        create_folder(folder, scenario)
+        write_index(folder, runs, status)
         for outcome in ex.results(todo) if ex else ():
             file = by_path[outcome["path"]]
             status[file] = (outcome["status"], outcome.get("error", ""))

@@ -160,6 +160,14 @@ def test_a_scheduler_that_does_not_answer_fails_fast(tmp_path):
             scheduler="tcp://127.0.0.1:9",
         )
     assert time.monotonic() - start < 20
+    assert not tmp_path.joinpath("experiment.toml").exists()  # nothing half-made
+
+
+def test_unwritable_experiment_folder(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    with pytest.raises(OutputError, match="cannot be written"):
+        run_experiment(load_scenario(scenario()), out=blocker / "e", replicates=1)
 
 
 def test_report_tables_csv_figures_and_skipped_files(tmp_path):
