@@ -37,7 +37,15 @@ import tomli_w
 from .errors import OutputError, ScenarioError
 from .scenario import Scenario, set_dotted
 
-INDEX_COLUMNS = ("condition", "replicate", "seed", "file", "status", "error")
+INDEX_COLUMNS = (
+    "condition",
+    "position",
+    "replicate",
+    "seed",
+    "file",
+    "status",
+    "error",
+)
 
 
 @attrs.frozen
@@ -46,6 +54,7 @@ class PlannedRun:
 
     condition: str
     values: tuple[tuple[str, Any], ...]  # (dotted key, value) per axis
+    position: tuple[int, ...]  # index of each value in the scenario's [sweep]
     replicate: int
     seed: int
     file: str  # relative to the experiment folder
@@ -124,7 +133,7 @@ def plan(
             data["scenario"]["seed"] = seed
             data["scenario"]["replicates"] = 1
             file = f"{label}/rep-{rep:03d}.h5"
-            runs.append(PlannedRun(label, values, rep, seed, file, data))
+            runs.append(PlannedRun(label, values, position, rep, seed, file, data))
     return runs
 
 
@@ -226,15 +235,14 @@ def _flat(data, prefix=""):
 def write_index(folder: Path, runs: list[PlannedRun], status: dict[str, tuple]) -> None:
     """Rewrite index.csv (atomically): every planned run and its status."""
     axes = [k for k, _ in runs[0].values] if runs else []
-    rows = []
-    old = read_index(folder)
-    for row in old:  # keep runs of this experiment that are not in this plan
-        if row["file"] not in {r.file for r in runs}:
-            rows.append(row)
+    planned = {r.file for r in runs}
+    # runs of this experiment outside this (narrowed) plan are kept
+    rows = [row for row in read_index(folder) if row["file"] not in planned]
     for r in runs:
         st, err = status.get(r.file, ("planned", ""))
         row = {
             "condition": r.condition,
+            "position": "-".join(map(str, r.position)),
             "replicate": r.replicate,
             "seed": r.seed,
             "file": r.file,
@@ -243,12 +251,18 @@ def write_index(folder: Path, runs: list[PlannedRun], status: dict[str, tuple]) 
         }
         row.update({k: v for k, v in r.values})
         rows.append(row)
+    rows.sort(key=_grid_order)
     tmp = folder / ".index.csv.tmp"
     with tmp.open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=[*INDEX_COLUMNS, *axes])
         writer.writeheader()
         writer.writerows(rows)
     tmp.replace(folder / "index.csv")
+
+
+def _grid_order(row: dict) -> tuple:
+    position = tuple(int(p) for p in str(row.get("position", "")).split("-") if p)
+    return position, int(row["replicate"])
 
 
 def read_index(folder: Path) -> list[dict]:
