@@ -39,7 +39,8 @@ class Run:
 
     Attributes a component or observer may use: `scenario` (the validated
     `Scenario`), `seed`, `steps` (planned), `step` (completed so far),
-    `n_robots`, `world`, `controller`, `task`, `strategy`, `path` (the run
+    `n_robots`, `world`, `sensors`, `actuators`, `controller`, `task`,
+    `strategy`, `path` (the run
     file, or None), `wall_time` (seconds since the first step).
     """
 
@@ -105,8 +106,12 @@ class Run:
             sensor = self.build(spec, role)
             self._guard(role, sensor.setup, self.world)
             self.sensors.append(sensor)
-        self.actuator = self.build(setup.actuator, "actuator")
-        self._guard("actuator", self.actuator.setup, self.world)
+        self.actuators = []
+        for i, spec in enumerate(setup.actuators):
+            role = f"actuators[{i}]"
+            actuator = self.build(spec, role)
+            self._guard(role, actuator.setup, self.world)
+            self.actuators.append(actuator)
         self._guard("world", self.world.reset)
         widths = [s.width for s in self.sensors]
         self._slices = np.cumsum([0, *widths])
@@ -121,8 +126,14 @@ class Run:
             self.controller.setup,
             self.n_robots,
             int(self._slices[-1]),
-            self.actuator.width,
+            sum(a.width for a in self.actuators),
         )
+        edges = np.cumsum([0, *(a.width for a in self.actuators)])
+        # one actuator takes the whole output array (no slicing per step)
+        self._out_slices = [
+            slice(None) if len(self.actuators) == 1 else slice(int(a), int(b))
+            for a, b in zip(edges[:-1], edges[1:], strict=True)
+        ]
         self.task = self.build(setup.task, "task")
         self._guard("task", self.task.setup, self.world)
         self.communication = self.build(setup.communication, "communication")
@@ -196,7 +207,8 @@ class Run:
 
     def _loop(self) -> None:
         world, sensors, views = self.world, self.sensors, self._views
-        inputs, controller, actuator = self._inputs, self.controller, self.actuator
+        inputs, controller = self._inputs, self.controller
+        actuators, out_slices = self.actuators, self._out_slices
         task, comm, strategy = self.task, self.communication, self.strategy
         respawn = world.item_respawn_delay > 0
         role = "world"
@@ -214,8 +226,9 @@ class Run:
                     sensor.read(world, views[i])
                 role = "controller"
                 outputs = controller.forward(inputs)
-                role = "actuator"
-                actuator.apply(outputs, world)
+                for i, actuator in enumerate(actuators):
+                    role = f"actuators[{i}]"
+                    actuator.apply(outputs[:, out_slices[i]], world)
                 active = strategy.active  # inactive robots stand still
                 role = "world"
                 world.move(active)

@@ -36,14 +36,16 @@ def param(default: Any = _MISSING, *, help: str, unit: str = "", validator=None)
     return attrs.field(default=default, metadata=metadata, validator=validator)
 
 
-def component(kind: str, default: str | None = None, *, help: str, many=False):
+def component(kind: str, default=None, *, help: str, many=False):
     """Declare a field that holds a component of `kind` (a TOML table).
 
-    With `many=True` the value is an array of tables (e.g. the sensor list).
+    With `many=True` the value is an array of tables (e.g. the sensor list)
+    and `default` a tuple of type names used when the key is absent.
     The built value is a `ComponentSpec` (or a tuple of them).
     """
     metadata = {"help": help, "unit": "", "component": kind, "many": many}
     if many:
+        metadata["default_types"] = tuple(default or ())
         return attrs.field(factory=tuple, metadata=metadata)
     if default is None:
         return attrs.field(metadata=metadata)
@@ -217,7 +219,10 @@ def build_params(cls, table: dict, where: str, source: str, resolve_component):
             if kind and f.default is not _MISSING and isinstance(f.default, str):
                 kwargs[f.name] = resolve_component(kind, {"type": f.default}, key)
             elif kind and f.metadata.get("many"):
-                kwargs[f.name] = ()
+                kwargs[f.name] = tuple(
+                    resolve_component(kind, {"type": t}, f"{key}[{i}]")
+                    for i, t in enumerate(f.metadata["default_types"])
+                )
             elif f.default is _MISSING:
                 raise ScenarioError(
                     source, key, f"is required ({f.metadata.get('help', '')})"

@@ -1,7 +1,7 @@
 """Scenarios: TOML -> validated attrs objects, overrides, the resolved dump.
 
 A scenario file has a `[scenario]` table (name, seed, steps, ...), one table
-per component (`[world]`, `[robot]`, `[[sensors]]`, `[actuator]`,
+per component (`[world]`, `[robot]`, `[[sensors]]`, `[[actuators]]`,
 `[controller]`, `[task]`, `[communication]`, `[evolution]`, `[[observers]]`),
 each with a `type` naming a registered component and that component's
 parameters, and an optional `[sweep]` table of dotted keys -> lists of values.
@@ -67,8 +67,11 @@ class Setup:
     sensors: tuple[ComponentSpec, ...] = component(
         "sensor", help="sensors, in input order", many=True
     )
-    actuator: ComponentSpec = component(
-        "actuator", "differential-drive", help="maps outputs to commands"
+    actuators: tuple[ComponentSpec, ...] = component(
+        "actuator",
+        ("differential-drive",),
+        help="actuators; the controller's outputs are split among them in order",
+        many=True,
     )
     controller: ComponentSpec = component(
         "controller", "recurrent-perceptron", help="genome family and phenotype"

@@ -14,7 +14,7 @@ from swarmkit_plugins.perceptron import PerceptronParams, RecurrentPerceptron
 def test_chapter_five_layout_has_38_weights():
     run = testing.build_run(testing.small_scenario())  # 8 obstacle + 8 item rays
     assert run._inputs.shape[1] == 16
-    assert run.actuator.width == 2
+    assert [a.width for a in run.actuators] == [2]
     assert run.controller.n_inputs == 19  # 16 sensors + bias + 2 recurrent
     assert run.controller.genome_size == 38
 
