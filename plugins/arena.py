@@ -59,6 +59,76 @@ class RectangularArena(World):
         return lo + rng.random((k, 2)) * (hi - lo)
 
 
+@attrs.frozen
+class CircularArenaParams:
+    """Parameters of `circular-arena`."""
+
+    size: float = param(
+        1000.0,
+        help="side of the square image holding the disc",
+        unit="px",
+        validator=at_least(1, strict=True),
+    )
+    radius: float = param(
+        479.0,
+        help="radius of the free disc, centred in the square",
+        unit="px",
+        validator=at_least(1, strict=True),
+    )
+    segments: int = param(
+        256,
+        help="the circular wall is a regular polygon of this many sides",
+        validator=at_least(8),
+    )
+    margin: float = param(
+        10.0,
+        help="placement keeps this far from the wall",
+        unit="px",
+        validator=at_least(0),
+    )
+    items: ItemLayer = param(ItemLayer(), help="the item layer ([world.items])")
+
+    def __attrs_post_init__(self):
+        if 2 * self.radius > self.size:
+            from swarmkit.params import InvalidParam
+
+            raise InvalidParam(
+                "radius", f"must be at most size / 2 = {self.size / 2:g}"
+            )
+
+
+class CircularArena(World):
+    """A disc-shaped arena (thesis ch. 6: radius about 479 in 1000 x 1000 px).
+
+    The wall is a regular polygon inscribed in the circle: with 256 sides
+    its chords are within 0.07 px of the circle.
+    """
+
+    name = "circular-arena"
+    Params = CircularArenaParams
+
+    def segments(self) -> np.ndarray:
+        """The polygon's sides."""
+        p = self.params
+        c = p.size / 2
+        a = 2 * np.pi * np.arange(p.segments + 1) / p.segments
+        x, y = c + p.radius * np.cos(a), c + p.radius * np.sin(a)
+        return np.stack([x[:-1], y[:-1], x[1:], y[1:]], axis=1)
+
+    def bounds(self) -> tuple[float, float, float, float]:
+        """The square holding the disc."""
+        return 0.0, 0.0, self.params.size, self.params.size
+
+    def sample_points(self, k: int, rng: np.random.Generator) -> np.ndarray:
+        """Uniform in the disc shrunk by `margin` (and inside the polygon)."""
+        p = self.params
+        inner = p.radius * np.cos(np.pi / p.segments) - p.margin
+        r = inner * np.sqrt(rng.random(k))
+        a = rng.uniform(0, 2 * np.pi, k)
+        c = p.size / 2
+        return np.stack([c + r * np.cos(a), c + r * np.sin(a)], axis=1)
+
+
 @hookimpl
 def swarmkit_register_components():
-    return [RectangularArena]
+    return [RectangularArena, CircularArena]

@@ -1,13 +1,16 @@
 """Differential drive commanded by translational and rotational speed.
 
 Controller outputs o in [-1, 1]: v = o_0 * max_speed (backward motion allowed
-unless `backward = false`, notes §1.5) and omega = o_1 * max_turn.
+unless `backward = false`, notes §1.5) and omega = o_1 * max_turn; or, with
+`command = "wheels"` (thesis ch. 6, notes §2.2), left and right wheel
+commands L, R with v = (L + R)/2 * max_speed and omega = (L - R)/2 * max_turn.
 Collisions are the world's (Roborobo's retry-slower rule, notes §0).
 """
 
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 import attrs
 import numba
@@ -30,6 +33,11 @@ class DifferentialDriveParams:
         30.0, help="maximum rotational speed", unit="deg/step", validator=at_least(0)
     )
     backward: bool = param(True, help="allow negative translational speed")
+    command: Literal["speeds", "wheels"] = param(
+        "speeds",
+        help="speeds: outputs are (v, omega) / max; wheels: outputs are left and "
+        "right wheel commands L, R with v = (L+R)/2 and omega = (L-R)/2 (thesis ch. 6)",
+    )
 
 
 class DifferentialDrive(Actuator):
@@ -42,6 +50,7 @@ class DifferentialDrive(Actuator):
         self.width = 2
         world.max_speed = max(world.max_speed, self.params.max_speed)
         self._turn = math.radians(self.params.max_turn)
+        world.max_turn = max(world.max_turn, self._turn)
 
     def apply(self, outputs: np.ndarray, world) -> None:
         _commands(
@@ -49,17 +58,20 @@ class DifferentialDrive(Actuator):
             self.params.max_speed,
             self._turn,
             self.params.backward,
+            self.params.command == "wheels",
             world.command_speed,
             world.command_turn,
         )
 
 
 @numba.njit(cache=True)
-def _commands(outputs, max_speed, max_turn, backward, speed, turn):
+def _commands(outputs, max_speed, max_turn, backward, wheels, speed, turn):
     for i in range(outputs.shape[0]):
-        v = outputs[i, 0]
+        a = outputs[i, 0]
+        b = outputs[i, 1]
+        v, w = ((a + b) / 2.0, (a - b) / 2.0) if wheels else (a, b)
         speed[i] = (v if backward or v > 0.0 else 0.0) * max_speed
-        turn[i] = outputs[i, 1] * max_turn
+        turn[i] = w * max_turn
 
 
 @hookimpl

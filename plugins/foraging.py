@@ -9,9 +9,10 @@ index order). Only active robots (evaluating, in two-phase mEDEA) collect.
 
 from __future__ import annotations
 
+import attrs
 import numpy as np
 
-from swarmkit import NoParams, Task, hookimpl
+from swarmkit import NoParams, Task, at_least, between, hookimpl, param
 
 
 class ItemCollection(Task):
@@ -51,6 +52,151 @@ class ItemCollection(Task):
         return {"items collected": float(self.total)}
 
 
+@attrs.frozen
+class CollaborativeParams:
+    """Parameters of `collaborative-collection`."""
+
+    min_robots: int = param(
+        2,
+        help="robots with the item's colour needed to collect it",
+        validator=at_least(1),
+    )
+    final_fraction: float = param(
+        0.2,
+        help="window for the per-run measures: the last fraction of the "
+        "samples (thesis: the final 20 %)",
+        validator=between(0, 1),
+    )
+
+
+class CollaborativeCollection(Task):
+    """Ch. 6 collection: >= 2 robots on the footprint showing the item's colour.
+
+    The matching robots share 1 point (1/n each); robots of another colour
+    neither block nor share (notes §2.4). Logged every sample: items
+    collected, `possible_ratio` (items with >= 2 robots on them, any colour,
+    per item and step), `efficiency` (collected / possible per step, 0 when
+    none is possible), `reward_per_robot` (mean reward of a rewarded robot:
+    0.5 for pairs) and `collected_colour_k` per colour.
+    """
+
+    name = "collaborative-collection"
+    Params = CollaborativeParams
+
+    def setup(self, world) -> None:
+        if len(world.item_pos) == 0:
+            raise ValueError("collaborative-collection needs world.items.count > 0")
+        if "led" not in world.robot_state:
+            raise ValueError("collaborative-collection needs an led-colour actuator")
+        self.n_items = len(world.item_pos)
+        self.colours = world.item_colours
+        self._rewards = np.zeros(world.n)
+        self.total = 0
+        self._reset_window()
+
+    def _reset_window(self) -> None:
+        self._collected = 0
+        self._steps = 0
+        self._possible = 0.0
+        self._efficiency = 0.0
+        self._rewarded_robots = 0
+        self._by_colour = np.zeros(self.colours, np.int64)
+
+    def step(self, world, active: np.ndarray) -> np.ndarray:
+        self._rewards[:] = 0.0
+        self._steps += 1
+        robots, items = world.item_contacts(active)
+        if len(items) < self.params.min_robots:
+            return self._rewards
+        present = np.bincount(items, minlength=self.n_items)
+        possible = int(np.count_nonzero(present >= 2))
+        match = world.robot_state["led"][robots] == world.item_colour[items]
+        n = np.bincount(items[match], minlength=self.n_items)
+        collected = np.flatnonzero(n >= self.params.min_robots)
+        self._possible += possible / self.n_items
+        if len(collected):
+            winners = match & (n[items] >= self.params.min_robots)
+            self._rewards[robots[winners]] = 1.0 / n[items[winners]]
+            self._by_colour += np.bincount(
+                world.item_colour[collected], minlength=self.colours
+            )
+            self._rewarded_robots += int(np.count_nonzero(winners))
+            self._collected += len(collected)
+            self.total += len(collected)
+            self._efficiency += len(collected) / max(possible, 1)
+            world.remove_items(collected)
+        return self._rewards
+
+    def sample(self) -> dict[str, float]:
+        steps = max(self._steps, 1)
+        out = {
+            "items_collected": float(self._collected),
+            "possible_ratio": self._possible / steps,
+            "efficiency": self._efficiency / steps,
+            "reward_per_robot": self._collected / self._rewarded_robots
+            if self._rewarded_robots
+            else float("nan"),
+        }
+        out.update(
+            {f"collected_colour_{k}": float(c) for k, c in enumerate(self._by_colour)}
+        )
+        self._reset_window()
+        return out
+
+    def summary(self) -> dict[str, float]:
+        return {"items collected": float(self.total)}
+
+    @classmethod
+    def run_measures(cls, run) -> dict[str, float]:
+        """Colour proportions and their entropy (eq. 6.1), reward per item,
+        possible ratio and efficiency over the final window."""
+        s = run.samples()
+        frac = run.scenario["task"].get("final_fraction", 0.2)
+        start = int(np.floor((1 - frac) * len(s["step"])))
+        counts = np.array(
+            [
+                s[k].sum()
+                for k in sorted(
+                    (k for k in s if k.startswith("collected_colour_")),
+                    key=lambda k: int(k.rsplit("_", 1)[1]),
+                )
+            ]
+        )
+        p = counts / counts.sum() if counts.sum() else np.zeros_like(counts, float)
+        nz = p[p > 0]
+        out = {f"colour_{k}_proportion": float(v) for k, v in enumerate(p)}
+        out["colour_entropy"] = float(-(nz * np.log2(nz)).sum())
+        rewards = s["reward_per_robot"][start:]
+        out["reward_per_robot"] = (
+            float(np.nanmean(rewards)) if np.isfinite(rewards).any() else float("nan")
+        )
+        out["possible_ratio"] = float(s["possible_ratio"][start:].mean())
+        out["efficiency"] = float(s["efficiency"][start:].mean())
+        return out
+
+    @classmethod
+    def condition_measures(cls, runs) -> dict[str, float]:
+        """Mean sorted-normalised dot-product similarity of colour proportions
+        between pairs of runs (eq. 6.2)."""
+        vectors = []
+        for run in runs:
+            m = cls.run_measures(run)
+            v = np.array(
+                sorted(
+                    val
+                    for key, val in m.items()
+                    if key.startswith("colour_") and key.endswith("_proportion")
+                )
+            )
+            norm = np.linalg.norm(v)
+            if norm > 0:
+                vectors.append(v / norm)
+        if len(vectors) < 2:
+            return {}
+        sims = [float(a @ b) for i, a in enumerate(vectors) for b in vectors[i + 1 :]]
+        return {"colour_similarity": float(np.mean(sims))}
+
+
 @hookimpl
 def swarmkit_register_components():
-    return [ItemCollection]
+    return [ItemCollection, CollaborativeCollection]

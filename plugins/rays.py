@@ -18,7 +18,7 @@ import numba
 import numpy as np
 
 from swarmkit import Sensor, hookimpl, param
-from swarmkit.geometry import LAYER_ITEMS, LAYER_ROBOTS, LAYER_WALLS  # noqa: F401
+from swarmkit.geometry import LAYER_ITEMS, LAYER_ROBOTS, LAYER_WALLS
 
 
 @attrs.frozen
@@ -81,6 +81,119 @@ class ItemRays(_RaySensor):
     layers = (LAYER_ITEMS,)
 
 
+class WallRays(_RaySensor):
+    """One reading per ray for the nearest wall (ch. 6's obstacle channel)."""
+
+    name = "wall-rays"
+    layers = (LAYER_WALLS,)
+
+
+class RobotRays(_RaySensor):
+    """One reading per ray for the nearest robot."""
+
+    name = "robot-rays"
+    layers = (LAYER_ROBOTS,)
+
+
+@attrs.frozen
+class ColourParams:
+    """Parameters of `item-colour-rays`."""
+
+    none_value: float = param(
+        0.0,
+        help="reading of a ray that sees no item (0 is also the value of the "
+        "middle colour, as in the research code)",
+    )
+
+
+class ItemColourRays(Sensor):
+    """Per ray, the colour value 2k/K - 1 of the item it sees first (ch. 6)."""
+
+    name = "item-colour-rays"
+    Params = ColourParams
+
+    def setup(self, world) -> None:
+        self.width = world.n_rays
+        self._values = 2.0 * np.arange(world.item_colours) / world.item_colours - 1.0
+
+    def read(self, world, out) -> None:
+        seen = world.ray_first_layer == LAYER_ITEMS
+        item = world.ray_hit[LAYER_ITEMS]
+        out[:] = self.params.none_value
+        out[seen] = self._values[world.item_colour[item[seen]]]
+
+
+@attrs.frozen
+class ForagingInputsParams:
+    """Parameters of `foraging-inputs`."""
+
+    legacy_layout: bool = param(
+        False,
+        help="reproduce the research code's input bug: the colour slot is "
+        "skipped when a ray sees no item, shifting every later input",
+    )
+
+
+class ForagingInputs(Sensor):
+    """The 35 inputs of thesis ch. 6 (notes §2.2), in the research code's order.
+
+    Per ray: wall proximity, item proximity, item colour value, robot
+    proximity (8 x 4 = 32); then a bias of 1; then the previous left and
+    right wheel commands, L = v/v_max + w/w_max and R = v/v_max - w/w_max
+    from the last step's actual speed and commanded turn. Use it with a
+    `recurrent-perceptron` with `bias = false` and `recurrent = false`:
+    35 x 3 outputs = 105 weights.
+    """
+
+    name = "foraging-inputs"
+    Params = ForagingInputsParams
+
+    def setup(self, world) -> None:
+        self.width = 4 * world.n_rays + 3
+        self._values = 2.0 * np.arange(world.item_colours) / world.item_colours - 1.0
+
+    def read(self, world, out) -> None:
+        colour = np.where(
+            world.ray_first_layer == LAYER_ITEMS,
+            self._values[world.item_colour[world.ray_hit[LAYER_ITEMS]]],
+            0.0,
+        )
+        v = world.speed / max(world.max_speed, 1e-12)
+        w = world.command_turn / max(world.max_turn, 1e-12)
+        _foraging_inputs(
+            world.ray_first_dist / world.ray_range,
+            world.ray_first_layer,
+            colour,
+            v,
+            w,
+            self.params.legacy_layout,
+            out,
+        )
+
+
+@numba.njit(cache=True)
+def _foraging_inputs(d, first_layer, colour, v, w, legacy, out):
+    n, n_rays = d.shape
+    for i in range(n):
+        for j in range(out.shape[1]):
+            out[i, j] = 0.0
+        m = 0
+        for k in range(n_rays):
+            layer = first_layer[i, k]
+            p = 1.0 - d[i, k]
+            out[i, m] = p if layer == LAYER_WALLS else 0.0
+            out[i, m + 1] = p if layer == LAYER_ITEMS else 0.0
+            m += 2
+            if layer == LAYER_ITEMS or not legacy:
+                out[i, m] = colour[i, k]
+                m += 1
+            out[i, m] = p if layer == LAYER_ROBOTS else 0.0
+            m += 1
+        out[i, m] = 1.0
+        out[i, m + 1] = v[i] + w[i]
+        out[i, m + 2] = v[i] - w[i]
+
+
 @hookimpl
 def swarmkit_register_components():
-    return [ObstacleRays, ItemRays]
+    return [ObstacleRays, ItemRays, WallRays, RobotRays, ItemColourRays, ForagingInputs]

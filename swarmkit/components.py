@@ -156,7 +156,9 @@ class Task(Component):
     `step(world, active)` returns an `(N,)` float array of rewards; only
     robots with `active[i]` may act on the task (collect, ...). `sample()`
     returns the task's measures to log every `sample_every` steps, and
-    `summary()` a few numbers for the end-of-run summary.
+    `summary()` a few numbers for the end-of-run summary. The class methods
+    `run_measures(run)` and `condition_measures(runs)` add the task's own
+    measures to `swarmkit report`.
     """
 
     kind = "task"
@@ -174,6 +176,21 @@ class Task(Component):
 
     def summary(self) -> dict[str, float]:
         """Measures for the end-of-run summary (name -> value)."""
+        return {}
+
+    @classmethod
+    def run_measures(cls, run) -> dict[str, float]:
+        """The task's own per-run measures for `swarmkit report`.
+
+        :param run: a `swarmkit.store.RunData` of a complete run.
+        :return: name -> value; reported per condition (median, IQR) and
+            compared with Mann–Whitney like the online measures.
+        """
+        return {}
+
+    @classmethod
+    def condition_measures(cls, runs: list) -> dict[str, float]:
+        """Measures over all runs of one condition (e.g. between-run similarity)."""
         return {}
 
 

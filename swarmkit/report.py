@@ -86,6 +86,19 @@ class Experiment:
             return np.zeros((0, g))
         return np.stack([r.swarm_fitness[:g] for r in runs])
 
+    def task_class(self):
+        """The class of the experiment's task (None if it is not registered)."""
+        from .plugins import build_registry, make_manager
+
+        meta = self.scenario.get("scenario", {})
+        try:
+            registry = build_registry(
+                make_manager(meta.get("plugins", ()), meta.get("block", ()))
+            )
+            return registry.get("task", self.scenario["task"]["type"]).cls
+        except (KeyError, SwarmkitError):
+            return None
+
     def measures(
         self, budget: float = 0.9, target_frac: float = 0.75
     ) -> tuple[dict[str, dict[str, np.ndarray]], float]:
@@ -120,6 +133,14 @@ def write_report(
     """
     exp = load_experiment(folder)
     per_condition, target = exp.measures(budget, target_frac)
+    task = exp.task_class()
+    by_condition: dict[str, dict[str, float]] = {}
+    if task is not None:  # the task's own measures, through its contract
+        for c in per_condition:
+            rows = [task.run_measures(run) for run in exp.runs[c]]
+            for key in dict.fromkeys(k for row in rows for k in row):
+                per_condition[c][key] = np.array([row.get(key, np.nan) for row in rows])
+            by_condition[c] = task.condition_measures(exp.runs[c])
     out = Path(out) if out is not None else exp.folder / "report"
     out.mkdir(parents=True, exist_ok=True)
     lines = [
@@ -141,6 +162,18 @@ def write_report(
     tests = _tests(per_condition)
     _write_rows(out / "mann_whitney.csv", tests)
     lines += ["", _format_tests(tests)]
+    if any(by_condition.values()):
+        rows = [{"condition": c, **m} for c, m in by_condition.items()]
+        _write_rows(out / "conditions.csv", rows)
+        lines += [
+            "",
+            "per condition: "
+            + "; ".join(
+                f"{r['condition']}: "
+                + ", ".join(f"{k} = {v:.4g}" for k, v in r.items() if k != "condition")
+                for r in rows
+            ),
+        ]
     if plots is not False:
         try:
             from .plots import plot_experiment
@@ -169,7 +202,7 @@ def _write_measures(path, exp, per_condition):
                 "seed": run.attrs["seed"],
             }
             row.update(exp.values[c])
-            row.update({k: float(m[k][i]) for k in metrics.MEASURES})
+            row.update({k: float(v[i]) for k, v in m.items()})
             rows.append(row)
     _write_rows(path, rows)
 
@@ -177,8 +210,8 @@ def _write_measures(path, exp, per_condition):
 def _summary(per_condition) -> list[dict]:
     rows = []
     for c, m in per_condition.items():
-        for k in metrics.MEASURES:
-            q1, med, q3 = metrics.quartiles(m[k])
+        for k in m:
+            q1, med, q3 = metrics.quartiles(m[k][np.isfinite(m[k])])
             rows.append(
                 {
                     "condition": c,
@@ -195,8 +228,8 @@ def _summary(per_condition) -> list[dict]:
 
 def _tests(per_condition) -> list[dict]:
     rows = []
-    for k in metrics.MEASURES:
-        samples = {c: m[k] for c, m in per_condition.items()}
+    for k in next(iter(per_condition.values())):
+        samples = {c: m[k][np.isfinite(m[k])] for c, m in per_condition.items()}
         for a, b, u, p in metrics.pairwise_mann_whitney(samples):
             rows.append(
                 {
@@ -223,19 +256,25 @@ def _write_rows(path: Path, rows: list[dict]) -> None:
 
 def _format_summary(rows) -> str:
     conditions = list(dict.fromkeys(r["condition"] for r in rows))
+    measures = list(dict.fromkeys(r["measure"] for r in rows))
+    cells = {(r["condition"], r["measure"]): r for r in rows}
     width = max(12, *(len(c) for c in conditions))
-    out = [
-        f"{'condition':<{width}} runs"
-        + "".join(f"  {k + ' median [IQR]':>26}" for k in metrics.MEASURES)
-    ]
-    for c in conditions:
-        cells = {r["measure"]: r for r in rows if r["condition"] == c}
-        line = f"{c:<{width}} {cells['f_c']['runs']:>4}"
-        for k in metrics.MEASURES:
-            cell = cells[k]
-            text = f"{cell['median']:.4g} [{cell['q1']:.4g}, {cell['q3']:.4g}]"
-            line += f"  {text:>26}"
-        out.append(line)
+    out = []
+    for start in range(0, len(measures), 4):  # four measures per table
+        group = measures[start : start + 4]
+        if out:
+            out.append("")
+        out.append(
+            f"{'condition':<{width}} runs"
+            + "".join(f"  {k[:19] + ' median [IQR]':>32}" for k in group)
+        )
+        for c in conditions:
+            line = f"{c:<{width}} {cells[(c, group[0])]['runs']:>4}"
+            for k in group:
+                cell = cells[(c, k)]
+                text = f"{cell['median']:.4g} [{cell['q1']:.4g}, {cell['q3']:.4g}]"
+                line += f"  {text:>32}"
+            out.append(line)
     return "\n".join(out)
 
 
@@ -243,7 +282,7 @@ def _format_tests(rows) -> str:
     if not rows:
         return "Mann-Whitney U: a single condition, nothing to compare."
     out = [f"Mann-Whitney U, two-sided (* p < {metrics.SIGNIFICANCE})"]
-    for k in metrics.MEASURES:
+    for k in dict.fromkeys(r["measure"] for r in rows):
         for r in (r for r in rows if r["measure"] == k):
             mark = "*" if r["significant"] else " "
             out.append(

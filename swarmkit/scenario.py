@@ -153,17 +153,31 @@ def parse_override(text: str, source: str = "--set") -> tuple[str, Any]:
 
 
 def set_dotted(data: dict, key: str, value: Any, source: str) -> None:
-    """Set `data[a][b][c] = value` for key 'a.b.c' (tables created as needed)."""
+    """Set `data[a][b][c] = value` for key 'a.b.c' (tables created as needed).
+
+    A number selects an element of an array of tables: `actuators.1.encoding`.
+    """
     parts = key.split(".")
-    node = data
-    for i, part in enumerate(parts[:-1]):
-        child = node.setdefault(part, {})
-        if not isinstance(child, dict):
-            raise ScenarioError(
-                source, ".".join(parts[: i + 1]), "is a value, not a table"
-            )
-        node = child
-    node[parts[-1]] = value
+    node: Any = data
+    for i, part in enumerate(parts):
+        where = ".".join(parts[: i + 1])
+        last = i == len(parts) - 1
+        if isinstance(node, list):
+            if not part.isdigit() or int(part) >= len(node):
+                raise ScenarioError(
+                    source, where, f"must index the array (0 to {len(node) - 1})"
+                )
+            if last:
+                node[int(part)] = value
+                return
+            node = node[int(part)]
+            continue
+        if not isinstance(node, dict):
+            raise ScenarioError(source, ".".join(parts[:i]), "is a value, not a table")
+        if last:
+            node[part] = value
+            return
+        node = node.setdefault(part, {})
 
 
 def load_scenario(

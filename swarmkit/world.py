@@ -27,6 +27,10 @@ State is structure-of-arrays, first axis = robot (or item) index:
                                 2 items), -1 when nothing is hit
 `item_pos`         (M, 2)       item centres, px
 `item_active`      (M,)         the item is present (not waiting to respawn)
+`item_colour`      (M,)         colour index of each item (i mod colours); an
+                                item keeps its colour when it respawns
+`robot_state`      dict         named (N,) arrays written by actuators, e.g.
+                                "led" (the colour index a robot displays)
 =================  ===========  ==============================================
 """
 
@@ -62,6 +66,11 @@ class ItemLayer:
         help="a robot whose centre is closer than this is on the item",
         unit="px",
         validator=at_least(0, strict=True),
+    )
+    colours: int = param(
+        1,
+        help="number of item colours; item i has colour i mod colours",
+        validator=at_least(1),
     )
     respawn_delay: int = param(
         0,
@@ -104,6 +113,7 @@ class World(Component):
         self._ray_cos, self._ray_sin = geo.ray_directions(self.n_rays)
         self.ray_range = float(body.ray_range)
         self.max_speed = 0.0  # raised by actuators in their setup
+        self.max_turn = 0.0  # rad/step, likewise
         items: ItemLayer = getattr(self.params, "items", ItemLayer())
         self.item_radius = float(items.radius)
         self.item_footprint = float(items.footprint)
@@ -125,6 +135,11 @@ class World(Component):
         self.item_pos = np.zeros((items.count, 2))
         self.item_active = np.zeros(items.count, bool)
         self.item_timer = np.zeros(items.count, np.int64)
+        self.item_colours = int(items.colours)
+        self.item_colour = np.arange(items.count, dtype=np.int64) % items.colours
+        #: named per-robot arrays that actuators write and sensors and tasks
+        #: read (e.g. "led", the colour index each robot displays)
+        self.robot_state: dict[str, np.ndarray] = {}
         self._all = np.ones(n_robots, bool)
 
     def reset(self) -> None:
