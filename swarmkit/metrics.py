@@ -91,8 +91,11 @@ def target_of(groups: Mapping[str, np.ndarray], target_frac: float) -> float:
 
 
 def quartiles(values: np.ndarray) -> tuple[float, float, float]:
-    """(first quartile, median, third quartile)."""
-    q1, med, q3 = np.percentile(np.asarray(values, float), [25, 50, 75])
+    """(first quartile, median, third quartile); NaN for no values."""
+    values = np.asarray(values, float)
+    if values.size == 0:
+        return math.nan, math.nan, math.nan
+    q1, med, q3 = np.percentile(values, [25, 50, 75])
     return float(q1), float(med), float(q3)
 
 
