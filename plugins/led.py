@@ -10,7 +10,8 @@ items' grid).
   research code then shows a "null" colour matching no item
   (`legacy_null_colour = true`); by default k is clamped to K - 1.
 - `argmax` (beyond the thesis; its perspectives suggest it would remove the
-  bias towards the end colours): K outputs, the colour is the largest.
+  bias towards the end colours): K outputs, the colour is the largest, ties
+  (saturated outputs) broken at random.
 """
 
 from __future__ import annotations
@@ -59,13 +60,22 @@ class LedColour(Actuator):
             self.params.colours,
             self.params.encoding,
             self.params.legacy_null_colour,
+            self.rng,
         )
 
 
-def colour_index(outputs, colours, encoding="tanh-bins", legacy_null=False):
-    """Colour index per robot from its LED outputs, (N, width) -> (N,)."""
+def colour_index(outputs, colours, encoding="tanh-bins", legacy_null=False, rng=None):
+    """Colour index per robot from its LED outputs, (N, width) -> (N,).
+
+    With argmax, ties (common: tanh saturates to exactly 1.0) are broken at
+    random with `rng`, not towards colour 0.
+    """
     if encoding == "argmax":
-        return np.argmax(outputs, axis=1)
+        if rng is None:
+            return np.argmax(outputs, axis=1)
+        top = outputs == outputs.max(axis=1, keepdims=True)
+        noise = rng.random(outputs.shape)
+        return np.argmax(np.where(top, noise, -1.0), axis=1)
     k = np.floor((outputs[:, 0] + 1.0) * (colours / 2)).astype(np.int64)
     top = NULL_COLOUR if legacy_null else colours - 1
     return np.where(k >= colours, top, np.maximum(k, 0))

@@ -115,6 +115,10 @@ def test_led_discretisation_edges():
     outputs[0, 5] = 1.0
     outputs[1, 2] = 0.3
     assert colour_index(outputs, 8, "argmax").tolist() == [5, 2]
+    tied = np.ones((4000, 8))  # saturated outputs: every colour ties
+    picks = colour_index(tied, 8, "argmax", rng=np.random.default_rng(0))
+    counts = np.bincount(picks, minlength=8)
+    assert counts.min() > 400  # random tie-breaks, not always colour 0
 
 
 def test_chapter_six_layout_has_105_weights(run):
