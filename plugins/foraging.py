@@ -175,6 +175,11 @@ class CollaborativeCollection(Task):
         return out
 
     @classmethod
+    def report_figures(cls, experiment, measures, out) -> list:
+        """Thesis Fig. 6.3-6.5 analogues (see `_collaborative_figures`)."""
+        return _collaborative_figures(experiment, measures, out)
+
+    @classmethod
     def condition_measures(cls, runs) -> dict[str, float]:
         """Mean sorted-normalised dot-product similarity of colour proportions
         between pairs of runs (eq. 6.2)."""
@@ -200,3 +205,54 @@ class CollaborativeCollection(Task):
 @hookimpl
 def swarmkit_register_components():
     return [ItemCollection, CollaborativeCollection]
+
+
+def _collaborative_figures(exp, measures, out):
+    """Thesis Fig. 6.3-6.5 analogues: per-generation ratios, colours, entropy."""
+    import matplotlib.pyplot as plt
+
+    from swarmkit.plots import save_figure
+
+    conditions = [c for c in exp.conditions if exp.runs[c]]
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7))
+    for ax, key, title in (
+        (axes[0, 0], "possible_ratio", "items with >= 2 robots on them (per item)"),
+        (axes[0, 1], "efficiency", "collected / possible"),
+    ):
+        for c in conditions:
+            series = np.stack([r.samples()[key] for r in exp.runs[c]])
+            q1, med, q3 = np.nanpercentile(series, [25, 50, 75], axis=0)
+            x = np.arange(len(med))
+            ax.plot(x, med, label=c)
+            ax.fill_between(x, q1, q3, alpha=0.25, lw=0)
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel("sample (generation)")
+        ax.legend(fontsize=7, frameon=False)
+        ax.grid(alpha=0.3)
+    ax = axes[1, 0]
+    colours = sorted(k for k in measures[conditions[0]] if k.endswith("_proportion"))
+    width = 0.8 / len(conditions)
+    for i, c in enumerate(conditions):
+        data = [measures[c][k] for k in colours]
+        pos = np.arange(len(colours)) + i * width
+        ax.boxplot(data, positions=pos, widths=width * 0.9, manage_ticks=False)
+        ax.plot([], [], label=c)
+    ax.set_xticks(
+        np.arange(len(colours)) + 0.4 - width / 2, [k.split("_")[1] for k in colours]
+    )
+    ax.set_title(
+        "proportion collected per colour (boxes left to right: "
+        + ", ".join(conditions)
+        + ")",
+        fontsize=9,
+    )
+    ax.axhline(1 / len(colours), color="grey", ls="--", lw=1)
+    ax.grid(alpha=0.3, axis="y")
+    ax = axes[1, 1]
+    ax.boxplot([measures[c]["colour_entropy"] for c in conditions], manage_ticks=False)
+    ax.set_xticks(np.arange(1, len(conditions) + 1), conditions, fontsize=8)
+    ax.axhline(np.log2(len(colours)), color="grey", ls="--", lw=1)
+    ax.set_title("entropy of the colour proportions (eq. 6.1)", fontsize=9)
+    ax.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    return save_figure(fig, out, "colours")

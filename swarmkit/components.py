@@ -193,6 +193,16 @@ class Task(Component):
         """Measures over all runs of one condition (e.g. between-run similarity)."""
         return {}
 
+    @classmethod
+    def report_figures(cls, experiment, measures: dict, out) -> list:
+        """Extra figures for `swarmkit report` (matplotlib is installed).
+
+        :param experiment: the `swarmkit.report.Experiment`.
+        :param measures: condition -> measure name -> per-run values.
+        :param out: the report folder; return the files written.
+        """
+        return []
+
 
 class Communication(Component):
     """Who can send a genome to whom this step, as `(senders, receivers)`."""

@@ -29,16 +29,20 @@ LABELS = {
 
 def plot_experiment(exp, per_condition, target, budget, out: Path) -> list[Path]:
     """Write both figures as PNG and PDF into `out`; return the files."""
+    return [
+        *save_figure(_fitness_figure(exp, target, budget), out, "swarm_fitness"),
+        *save_figure(_measures_figure(per_condition), out, "measures"),
+    ]
+
+
+def save_figure(fig, out: Path, name: str) -> list[Path]:
+    """Save `fig` as out/name.png and out/name.pdf, close it, return the paths."""
     files = []
-    for name, fig in (
-        ("swarm_fitness", _fitness_figure(exp, target, budget)),
-        ("measures", _measures_figure(per_condition)),
-    ):
-        for ext in ("png", "pdf"):
-            path = out / f"{name}.{ext}"
-            fig.savefig(path, dpi=150, bbox_inches="tight")
-            files.append(path)
-        plt.close(fig)
+    for ext in ("png", "pdf"):
+        path = Path(out) / f"{name}.{ext}"
+        fig.savefig(path, dpi=150, bbox_inches="tight")
+        files.append(path)
+    plt.close(fig)
     return files
 
 

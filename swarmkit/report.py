@@ -184,6 +184,8 @@ def write_report(
                 ) from None
         else:
             files = plot_experiment(exp, per_condition, target, budget, out)
+            if task is not None:
+                files += task.report_figures(exp, per_condition, out)
             lines += ["", "figures: " + ", ".join(str(f) for f in files)]
     lines.append(
         f"CSV: {out / 'measures.csv'}, {out / 'summary.csv'}, "
