@@ -199,7 +199,12 @@ class CollaborativeCollection(Task):
         if len(vectors) < 2:
             return {}
         sims = [float(a @ b) for i, a in enumerate(vectors) for b in vectors[i + 1 :]]
-        return {"colour_similarity": float(np.mean(sims))}
+        q1, med, q3 = np.percentile(sims, [25, 50, 75])
+        return {
+            "colour_similarity_median": float(med),
+            "colour_similarity_q1": float(q1),
+            "colour_similarity_q3": float(q3),
+        }
 
 
 @hookimpl
@@ -255,4 +260,37 @@ def _collaborative_figures(exp, measures, out):
     ax.set_title("entropy of the colour proportions (eq. 6.1)", fontsize=9)
     ax.grid(alpha=0.3, axis="y")
     fig.tight_layout()
-    return save_figure(fig, out, "colours")
+    files = save_figure(fig, out, "colours")
+    return files + _typical_run_figure(exp, measures, conditions[0], out)
+
+
+def _typical_run_figure(exp, measures, condition, out):
+    """Fig. 6.6 analogue: items of each colour per generation, stacked, for
+    the run with the median f_c of `condition`."""
+    import matplotlib.pyplot as plt
+
+    from swarmkit.plots import save_figure
+
+    runs = exp.runs[condition]
+    f_c = measures[condition]["f_c"]
+    run = runs[int(np.argsort(f_c)[len(f_c) // 2])]
+    s = run.samples()
+    keys = sorted(
+        (k for k in s if k.startswith("collected_colour_")),
+        key=lambda k: int(k.rsplit("_", 1)[1]),
+    )
+    fig, ax = plt.subplots(figsize=(7, 4))
+    colours = plt.cm.RdYlGn(np.linspace(0, 1, len(keys)))  # red -> green, as the LEDs
+    ax.stackplot(
+        np.arange(len(s["step"])),
+        [s[k] for k in keys],
+        colors=colours,
+        labels=[k.rsplit("_", 1)[1] for k in keys],
+    )
+    ax.set_xlabel("sample (generation)")
+    ax.set_ylabel("items collected")
+    ax.set_title(
+        f"items per colour, {condition}, {run.path.name} (median f_c)", fontsize=9
+    )
+    ax.legend(title="colour", fontsize=7, ncol=2, frameon=False, loc="upper left")
+    return save_figure(fig, out, "colours_typical_run")

@@ -215,8 +215,8 @@ def test_colour_entropy_and_similarity_by_hand():
     same = task.condition_measures(
         [StubRun([1, 2, 3, 4, 0, 0, 0, 0]), StubRun([0, 4, 0, 3, 0, 2, 0, 1])]
     )
-    assert same["colour_similarity"] == pytest.approx(1.0)
+    assert same["colour_similarity_median"] == pytest.approx(1.0)
     a, b = np.array([1.0] * 8), np.array([0, 0, 0, 0, 0, 0, 0, 1.0])
     expected = (np.sort(a / np.linalg.norm(a)) @ np.sort(b)).item()
     differ = task.condition_measures([StubRun(a * 10), StubRun(b * 10)])
-    assert differ["colour_similarity"] == pytest.approx(expected)
+    assert differ["colour_similarity_median"] == pytest.approx(expected)
