@@ -479,43 +479,16 @@ def pairs_within(
     same and a == b is skipped. Returns two int64 arrays, sorted by a.
     """
     r2 = radius * radius
-    empty = np.empty(0, np.int64)
-    total = _pairs_pass(
-        pos,
-        a_mask,
-        other,
-        b_start,
-        b_order,
-        r2,
-        same,
-        x0,
-        y0,
-        cs,
-        gx,
-        gy,
-        empty,
-        empty,
-        False,
-    )
-    out_a = np.empty(total, np.int64)
-    out_b = np.empty(total, np.int64)
-    _pairs_pass(
-        pos,
-        a_mask,
-        other,
-        b_start,
-        b_order,
-        r2,
-        same,
-        x0,
-        y0,
-        cs,
-        gx,
-        gy,
-        out_a,
-        out_b,
-        True,
-    )
+    out_a = np.empty(0, np.int64)
+    out_b = np.empty(0, np.int64)
+    for write in (False, True):  # count, then fill arrays of the right size
+        total = _pairs_pass(
+            pos, a_mask, other, b_start, b_order, r2, same, x0, y0, cs, gx, gy,
+            out_a, out_b, write,
+        )  # fmt: skip
+        if not write:
+            out_a = np.empty(total, np.int64)
+            out_b = np.empty(total, np.int64)
     return out_a, out_b
 
 
