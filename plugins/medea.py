@@ -167,6 +167,11 @@ class EmbodiedEvolution(Strategy):
         )
         return StrategyEvents(births=births, loaded=np.arange(n))
 
+    @property
+    def genome_ids(self) -> np.ndarray:
+        """The id of the genome each robot carries."""
+        return self.ids
+
     def _evaluation_length(self) -> int:
         p = self.params
         jitter = int(self.rng.integers(0, p.evaluation_jitter + 1))

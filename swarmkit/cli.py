@@ -339,6 +339,138 @@ def report(experiment, budget, target_frac, out, no_plots):
 
 @main.command()
 @click.argument("run_file", type=click.Path(dir_okay=False))
+@click.option(
+    "--lineage",
+    "lineage_of",
+    type=int,
+    metavar="GENOME_ID",
+    help="Print the ancestry of this genome.",
+)
+@click.option(
+    "--best",
+    is_flag=True,
+    help="Print the ancestry of the best genome of the last generation.",
+)
+@click.option(
+    "--export",
+    "export_to",
+    type=click.Path(dir_okay=False),
+    help="Write the graph: FILE.graphml, FILE.gexf or FILE.json.",
+)
+@click.option(
+    "--survivors",
+    is_flag=True,
+    help="With --export or --plot: only the final population's ancestry.",
+)
+@click.option(
+    "--plot",
+    "plot_to",
+    type=click.Path(dir_okay=False),
+    help="Draw the tree (needs the plot extra), e.g. tree.png.",
+)
+@_clean_errors
+def phylogeny(run_file, lineage_of, best, export_to, survivors, plot_to):
+    """Summarise, trace, export or draw the phylogeny of RUN_FILE."""
+    from . import lineage as lin
+    from .store import RunData
+
+    data = RunData(run_file)
+    graph = data.phylogeny()
+    final = [int(g) for g in data.final_genomes if int(g) in graph]
+    if lineage_of is None and not best and not export_to and not plot_to:
+        click.echo(_phylogeny_summary(data, graph, final))
+        return
+    if best:
+        lineage_of = _best_genome(data)
+    if lineage_of is not None:
+        if lineage_of not in graph:
+            raise click.ClickException(f"{run_file}: no genome with id {lineage_of}")
+        click.echo(_lineage_text(graph, lineage_of))
+    part = lin.prune_to(graph, final) if survivors else graph
+    if export_to:
+        try:
+            lin.export(part, export_to)
+        except (ValueError, OSError) as exc:
+            raise click.ClickException(str(exc)) from None
+        click.echo(
+            f"wrote {export_to} ({part.number_of_nodes()} genomes, "
+            f"{part.number_of_edges()} edges)"
+        )
+    if plot_to:
+        try:
+            lin.plot_tree(
+                part,
+                plot_to,
+                title=f"{data.path.name}"
+                + (" (ancestry of the final population)" if survivors else ""),
+            )
+        except ImportError:
+            raise click.ClickException(
+                "--plot needs the plot extra: pip install 'swarmkit[plot]'"
+            ) from None
+        click.echo(f"wrote {plot_to}")
+
+
+def _phylogeny_summary(data, graph, final) -> str:
+    from . import lineage as lin
+
+    steps = int(data.attrs["steps_done"])
+    times = [round(steps * k / 5) for k in range(1, 6)]
+    alive = lin.surviving_lineages(graph, times)
+    lines = [
+        f"phylogeny of {data.path}",
+        f"genomes born        {graph.number_of_nodes()}",
+        f"founders            {len(lin.founders(graph))}",
+        f"depth               {lin.depth(graph)} births in the longest line of descent",
+        f"final population    {len(final)} genomes",
+        "surviving lineages  "
+        + ", ".join(f"{n} at step {t}" for t, n in zip(times, alive, strict=True)),
+    ]
+    common = lin.mrca(graph, final)
+    if common is None:
+        lines.append(
+            "MRCA                none: the final population has several founders"
+        )
+    else:
+        node = graph.nodes[common]
+        lines.append(
+            f"MRCA                genome {common} (robot {node['robot']}, born at "
+            f"step {node['birth_step']}, {steps - node['birth_step']} steps "
+            f"before the end)"
+        )
+    return "\n".join(lines)
+
+
+def _best_genome(data) -> int:
+    import numpy as np
+
+    rf = data.robot_fitness
+    g = data.generations - 1
+    if g < 0:
+        raise click.ClickException(f"{data.path}: no complete generation yet")
+    robot = int(np.nanargmax(rf[g]))
+    e = data._eval
+    row = np.flatnonzero((e["generation"] == g) & (e["robot"] == robot))[0]
+    return int(e["genome"][row])
+
+
+def _lineage_text(graph, genome) -> str:
+    from . import lineage as lin
+
+    rows = [
+        f"ancestry of genome {genome} (first parents, newest first)",
+        f"{'genome':>8} {'robot':>6} {'birth step':>11} {'fitness':>9}",
+    ]
+    for g in lin.lineage(graph, genome):
+        n = graph.nodes[g]
+        rows.append(
+            f"{g:>8} {n['robot']:>6} {n['birth_step']:>11} {n['fitness']:>9.4g}"
+        )
+    return "\n".join(rows)
+
+
+@main.command()
+@click.argument("run_file", type=click.Path(dir_okay=False))
 @_clean_errors
 def info(run_file):
     """Print what RUN_FILE holds."""

@@ -257,11 +257,13 @@ class Strategy(Component):
     communication pairs; it decides who transmits and who stores, and
     returns a `StrategyEvents`. `active` is the `(N,)` mask of robots whose
     controller drives them this step (others stand still and do not act on
-    the task).
+    the task); `genome_ids` the `(N,)` ids of the genomes the robots carry
+    (the final population, at the end of a run).
     """
 
     kind = "strategy"
     active: np.ndarray
+    genome_ids: np.ndarray
 
     def setup(self, run: Run) -> StrategyEvents:
         """Create the founders; return their births."""

@@ -34,3 +34,153 @@ def build_phylogeny(lineage: dict, evaluations: dict) -> nx.DiGraph:
     if edges is not None and len(edges):
         graph.add_edges_from(map(tuple, edges.tolist()))
     return graph
+
+
+# -- helpers on a phylogeny (networkx.DiGraph, edges parent -> child) --------
+
+
+def ancestors(graph: nx.DiGraph, genome: int) -> list[int]:
+    """Every ancestor of `genome`, nearest first (by birth step, descending)."""
+    found = nx.ancestors(graph, genome)
+    return sorted(found, key=lambda g: graph.nodes[g]["birth_step"], reverse=True)
+
+
+def descendants(graph: nx.DiGraph, genome: int) -> list[int]:
+    """Every descendant of `genome`, in birth order."""
+    found = nx.descendants(graph, genome)
+    return sorted(found, key=lambda g: graph.nodes[g]["birth_step"])
+
+
+def lineage(graph: nx.DiGraph, genome: int) -> list[int]:
+    """The line of first parents from `genome` back to its founder."""
+    line = [genome]
+    while True:
+        parents = list(graph.predecessors(line[-1]))
+        if not parents:
+            return line
+        line.append(min(parents))  # first parent (one, for mEDEA)
+
+
+def founders(graph: nx.DiGraph) -> list[int]:
+    """Genomes without parents."""
+    return [g for g in graph if graph.in_degree(g) == 0]
+
+
+def prune_to(graph: nx.DiGraph, genomes) -> nx.DiGraph:
+    """The subgraph of `genomes` and all their ancestors (e.g. the survivors')."""
+    keep = set(genomes)
+    for g in list(keep):
+        keep |= nx.ancestors(graph, g)
+    return graph.subgraph(keep).copy()
+
+
+def mrca(graph: nx.DiGraph, genomes) -> int | None:
+    """Most recent common ancestor of `genomes` (one of them if it is an
+    ancestor of all the others); None if they share none."""
+    genomes = list(genomes)
+    if not genomes:
+        return None
+    common = set(nx.ancestors(graph, genomes[0])) | {genomes[0]}
+    for g in genomes[1:]:
+        common &= set(nx.ancestors(graph, g)) | {g}
+        if not common:
+            return None
+    return max(common, key=lambda g: graph.nodes[g]["birth_step"])
+
+
+def founder_lineages(graph: nx.DiGraph) -> dict[int, int]:
+    """The founder of every genome along its line of first parents."""
+    root: dict[int, int] = {}
+    for g in sorted(graph, key=lambda g: graph.nodes[g]["birth_step"]):
+        parents = list(graph.predecessors(g))
+        root[g] = root[min(parents)] if parents else g
+    return root
+
+
+def surviving_lineages(graph: nx.DiGraph, times) -> list[int]:
+    """Number of founder lineages alive at each of `times` (steps).
+
+    A genome is alive from its birth until its robot's next genome is born;
+    lineages follow first parents.
+    """
+    root = founder_lineages(graph)
+    by_robot: dict[int, list[tuple[int, int]]] = {}
+    for g, data in graph.nodes(data=True):
+        by_robot.setdefault(data["robot"], []).append((data["birth_step"], g))
+    for births in by_robot.values():
+        births.sort()
+    out = []
+    for t in times:
+        alive = set()
+        for births in by_robot.values():
+            current = None
+            for step, g in births:
+                if step > t:
+                    break
+                current = g
+            if current is not None:
+                alive.add(root[current])
+        out.append(len(alive))
+    return out
+
+
+def depth(graph: nx.DiGraph) -> int:
+    """Generations in the longest line of descent (founders alone: 0)."""
+    return nx.dag_longest_path_length(graph) if graph.number_of_nodes() else 0
+
+
+EXPORT_FORMATS = (".graphml", ".gexf", ".json")
+
+
+def export(graph: nx.DiGraph, path) -> None:
+    """Write the graph as GraphML, GEXF or node-link JSON, by file suffix."""
+    import json
+    import math
+    from pathlib import Path
+
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in EXPORT_FORMATS:
+        raise ValueError(
+            f"{path}: unknown export format {suffix!r}; use one of "
+            f"{', '.join(EXPORT_FORMATS)}"
+        )
+    if suffix == ".graphml":
+        nx.write_graphml(graph, path)
+    elif suffix == ".gexf":
+        nx.write_gexf(graph, path)
+    else:
+        data = nx.node_link_data(graph, edges="edges")
+        for node in data["nodes"]:  # JSON has no NaN
+            if isinstance(node.get("fitness"), float) and math.isnan(node["fitness"]):
+                node["fitness"] = None
+        path.write_text(json.dumps(data))
+
+
+def plot_tree(graph: nx.DiGraph, path, title: str = "") -> None:
+    """Draw the tree: x = birth step, y = robot, colour = fitness (matplotlib)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection
+
+    nodes = list(graph)
+    x = np.array([graph.nodes[g]["birth_step"] for g in nodes], float)
+    y = np.array([graph.nodes[g]["robot"] for g in nodes], float)
+    f = np.array([graph.nodes[g]["fitness"] for g in nodes], float)
+    index = {g: i for i, g in enumerate(nodes)}
+    segments = [
+        ((x[index[a]], y[index[a]]), (x[index[b]], y[index[b]])) for a, b in graph.edges
+    ]
+    fig, ax = plt.subplots(figsize=(9, 5))
+    ax.add_collection(LineCollection(segments, colors="0.6", linewidths=0.4))
+    known = ~np.isnan(f)
+    ax.scatter(x[~known], y[~known], s=6, c="0.8", label="not evaluated")
+    dots = ax.scatter(x[known], y[known], s=8, c=f[known], cmap="viridis")
+    fig.colorbar(dots, ax=ax, label="fitness")
+    ax.set_xlabel("birth step")
+    ax.set_ylabel("robot")
+    ax.set_title(title, fontsize=9)
+    fig.savefig(path, dpi=150, bbox_inches="tight")
+    plt.close(fig)

@@ -12,6 +12,7 @@ Layout (format_version 1; documented in docs/hdf5-format.md):
     /evaluations/{robot, generation, genome, fitness, step}
     /lineage/{genome, robot, birth_step}   one row per genome born
     /lineage/edges         (E, 2) int64 parent id -> child id
+    /lineage/final         (N,) int64 genome each robot carried at the end
     /genomes/values        (sum of lengths,) float64, genomes back to back
     /genomes/offsets       (G + 1,) int64; genome row i is values[o[i]:o[i+1]]
 
@@ -144,6 +145,12 @@ class RunWriter:
             if status == "complete":
                 for key, value in run.task.summary().items():
                     self.file["summary"].attrs[key] = value
+            final = getattr(getattr(run, "strategy", None), "genome_ids", None)
+            if final is not None:
+                ds = self.file["lineage"].create_dataset(
+                    "final", data=np.asarray(final, np.int64)
+                )
+                ds.attrs["meaning"] = "genome carried by each robot when the run ended"
         finally:
             self.file.attrs.update(status=status, error=error or "", finished=_now())
             self.file.close()
@@ -317,6 +324,21 @@ class RunData:
             raise KeyError(f"{self.path}: genome {genome_id} was not flushed")
         with h5py.File(self.path, "r", locking=False) as f:
             return f["genomes/values"][self._offsets[i] : self._offsets[i + 1]]
+
+    @property
+    def final_genomes(self) -> np.ndarray:
+        """Ids of the genomes the robots carried when the run ended.
+
+        Files without /lineage/final (older, or runs that did not end
+        cleanly): each robot's last-born genome.
+        """
+        if "final" in self._lineage:
+            return self._lineage["final"]
+        lin = self._lineage
+        order = np.lexsort((lin["birth_step"], lin["robot"]))
+        robots = lin["robot"][order]
+        last = np.r_[robots[1:] != robots[:-1], True]
+        return lin["genome"][order][last]
 
     def phylogeny(self):
         """The phylogeny as a `networkx.DiGraph` (edges parent -> child)."""
