@@ -137,6 +137,91 @@ class MedeaParams(VanillaParams):
     selection: ComponentSpec = component("selection", "random", help="parent selection")
 
 
+class LocalLists:
+    """Every robot's local population, refreshed in bulk (design.md).
+
+    Hearing again a genome a robot already holds is the common case: the
+    entry lives in slot [receiver, sender] of the `gid` and `fitness`
+    matrices, so a whole step's refreshes are one fancy-indexed assignment
+    (the latest fitness wins). Only genuinely new genomes go through Python:
+    a new slot, the capacity rule, or an older genome of the same sender
+    moved aside into `extra` (the list is keyed by genome id, notes §1.1).
+    """
+
+    def __init__(self, n: int, capacity: int):
+        self.gid = np.full((n, n), -1, np.int64)
+        self.fitness = np.zeros((n, n))
+        self.count = np.zeros(n, np.int64)
+        self.extra: list[dict[int, tuple[float, np.ndarray]]] = [{} for _ in range(n)]
+        self.genome: dict[int, np.ndarray] = {}  # genomes held in slots, by id
+        self.capacity = capacity
+
+    def receive(self, receivers, senders, gids, fitness, genomes) -> None:
+        """Store (gid, fitness) sent by `senders` to `receivers` (arrays)."""
+        new = _refresh(self.gid, self.fitness, receivers, senders, gids, fitness)
+        for m in new.tolist():
+            r, s, g = int(receivers[m]), int(senders[m]), int(gids[m])
+            if self.gid[r, s] == g:  # added earlier in this step
+                self.fitness[r, s] = fitness[m]
+            else:
+                self._add(r, s, g, float(fitness[m]), genomes[s])
+        if len(self.genome) > 4 * len(self.count) + 64:
+            live = set(np.unique(self.gid[self.gid >= 0]).tolist())
+            self.genome = {g: v for g, v in self.genome.items() if g in live}
+
+    def _add(self, r, s, gid, fitness, genome) -> None:
+        old = int(self.gid[r, s])
+        if old >= 0:  # the sender has a newer genome: keep the old entry aside
+            self.extra[r][old] = (float(self.fitness[r, s]), self.genome[old])
+        elif self.count[r] >= self.capacity and not self._drop_worst(r, fitness):
+            return
+        else:
+            self.count[r] += 1
+        self.gid[r, s] = gid
+        self.fitness[r, s] = fitness
+        self.genome[gid] = genome
+
+    def _drop_worst(self, r, fitness) -> bool:
+        """Full list: drop the least fit entry if the newcomer is as fit."""
+        slots = np.flatnonzero(self.gid[r] >= 0)
+        worst_slot = slots[np.argmin(self.fitness[r, slots])] if len(slots) else None
+        worst_extra = min(
+            self.extra[r], key=lambda g: self.extra[r][g][0], default=None
+        )
+        f_slot = self.fitness[r, worst_slot] if worst_slot is not None else np.inf
+        f_extra = self.extra[r][worst_extra][0] if worst_extra is not None else np.inf
+        if fitness < min(f_slot, f_extra):
+            return False
+        if f_slot <= f_extra:
+            self.gid[r, worst_slot] = -1
+        else:
+            del self.extra[r][worst_extra]
+        return True
+
+    def entries(self, r) -> tuple[list[int], list[float], list[np.ndarray]]:
+        """Robot r's list as (genome ids, fitness values, genomes)."""
+        slots = np.flatnonzero(self.gid[r] >= 0)
+        gids = self.gid[r, slots].tolist()
+        fitness = self.fitness[r, slots].tolist()
+        genomes = [self.genome[g] for g in gids]
+        for g, (f, genome) in self.extra[r].items():
+            gids.append(g)
+            fitness.append(f)
+            genomes.append(genome)
+        return gids, fitness, genomes
+
+    def as_dict(self, r) -> dict[int, tuple[float, np.ndarray]]:
+        """Robot r's list as {genome id: (fitness, genome)}."""
+        gids, fitness, genomes = self.entries(r)
+        return {g: (f, x) for g, f, x in zip(gids, fitness, genomes, strict=True)}
+
+    def clear(self, r) -> None:
+        """Empty robot r's list (after selection, notes §1.1)."""
+        self.gid[r] = -1
+        self.extra[r].clear()
+        self.count[r] = 0
+
+
 class EmbodiedEvolution(Strategy):
     """Common machinery of the three variants (see the module docstring)."""
 
@@ -158,7 +243,7 @@ class EmbodiedEvolution(Strategy):
         self.last_fitness = np.zeros(n)
         self.genomes = list(self.controller.random_genomes(n))
         self.ids = run.new_genome_ids(n)
-        self.lists: list[dict[int, tuple[float, np.ndarray]]] = [{} for _ in range(n)]
+        self.lists = LocalLists(n, p.capacity)
         self.active = np.ones(n, bool)
         self._set_masks()
         self.controller.load(np.arange(n), np.asarray(self.genomes))
@@ -196,32 +281,19 @@ class EmbodiedEvolution(Strategy):
             ok = _deliverable(senders, receivers, self.broadcasting, self.storing)
             if len(ok):
                 sent = senders[ok]
-                for s, r, gid, f in zip(
-                    sent.tolist(),
-                    receivers[ok].tolist(),
-                    self.ids[sent].tolist(),
-                    self.fitness[sent].tolist(),
-                    strict=True,
-                ):
-                    self._store(r, gid, f, self.genomes[s])
+                self.lists.receive(
+                    receivers[ok],
+                    sent,
+                    self.ids[sent],
+                    self.fitness[sent],
+                    self.genomes,
+                )
         if step < self._next_due:
             return _NOTHING
         due = np.flatnonzero(self.deadline <= step)
         events = self._transitions(step, due)
         self._next_due = int(self.deadline.min())
         return events
-
-    def _store(self, robot, gid, fitness, genome) -> None:
-        entries = self.lists[robot]
-        if gid in entries:
-            entries[gid] = (fitness, entries[gid][1])
-        elif len(entries) < self.params.capacity:
-            entries[gid] = (fitness, genome)
-        else:
-            worst = min(entries, key=lambda k: entries[k][0])
-            if fitness >= entries[worst][0]:
-                del entries[worst]
-                entries[gid] = (fitness, genome)
 
     def _transitions(self, step, due) -> StrategyEvents:
         was_evaluating = self.phase[due] == EVALUATING
@@ -251,22 +323,19 @@ class EmbodiedEvolution(Strategy):
     def _reproduce(self, step, robots) -> Births | None:
         chosen, parents = [], []
         for r in robots.tolist():
-            entries = self.lists[r]
+            gids, fitness, genomes = self.lists.entries(r)
             if self.params.self_insemination:
-                entries[int(self.ids[r])] = (
-                    float(self.last_fitness[r]),
-                    self.genomes[r],
-                )
-            if not entries:
+                gids.append(int(self.ids[r]))
+                fitness.append(float(self.last_fitness[r]))
+                genomes.append(self.genomes[r])
+            if not gids:
                 self.phase[r] = INACTIVE  # original mEDEA: wait for a genome
                 self.deadline[r] = step + self.params.evaluation_steps
                 continue
-            keys = list(entries)
-            fitness = np.array([entries[k][0] for k in keys])
-            pick = keys[self.selection.select(fitness)]
+            pick = self.selection.select(np.array(fitness))
             chosen.append(r)
-            parents.append((pick, entries[pick][1]))
-            entries.clear()
+            parents.append((gids[pick], genomes[pick]))
+            self.lists.clear(r)
         if not chosen:
             return None
         chosen = np.array(chosen)
@@ -282,6 +351,22 @@ class EmbodiedEvolution(Strategy):
         return Births(
             ids, chosen, tuple((p,) for p, _ in parents), tuple(children), step
         )
+
+
+@numba.njit(cache=True)
+def _refresh(gid, fit, receivers, senders, gids, fitness):
+    """Refresh the fitness of entries already held; return the other pairs."""
+    new = np.empty(receivers.shape[0], np.int64)
+    m = 0
+    for p in range(receivers.shape[0]):
+        r = receivers[p]
+        s = senders[p]
+        if gid[r, s] == gids[p]:
+            fit[r, s] = fitness[p]
+        else:
+            new[m] = p
+            m += 1
+    return new[:m]
 
 
 @numba.njit(cache=True)

@@ -29,7 +29,7 @@ def test_local_list_deduplicates_by_genome_id_latest_fitness_wins():
     rewards[1] = 2.0
     step(run, 1, [1, 1], [0, 0], rewards)  # the same genome twice in one step
     step(run, 2, [1], [0], rewards)  # and again, fitter now
-    entries = s.lists[0]
+    entries = s.lists.as_dict(0)
     assert list(entries) == [int(s.ids[1])]
     assert entries[int(s.ids[1])][0] == 4.0  # the sender's current fitness
     assert entries[int(s.ids[1])][1] is s.genomes[1]
@@ -45,7 +45,7 @@ def test_self_insemination_and_list_emptied_each_generation():
     # nobody received anything: every parent is the robot's own genome
     parents = [p[0] for p in events.births.parents]
     assert parents == own[events.births.robots].tolist()
-    assert all(not entries for entries in s.lists)
+    assert all(not s.lists.as_dict(r) for r in range(run.n_robots))
     assert set(events.births.ids.tolist()).isdisjoint(own.tolist())
     assert (s.generation == 1).all()
     assert events.evaluations.generations.tolist() == [0] * run.n_robots
@@ -81,12 +81,12 @@ def test_two_phase_evaluating_robots_do_not_store_listeners_do_not_send():
     s = run.strategy
     for t in range(1, 10):
         step(run, t, [1], [0])  # both evaluating: nothing is stored
-    assert not s.lists[0]
+    assert not s.lists.as_dict(0)
     events = step(run, 10)
     assert events.evaluations is not None and events.births is None
     assert (s.phase == LISTENING).all() and not s.active.any()
     step(run, 11, [1], [0])  # sender listening: not broadcast
-    assert not s.lists[0]
+    assert not s.lists.as_dict(0)
     events = step(run, 14)
     assert events.births is not None and (s.phase == EVALUATING).all()
 
@@ -102,7 +102,7 @@ def test_two_phase_listener_stores_genomes_of_evaluating_robots():
         step(run, t)
     assert s.phase[0] == LISTENING and s.phase[1] == EVALUATING
     step(run, 11, [1], [0])
-    assert int(s.ids[1]) in s.lists[0]
+    assert int(s.ids[1]) in s.lists.as_dict(0)
 
 
 def test_two_phase_evaluation_length_is_jittered_within_bounds():
@@ -140,3 +140,34 @@ def test_founders_are_reported_with_no_parents(strategy):
     run = testing.build_run(scenario)
     assert run.genomes_born == run.n_robots
     assert len(set(run.strategy.ids.tolist())) == run.n_robots
+
+
+def test_local_lists_keep_an_older_genome_of_the_same_sender():
+    from swarmkit_plugins.medea import LocalLists
+
+    lists = LocalLists(3, capacity=10)
+    genomes = [np.zeros(2), np.ones(2), np.full(2, 2.0)]
+    r, s = np.array([0, 0]), np.array([1, 1])  # robot 1 heard twice in one step
+    lists.receive(r, s, np.array([11, 11]), np.array([1.0, 2.0]), genomes)
+    assert lists.as_dict(0) == {11: (2.0, genomes[1])}
+    newer = [genomes[0], np.full(2, 9.0), genomes[2]]
+    lists.receive(np.array([0]), np.array([1]), np.array([12]), np.array([0.5]), newer)
+    entries = lists.as_dict(0)
+    assert set(entries) == {11, 12} and entries[11][0] == 2.0 and entries[12][0] == 0.5
+    assert entries[12][1] is newer[1] and entries[11][1] is genomes[1]
+    lists.clear(0)
+    assert lists.as_dict(0) == {}
+
+
+def test_local_lists_capacity_replaces_the_least_fit():
+    from swarmkit_plugins.medea import LocalLists
+
+    lists = LocalLists(4, capacity=2)
+    g = [np.zeros(1)] * 4
+    lists.receive(
+        np.array([0, 0]), np.array([1, 2]), np.array([1, 2]), np.array([5.0, 3.0]), g
+    )
+    lists.receive(np.array([0]), np.array([3]), np.array([3]), np.array([1.0]), g)
+    assert set(lists.as_dict(0)) == {1, 2}  # less fit than all: rejected
+    lists.receive(np.array([0]), np.array([3]), np.array([4]), np.array([3.0]), g)
+    assert set(lists.as_dict(0)) == {1, 4}  # ties replace (>=, notes §1.1)

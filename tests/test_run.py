@@ -147,4 +147,4 @@ def test_disc_communication_spreads_genomes(tmp_path, small):
     assert not (senders == receivers).any()
     for t in range(1, 50):
         run.strategy.step(t, np.zeros(8), senders, receivers)
-    assert all(len(entries) == 7 for entries in run.strategy.lists)
+    assert all(len(run.strategy.lists.as_dict(r)) == 7 for r in range(8))
