@@ -21,6 +21,9 @@ empties the list and starts again.
 
 Evaluations always record the task fitness collected in the evaluation
 phase, so every variant yields the swarm fitness of thesis eq. 5.1.
+
+The local lists are N x N slot matrices (`LocalLists`): 16 MB at N = 1,000,
+growing with N squared.
 """
 
 from __future__ import annotations
