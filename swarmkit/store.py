@@ -241,6 +241,13 @@ class RunData:
         self.path = Path(path)
         if not self.path.exists():
             raise RunFileError(f"{self.path}: no such run file.")
+        if self.path.is_dir():
+            hint = (
+                " For an experiment folder, use swarmkit report."
+                if (self.path / "experiment.toml").exists()
+                else ""
+            )
+            raise RunFileError(f"{self.path}: is a folder, not a run file.{hint}")
         try:
             # no lock: a run file may be read while its run is still writing
             with h5py.File(self.path, "r", locking=False) as f:
