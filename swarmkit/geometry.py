@@ -209,40 +209,16 @@ def cast_rays(
             for idx in range(r_start[row + x_lo], r_start[row + x_hi + 1]):
                 j = r_order[idx]
                 if j != i:
-                    _disc(
-                        px,
-                        py,
-                        pos[j, 0] - px,
-                        pos[j, 1] - py,
-                        reach_r2,
-                        rad_r2,
-                        radius,
-                        ux,
-                        uy,
-                        half,
-                        ld,
-                        lh,
-                        1,
-                        j,
-                    )
+                    # fmt: off
+                    _disc(pos[j, 0] - px, pos[j, 1] - py, reach_r2, rad_r2, radius,
+                          ux, uy, half, ld, lh, 1, j)
+                    # fmt: on
             for idx in range(i_start[row + x_lo], i_start[row + x_hi + 1]):
                 j = i_order[idx]
-                _disc(
-                    px,
-                    py,
-                    item_pos[j, 0] - px,
-                    item_pos[j, 1] - py,
-                    reach_i2,
-                    rad_i2,
-                    radius,
-                    ux,
-                    uy,
-                    half,
-                    ld,
-                    lh,
-                    2,
-                    j,
-                )
+                # fmt: off
+                _disc(item_pos[j, 0] - px, item_pos[j, 1] - py, reach_i2, rad_i2,
+                      radius, ux, uy, half, ld, lh, 2, j)
+                # fmt: on
         for k in range(n_rays):
             best = ray_range
             first = -1
@@ -262,7 +238,7 @@ def cast_rays(
 
 
 @numba.njit(cache=True, inline="always")
-def _disc(px, py, wx, wy, reach2, rr, radius, ux, uy, half, ld, lh, layer, j):
+def _disc(wx, wy, reach2, rr, radius, ux, uy, half, ld, lh, layer, j):
     """Intersect the rays with one disc at offset (wx, wy), radius sqrt(rr)."""
     d2 = wx * wx + wy * wy
     if d2 > reach2:

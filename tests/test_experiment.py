@@ -202,34 +202,12 @@ def test_cli_experiment_and_report(tmp_path):
     path = tmp_path / "exp.toml"
     path.write_text(tomli_w.dumps(scenario()))
     runner = CliRunner()
-    res = runner.invoke(
-        main,
-        [
-            "run",
-            str(path),
-            "--replicates",
-            "2",
-            "--out",
-            str(tmp_path / "e"),
-            "--axis",
-            f"{AXIS}=0.0,1.0",
-        ],
-    )
+    args = ["run", str(path), "--replicates", "2", "--out", str(tmp_path / "e"),
+            "--axis", f"{AXIS}=0.0,1.0"]  # fmt: skip
+    res = runner.invoke(main, args)
     assert res.exit_code == 0, res.output
     assert "4 runs, 4 complete" in res.output and "runs 4/4 done" in res.output
-    res = runner.invoke(
-        main,
-        [
-            "run",
-            str(path),
-            "--replicates",
-            "2",
-            "--out",
-            str(tmp_path / "e"),
-            "--axis",
-            f"{AXIS}=0.0,1.0",
-        ],
-    )
+    res = runner.invoke(main, args)  # the same command again
     assert "4 already complete, kept" in res.output
     res = runner.invoke(main, ["report", str(tmp_path / "e"), "--no-plots"])
     assert res.exit_code == 0 and "pressure=0.0 vs pressure=1.0" in res.output
