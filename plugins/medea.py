@@ -53,45 +53,53 @@ _NOTHING = StrategyEvents()
 Store = Literal["evaluation", "listening", "always"]
 
 
+# One declaration per parameter; the variants below differ only in defaults.
+def _evaluation_steps(default: int):
+    return param(default, help="T_e, length of the evaluation phase", unit="steps",
+                 validator=at_least(1))  # fmt: skip
+
+
+def _evaluation_jitter(default: int):
+    return param(default, help="U: each evaluation lasts T_e - U{0..jitter} steps, "
+                 "redrawn per robot and generation", unit="steps",
+                 validator=at_least(0))  # fmt: skip
+
+
+def _listening_steps(default: int):
+    return param(default, help="T_l, length of the listening phase (0 = none)",
+                 unit="steps", validator=at_least(0))  # fmt: skip
+
+
+def _store_during(default: str):
+    return param(default, help="when received genomes are stored: evaluation, "
+                 "listening or always")  # fmt: skip
+
+
+def _self_insemination(default: bool):
+    return param(default, help="add the robot's own genome to its list before "
+                 "selection")  # fmt: skip
+
+
+def _selection(default: str):
+    return component("selection", default, help="parent selection")
+
+
 @attrs.frozen
 class VanillaParams:
     """Parameters of `vanilla-ee` (the other variants change only defaults)."""
 
-    evaluation_steps: int = param(
-        800,
-        help="T_e, length of the evaluation phase",
-        unit="steps",
-        validator=at_least(1),
-    )
-    evaluation_jitter: int = param(
-        0,
-        help="U: each evaluation lasts T_e - U{0..jitter} steps, redrawn per "
-        "robot and generation",
-        unit="steps",
-        validator=at_least(0),
-    )
-    listening_steps: int = param(
-        0,
-        help="T_l, length of the listening phase (0 = none)",
-        unit="steps",
-        validator=at_least(0),
-    )
-    store_during: Store = param(
-        "evaluation",
-        help="when received genomes are stored: evaluation, listening or always",
-    )
-    self_insemination: bool = param(
-        True, help="add the robot's own genome to its list before selection"
-    )
+    evaluation_steps: int = _evaluation_steps(800)
+    evaluation_jitter: int = _evaluation_jitter(0)
+    listening_steps: int = _listening_steps(0)
+    store_during: Store = _store_during("evaluation")
+    self_insemination: bool = _self_insemination(True)
     capacity: int = param(
         10_000,
         help="local list capacity; when full a newcomer replaces the least "
         "fit entry if at least as fit",
         validator=at_least(1),
     )
-    selection: ComponentSpec = component(
-        "selection", "tournament", help="parent selection"
-    )
+    selection: ComponentSpec = _selection("tournament")
     variation: ComponentSpec = component(
         "variation", "gaussian", help="mutation operator"
     )
@@ -101,43 +109,19 @@ class VanillaParams:
 class TwoPhaseParams(VanillaParams):
     """Parameters of `two-phase-medea` (thesis Table 5.1 defaults)."""
 
-    evaluation_steps: int = param(
-        2000,
-        help="T_e, length of the evaluation phase",
-        unit="steps",
-        validator=at_least(1),
-    )
-    evaluation_jitter: int = param(
-        500,
-        help="U: each evaluation lasts T_e - U{0..jitter} steps, redrawn per "
-        "robot and generation",
-        unit="steps",
-        validator=at_least(0),
-    )
-    listening_steps: int = param(
-        200,
-        help="T_l, length of the listening phase (0 = none)",
-        unit="steps",
-        validator=at_least(0),
-    )
-    store_during: Store = param(
-        "listening",
-        help="when received genomes are stored: evaluation, listening or always",
-    )
+    evaluation_steps: int = _evaluation_steps(2000)
+    evaluation_jitter: int = _evaluation_jitter(500)
+    listening_steps: int = _listening_steps(200)
+    store_during: Store = _store_during("listening")
 
 
 @attrs.frozen
 class MedeaParams(VanillaParams):
     """Parameters of `medea` (Bredeche's original: no task signal)."""
 
-    store_during: Store = param(
-        "always",
-        help="when received genomes are stored: evaluation, listening or always",
-    )
-    self_insemination: bool = param(
-        False, help="add the robot's own genome to its list before selection"
-    )
-    selection: ComponentSpec = component("selection", "random", help="parent selection")
+    store_during: Store = _store_during("always")
+    self_insemination: bool = _self_insemination(False)
+    selection: ComponentSpec = _selection("random")
 
 
 class LocalLists:
