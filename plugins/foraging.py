@@ -5,6 +5,9 @@ A robot whose centre lies strictly inside an item's footprint takes it:
 the world's `items.respawn_delay`). If several robots are on one item in the
 same step, the lowest robot index takes it (Roborobo updates robots in
 index order). Only active robots (evaluating, in two-phase mEDEA) collect.
+With `colour_rewards` an item of colour k is worth `colour_rewards[k]`
+instead of 1 (negative: a poison item); a `[[schedule]]` may swap the
+values to build a cyclic environment (beyond the thesis, §8.4).
 """
 
 from __future__ import annotations
@@ -12,18 +15,40 @@ from __future__ import annotations
 import attrs
 import numpy as np
 
-from swarmkit import NoParams, Task, at_least, between, hookimpl, param
+from swarmkit import Task, at_least, between, hookimpl, param
+
+
+@attrs.frozen
+class ItemCollectionParams:
+    """Parameters of `item-collection`."""
+
+    colour_rewards: tuple[float, ...] = param(
+        (),
+        help="reward of an item of each colour (empty: every item is worth 1); "
+        "one value per world.items.colours",
+    )
 
 
 class ItemCollection(Task):
     """Fitness = items collected; one item per robot per footprint contact."""
 
     name = "item-collection"
-    Params = NoParams
+    Params = ItemCollectionParams
+    live_params = frozenset({"colour_rewards"})
 
     def setup(self, world) -> None:
         if len(world.item_pos) == 0:
             raise ValueError("item-collection needs items: set world.items.count > 0")
+        values = self.params.colour_rewards
+        if values and len(values) != world.item_colours:
+            raise ValueError(
+                f"task.colour_rewards has {len(values)} values but the world has "
+                f"{world.item_colours} item colours (world.items.colours)"
+            )
+        self._colour = world.item_colour
+        self._colour_counts = np.zeros(world.item_colours, np.int64)
+        self._reward_since = 0.0
+        self.reconfigure(self.params)
         self._rewards = np.zeros(world.n)
         self._rewarded = np.zeros(0, np.int64)
         self.total = 0
@@ -35,7 +60,15 @@ class ItemCollection(Task):
         if len(items):
             items, first = np.unique(items, return_index=True)
             self._rewarded = robots[first]  # the lowest index on each item
-            self._rewards[self._rewarded] = 1.0
+            if self._values is None:
+                self._rewards[self._rewarded] = 1.0
+            else:
+                colours = self._colour[items]
+                self._rewards[self._rewarded] = self._values[colours]
+                self._colour_counts += np.bincount(
+                    colours, minlength=len(self._colour_counts)
+                )
+                self._reward_since += float(self._values[colours].sum())
             world.remove_items(items)
             self.total += len(items)
             self._since_sample += len(items)
@@ -43,10 +76,38 @@ class ItemCollection(Task):
             self._rewarded = robots
         return self._rewards
 
+    def reconfigure(self, params) -> None:
+        values = params.colour_rewards
+        if values and len(values) != len(self._colour_counts):
+            raise ValueError(
+                f"colour_rewards needs {len(self._colour_counts)} values "
+                f"(one per item colour); got {list(values)}"
+            )
+        self.params = params
+        self._values = np.array(values, float) if values else None
+
     def sample(self) -> dict[str, float]:
         out = {"items_collected": float(self._since_sample)}
         self._since_sample = 0
+        if self._values is not None:
+            out["reward"] = float(self._reward_since)
+            for k, n in enumerate(self._colour_counts.tolist()):
+                out[f"collected_colour_{k}"] = float(n)
+            self._colour_counts[:] = 0
+            self._reward_since = 0.0
         return out
+
+    @classmethod
+    def run_measures(cls, run) -> dict[str, float]:
+        """With scheduled changes: per period between changes, the mean
+        reward per sample over the period and over its first quarter
+        (re-adaptation), and their means over the periods whose setting
+        was seen before (returning periods)."""
+        s = run.samples()
+        changes = sorted({step for step, _, _ in run.schedule()})
+        if "reward" not in s or not changes:
+            return {}
+        return schedule_period_measures(s["step"], s["reward"], changes)
 
     def summary(self) -> dict[str, float]:
         return {"items collected": float(self.total)}
@@ -205,6 +266,33 @@ class CollaborativeCollection(Task):
             "colour_similarity_q1": float(q1),
             "colour_similarity_q3": float(q3),
         }
+
+
+def schedule_period_measures(steps, values, changes) -> dict[str, float]:
+    """Per-period means of a sampled measure between scheduled changes.
+
+    Period k runs from one change to the next. Periods from the third on
+    count as *returning*: in a two-state cycle their setting was already
+    trained two periods earlier.
+    """
+    bounds = [0, *changes, int(steps[-1]) + 1]
+    out: dict[str, float] = {}
+    early, whole = [], []
+    for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:], strict=False), start=1):
+        inside = (steps > a) & (steps <= b)
+        v = values[inside]
+        if not len(v):
+            continue
+        first = v[: max(1, len(v) // 4)]
+        out[f"reward_p{k}"] = float(v.mean())
+        out[f"early_reward_p{k}"] = float(first.mean())
+        if k >= 3:
+            early.append(float(first.mean()))
+            whole.append(float(v.mean()))
+    if early:
+        out["returning_early_reward"] = float(np.mean(early))
+        out["returning_reward"] = float(np.mean(whole))
+    return out
 
 
 @hookimpl

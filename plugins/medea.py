@@ -22,6 +22,17 @@ empties the list and starts again.
 Evaluations always record the task fitness collected in the evaluation
 phase, so every variant yields the swarm fitness of thesis eq. 5.1.
 
+Distributed FAEA (thesis §8.4, proposed there, built here): with
+`history_probability` p > 0 every genome carries its lineage history (its
+ancestors' fitness when each was selected) along with its broadcasts. At
+selection, with probability p the parent is drawn by `history_selection`
+(roulette) on `aggregate`(history) over the local list and copied without
+mutation; otherwise the usual selection and mutation apply. A child's
+history is its parent's plus the fitness the parent's entry had. Histories
+are immutable per genome, so the simulation keeps one table keyed by genome
+id instead of copying them into every message. p = 0 is plain mEDEA, with
+the same random draws as without the option.
+
 The local lists are N x N slot matrices (`LocalLists`): 16 MB at N = 1,000,
 growing with N squared.
 """
@@ -45,6 +56,7 @@ from swarmkit import (
     hookimpl,
     param,
 )
+from swarmkit_plugins.faea import aggregated, history_probability
 
 EVALUATING, LISTENING, INACTIVE = 0, 1, 2
 _NOTHING = StrategyEvents()
@@ -102,6 +114,13 @@ class VanillaParams:
     selection: ComponentSpec = _selection("tournament")
     variation: ComponentSpec = component(
         "variation", "gaussian", help="mutation operator"
+    )
+    history_probability: float = history_probability(0.0)
+    history_selection: ComponentSpec = component(
+        "selection", "roulette", help="FAEA: selection on the aggregated history"
+    )
+    aggregate: ComponentSpec = component(
+        "aggregate", "mean", help="FAEA: history -> one value"
     )
 
 
@@ -218,6 +237,11 @@ class EmbodiedEvolution(Strategy):
         self.controller = run.controller
         self.selection = run.build(p.selection, "evolution.selection")
         self.variation = run.build(p.variation, "evolution.variation")
+        self.history_selection = run.build(
+            p.history_selection, "evolution.history_selection"
+        )
+        self.aggregate = run.build(p.aggregate, "evolution.aggregate")
+        self._branch_rng = run.rng("evolution.history_branch")
         n = run.n_robots
         self.n = n
         self.phase = np.zeros(n, np.int8)
@@ -231,6 +255,12 @@ class EmbodiedEvolution(Strategy):
         self.genomes = list(self.controller.random_genomes(n))
         self.ids = run.new_genome_ids(n)
         self.lists = LocalLists(n, p.capacity)
+        self.histories = (
+            {int(g): np.zeros(0) for g in self.ids}
+            if p.history_probability > 0
+            else None
+        )
+        self.generations_completed = 0
         self.active = np.ones(n, bool)
         self._set_masks()
         self.controller.load(np.arange(n), np.asarray(self.genomes))
@@ -296,6 +326,7 @@ class EmbodiedEvolution(Strategy):
             )  # fancy indexing copies: the arrays are the event's own
             self.last_fitness[ended] = self.fitness[ended]
             self.generation[ended] += 1
+            self.generations_completed = int(self.generation.min())
         if self.params.listening_steps > 0:
             self.phase[ended] = LISTENING
             self.deadline[ended] = step + self.params.listening_steps
@@ -308,7 +339,7 @@ class EmbodiedEvolution(Strategy):
         return StrategyEvents(births=births, evaluations=evaluations, loaded=loaded)
 
     def _reproduce(self, step, robots) -> Births | None:
-        chosen, parents = [], []
+        chosen, parents, copied = [], [], []
         for r in robots.tolist():
             gids, fitness, genomes = self.lists.entries(r)
             if self.params.self_insemination:
@@ -319,25 +350,59 @@ class EmbodiedEvolution(Strategy):
                 self.phase[r] = INACTIVE  # original mEDEA: wait for a genome
                 self.deadline[r] = step + self.params.evaluation_steps
                 continue
-            pick = self.selection.select(np.array(fitness))
+            fitness = np.array(fitness)
+            on_history = self._on_history()
+            if on_history:
+                values = aggregated(
+                    self.aggregate, [self.histories[g] for g in gids], fitness
+                )
+                pick = self.history_selection.select(values)
+            else:
+                pick = self.selection.select(fitness)
             chosen.append(r)
-            parents.append((gids[pick], genomes[pick]))
+            parents.append((gids[pick], genomes[pick], float(fitness[pick])))
+            copied.append(on_history)
             self.lists.clear(r)
         if not chosen:
             return None
         chosen = np.array(chosen)
-        children = self.variation.mutate(np.stack([g for _, g in parents]))
+        children = np.stack([g for _, g, _ in parents])
+        mutate = ~np.array(copied)
+        if mutate.any():
+            children[mutate] = self.variation.mutate(children[mutate])
         ids = self.run.new_genome_ids(len(chosen))
+        parent_fitness = np.array([f for _, _, f in parents])
         for i, r in enumerate(chosen.tolist()):
             self.genomes[r] = children[i]
             self.ids[r] = ids[i]
             self.deadline[r] = step + self._evaluation_length()
+        if self.histories is not None:
+            self._record_histories(ids, parents)
         self.phase[chosen] = EVALUATING
         self.fitness[chosen] = 0.0
         self.controller.load(chosen, children)
         return Births(
-            ids, chosen, tuple((p,) for p, _ in parents), tuple(children), step
+            ids,
+            chosen,
+            tuple((p,) for p, _, _ in parents),
+            tuple(children),
+            step,
+            parent_fitness=parent_fitness,
         )
+
+    def _on_history(self) -> bool:
+        p = self.params.history_probability
+        return p > 0 and bool(self._branch_rng.random() < p)
+
+    def _record_histories(self, ids, parents) -> None:
+        h = self.histories
+        for child, (parent, _, f) in zip(ids.tolist(), parents, strict=True):
+            h[child] = np.append(h[parent], f)
+        if len(h) > 4 * self.n + 64:  # keep what robots carry or may select
+            live = set(self.ids.tolist()) | set(self.lists.genome)
+            for extra in self.lists.extra:
+                live |= set(extra)
+            self.histories = {g: v for g, v in h.items() if g in live}
 
 
 @numba.njit(cache=True)

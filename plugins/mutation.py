@@ -49,6 +49,7 @@ class Gaussian(Variation):
 
     name = "gaussian"
     Params = GaussianParams
+    live_params = frozenset({"sigma"})
 
     def mutate(self, genomes: np.ndarray) -> np.ndarray:
         child = genomes + self.rng.normal(0.0, self.params.sigma, genomes.shape)

@@ -4,6 +4,7 @@
 first max(1, floor(theta * |l|)) entries (sampling without replacement) and
 return the fittest, the earliest in shuffled order on ties. theta = 0 is
 uniform random selection, theta = 1 the best with random tie-breaks.
+`roulette` is fitness-proportionate (FAEA, thesis Alg. 8.1).
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ class Tournament(Selection):
 
     name = "tournament"
     Params = TournamentParams
+    live_params = frozenset({"pressure"})
 
     def select(self, fitness: np.ndarray) -> int:
         n = len(fitness)
@@ -59,6 +61,25 @@ class Random(Selection):
         return int(self.rng.integers(len(fitness)))
 
 
+class Roulette(Selection):
+    """Fitness-proportionate: entry i with probability max(f_i, 0) / sum.
+
+    Negative fitness counts as 0; when no entry is positive the choice is
+    uniform.
+    """
+
+    name = "roulette"
+    Params = NoParams
+
+    def select(self, fitness: np.ndarray) -> int:
+        w = np.maximum(np.nan_to_num(np.asarray(fitness, float), nan=0.0), 0.0)
+        total = w.sum()
+        if total <= 0:
+            return int(self.rng.integers(len(w)))
+        marble = self.rng.random() * total  # one draw on [0, sum of the wheel)
+        return int(min(np.searchsorted(np.cumsum(w), marble, side="right"), len(w) - 1))
+
+
 @hookimpl
 def swarmkit_register_components():
-    return [Tournament, Best, Random]
+    return [Tournament, Best, Random, Roulette]

@@ -11,6 +11,7 @@ from importlib.metadata import PackageNotFoundError, version
 
 from .components import (
     Actuator,
+    Aggregate,
     Births,
     Body,
     Communication,
@@ -79,6 +80,7 @@ def load_experiment(path):
 
 __all__ = [
     "Actuator",
+    "Aggregate",
     "Births",
     "Body",
     "Communication",

@@ -11,6 +11,7 @@ import sys
 
 import attrs
 import click
+import numpy as np
 
 from .errors import RunInterrupted, SwarmkitError
 
@@ -458,13 +459,25 @@ def _lineage_text(graph, genome) -> str:
     from . import lineage as lin
 
     rows = [
-        f"ancestry of genome {genome} (first parents, newest first)",
-        f"{'genome':>8} {'robot':>6} {'birth step':>11} {'fitness':>9}",
+        f"ancestry of genome {genome} (first parents, newest first; 'parent "
+        "fitness' is the parent's fitness when it was selected, the entry each "
+        "birth adds to the FAEA history)",
+        f"{'genome':>8} {'robot':>6} {'birth step':>11} {'fitness':>9} "
+        f"{'parent fitness':>15}",
     ]
     for g in lin.lineage(graph, genome):
         n = graph.nodes[g]
+        pf = n.get("parent_fitness", float("nan"))
         rows.append(
-            f"{g:>8} {n['robot']:>6} {n['birth_step']:>11} {n['fitness']:>9.4g}"
+            f"{g:>8} {n['robot']:>6} {n['birth_step']:>11} {n['fitness']:>9.4g} "
+            f"{pf:>15.4g}"
+        )
+    hist = np.asarray(lin.history(graph, genome))
+    hist = hist[~np.isnan(hist)]
+    if len(hist):
+        rows.append(
+            f"history: {len(hist)} entries, mean {hist.mean():.4g}, "
+            f"max {hist.max():.4g}, last {hist[-1]:.4g}"
         )
     return "\n".join(rows)
 

@@ -36,6 +36,7 @@ KINDS: dict[str, str] = {
     "task": "per-step rewards and task rules (e.g. item collection)",
     "communication": "which robots can send a genome to which, per step",
     "observer": "sees run events (start, samples, births, end)",
+    "aggregate": "turns a lineage history of fitness values into one number (FAEA)",
 }
 
 
@@ -50,10 +51,21 @@ class Component:
     kind: ClassVar[str] = ""
     name: ClassVar[str] = ""
     Params: ClassVar[type] = NoParams
+    #: Parameters a `[[schedule]]` may change during a run (top-level names).
+    live_params: ClassVar[frozenset[str]] = frozenset()
 
     def __init__(self, params: Any, rng: np.random.Generator):
         self.params = params
         self.rng = rng
+
+    def reconfigure(self, params: Any) -> None:
+        """Take new parameters during a run (a `[[schedule]]` change).
+
+        Only fields named in `live_params` ever differ from the current
+        ones. The default stores them; a component that caches something
+        derived from a live parameter overrides this to refresh it.
+        """
+        self.params = params
 
     @classmethod
     def describe(cls) -> str:
@@ -129,6 +141,17 @@ class Controller(Component):
         """One control step for every robot."""
         raise NotImplementedError
 
+    def evaluate(self, inputs: np.ndarray) -> np.ndarray:
+        """Stateless outputs of every robot's network for a batch of inputs.
+
+        `inputs` is `(N, S, n_inputs)`: S input vectors per robot, each
+        evaluated from a fresh network state; returns `(N, S, n_outputs)`.
+        Non-embodied tasks (regression) use it; optional for controllers.
+        """
+        raise NotImplementedError(
+            f"controller '{self.name}' cannot evaluate input batches"
+        )
+
 
 class Selection(Component):
     """Chooses one entry of a local population from its fitness values."""
@@ -162,9 +185,15 @@ class Task(Component):
     """
 
     kind = "task"
+    #: A non-embodied task (regression) sets the controller's (inputs,
+    #: outputs) itself; the scenario then has no sensors and no actuators.
+    controller_io: tuple[int, int] | None = None
 
     def setup(self, world: World) -> None:
         """Prepare for `world` (e.g. check it has an item layer)."""
+
+    def attach(self, run: Run) -> None:
+        """Called once every component exists (e.g. to use `run.controller`)."""
 
     def step(self, world: World, active: np.ndarray) -> np.ndarray:
         """Rewards of this step for every robot."""
@@ -226,6 +255,9 @@ class Births:
     parents: tuple[tuple[int, ...], ...]  # parent ids per genome ((), founders)
     genomes: tuple[np.ndarray, ...]  # the genomes, as numeric arrays
     step: int
+    # fitness each first parent had when it was selected (NaN: founders); a
+    # FAEA history is this value along the line of first parents
+    parent_fitness: np.ndarray | None = None
 
 
 @attrs.frozen
@@ -264,6 +296,9 @@ class Strategy(Component):
     kind = "strategy"
     active: np.ndarray
     genome_ids: np.ndarray
+    #: Generations every robot has completed (None: the strategy has no
+    #: generations); `[[schedule]]` entries with unit "generations" use it.
+    generations_completed: int | None = None
 
     def setup(self, run: Run) -> StrategyEvents:
         """Create the founders; return their births."""
@@ -291,6 +326,21 @@ class Observer(Component):
     kind = "observer"
 
 
+class Aggregate(Component):
+    """Turns lineage histories (ancestors' fitness, oldest first) into values.
+
+    `aggregate(histories)` gets a list of 1-D arrays (possibly empty) and
+    returns one float per history; an empty history gives NaN (the
+    strategy then uses the current fitness, notes §5.2).
+    """
+
+    kind = "aggregate"
+
+    def aggregate(self, histories: list[np.ndarray]) -> np.ndarray:
+        """One value per history; NaN for an empty one."""
+        raise NotImplementedError
+
+
 BASES: dict[str, type[Component]] = {
     "world": Component,
     "body": Body,
@@ -303,4 +353,5 @@ BASES: dict[str, type[Component]] = {
     "task": Task,
     "communication": Communication,
     "observer": Observer,
+    "aggregate": Aggregate,
 }

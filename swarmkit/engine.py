@@ -18,6 +18,7 @@ from .components import StrategyEvents
 from .interrupts import InterruptState, deferred_sigint
 from .params import ComponentSpec
 from .scenario import Scenario
+from .schedule import Scheduler, evolve_path
 
 
 class ComponentFailed(Exception):
@@ -67,6 +68,8 @@ class Run:
         self.body = setup.robot.params
         self.n_robots = int(self.body.count)
         self._labels: dict[str, str] = {}
+        #: every component built so far, by role ("task", "sensors[0]", ...)
+        self.components: dict[str, object] = {}
         self._interrupt = InterruptState()  # Ctrl-C: stop at the next step
 
     # -- services for components -----------------------------------------------
@@ -85,7 +88,9 @@ class Run:
         """Instantiate the component `spec` for `role` with its own generator."""
         cls = self.scenario.registry.get(spec.kind, spec.type).cls
         self._labels[role] = _label(spec, role)
-        return cls(spec.params, self.rng(role))
+        built = cls(spec.params, self.rng(role))
+        self.components[role] = built
+        return built
 
     def new_genome_ids(self, k: int) -> np.ndarray:
         """`k` fresh run-unique genome ids (int64)."""
@@ -113,6 +118,9 @@ class Run:
             self._guard(role, actuator.setup, self.world)
             self.actuators.append(actuator)
         self._guard("world", self.world.reset)
+        self.task = self.build(setup.task, "task")
+        self._guard("task", self.task.setup, self.world)
+        n_inputs, n_outputs = self._controller_io()
         widths = [s.width for s in self.sensors]
         self._slices = np.cumsum([0, *widths])
         self._inputs = np.zeros((self.n_robots, int(self._slices[-1])))
@@ -125,8 +133,8 @@ class Run:
             "controller",
             self.controller.setup,
             self.n_robots,
-            int(self._slices[-1]),
-            sum(a.width for a in self.actuators),
+            n_inputs,
+            n_outputs,
         )
         edges = np.cumsum([0, *(a.width for a in self.actuators)])
         # one actuator takes the whole output array (no slicing per step)
@@ -134,8 +142,6 @@ class Run:
             slice(None) if len(self.actuators) == 1 else slice(int(a), int(b))
             for a, b in zip(edges[:-1], edges[1:], strict=True)
         ]
-        self.task = self.build(setup.task, "task")
-        self._guard("task", self.task.setup, self.world)
         self.communication = self.build(setup.communication, "communication")
         self._guard("communication", self.communication.setup, self.world)
         self.strategy = self.build(setup.evolution, "evolution")
@@ -144,7 +150,59 @@ class Run:
             self._observers.append(obs)
             self.pm.register(obs)
         founders = self._guard("evolution", self.strategy.setup, self)
+        self._guard("task", self.task.attach, self)
+        self._scheduler = self._guard("schedule", self._check_schedule)
         self._emit(founders)
+
+    def _controller_io(self) -> tuple[int, int]:
+        io = self.task.controller_io
+        inputs = sum(s.width for s in self.sensors)
+        outputs = sum(a.width for a in self.actuators)
+        if io is None:
+            return inputs, outputs
+        if self.sensors or self.actuators:
+            raise ComponentFailed(
+                self._labels["task"],
+                ValueError(
+                    "this task drives the controller itself "
+                    f"({io[0]} inputs, {io[1]} outputs): the scenario must have no "
+                    "sensors and no actuators (write `sensors = []` and "
+                    "`actuators = []` before the first table)"
+                ),
+            )
+        return io
+
+    def _check_schedule(self) -> Scheduler | None:
+        entries = self.scenario.schedule
+        if not entries:
+            return None
+        for entry in entries:
+            for change in entry.changes:
+                if change.role not in self.components:
+                    raise ValueError(
+                        f"schedule key {change.key}: no component was built "
+                        f"for {change.role}"
+                    )
+        scheduler = Scheduler(entries)
+        if scheduler.by_generation and self.strategy.generations_completed is None:
+            raise ValueError(
+                f"strategy '{self.strategy.name}' does not count generations: "
+                'use unit = "steps" in [[schedule]]'
+            )
+        return scheduler
+
+    def _apply_schedule(self) -> None:
+        scheduler = self._scheduler
+        changes = scheduler.due(self.step, self.strategy.generations_completed)
+        if not changes:
+            return
+        applied = {}
+        for change, k in changes:
+            component = self.components[change.role]
+            new = evolve_path(component.params, change.path, change.values[k])
+            component.reconfigure(new)
+            applied[change.key] = change.raw[k]
+        self.pm.hook.swarmkit_schedule(run=self, step=self.step, changes=applied)
 
     def _guard(self, role: str, fn, *args):
         try:
@@ -211,6 +269,9 @@ class Run:
         actuators, out_slices = self.actuators, self._out_slices
         task, comm, strategy = self.task, self.communication, self.strategy
         respawn = world.item_respawn_delay > 0
+        scheduler = self._scheduler
+        by_generation = scheduler is not None and scheduler.by_generation
+        next_change = scheduler.next_step if scheduler is not None else float("inf")
         role = "world"
         t0 = time.perf_counter()
         try:
@@ -245,6 +306,10 @@ class Run:
                 if self.step % self.sample_every == 0 or self.step == self.steps:
                     self.wall_time = time.perf_counter() - t0
                     self._sample(active)
+                if self.step >= next_change or by_generation:  # after the sample:
+                    role = "schedule"  # it describes the step just taken
+                    self._apply_schedule()
+                    next_change = scheduler.next_step
         except (KeyboardInterrupt, ComponentFailed):
             raise
         except Exception as exc:

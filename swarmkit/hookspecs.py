@@ -81,6 +81,18 @@ def swarmkit_evaluations(run, evaluations):
 
 
 @hookspec
+def swarmkit_schedule(run, step, changes):
+    """Scheduled parameter changes (`[[schedule]]`) took effect.
+
+    :param run: the running `Run`.
+    :param step: steps completed; the changes hold from the next step on.
+    :param changes: dict of dotted scenario key -> new value (as written).
+
+    Fires once per step in which at least one scheduled change fired.
+    """
+
+
+@hookspec
 def swarmkit_run_end(run, status, error):
     """The run ended.
 

@@ -1,8 +1,11 @@
 """Birth records -> a networkx phylogeny.
 
-Nodes are genome ids with attributes `robot` (creator), `birth_step` and
+Nodes are genome ids with attributes `robot` (creator), `birth_step`,
 `fitness` (of its evaluation; NaN if it was never evaluated to the end, and
-the mean if it was evaluated several times). Edges go parent -> child.
+the mean if it was evaluated several times) and `parent_fitness` (what its
+first parent's fitness was when it was selected; NaN for founders). Edges
+go parent -> child. A genome's FAEA history (thesis Alg. 8.1) is the
+`parent_fitness` of every genome on its line of first parents: `history`.
 """
 
 from __future__ import annotations
@@ -21,12 +24,19 @@ def build_phylogeny(lineage: dict, evaluations: dict) -> nx.DiGraph:
         sums = np.bincount(inverse, weights=evaluations["fitness"])
         counts = np.bincount(inverse)
         fitness.update(zip(uniq.tolist(), (sums / counts).tolist(), strict=True))
+    parent_fitness = lineage.get("parent_fitness")
+    if parent_fitness is None:  # files written before the column existed
+        parent_fitness = np.full(len(ids), np.nan)
     graph.add_nodes_from(
-        (gid, {"robot": r, "birth_step": s, "fitness": fitness[gid]})
-        for gid, r, s in zip(
+        (
+            gid,
+            {"robot": r, "birth_step": s, "fitness": fitness[gid], "parent_fitness": p},
+        )
+        for gid, r, s, p in zip(
             ids.tolist(),
             lineage["robot"].tolist(),
             lineage["birth_step"].tolist(),
+            parent_fitness.tolist(),
             strict=True,
         )
     )
@@ -59,6 +69,17 @@ def lineage(graph: nx.DiGraph, genome: int) -> list[int]:
         if not parents:
             return line
         line.append(min(parents))  # first parent (one, for mEDEA)
+
+
+def history(graph: nx.DiGraph, genome: int) -> list[float]:
+    """The FAEA history of `genome`: its ancestors' fitness, oldest first.
+
+    Each child's history is its parent's plus the parent's fitness at
+    selection (thesis Alg. 8.1), so it is the `parent_fitness` of every
+    genome on the line of first parents, the founder excluded.
+    """
+    line = lineage(graph, genome)[::-1]
+    return [float(graph.nodes[g]["parent_fitness"]) for g in line[1:]]
 
 
 def founders(graph: nx.DiGraph) -> list[int]:

@@ -39,8 +39,11 @@ def param(default: Any = _MISSING, *, help: str, unit: str = "", validator=None)
 def component(kind: str, default=None, *, help: str, many=False):
     """Declare a field that holds a component of `kind` (a TOML table).
 
-    With `many=True` the value is an array of tables (e.g. the sensor list)
-    and `default` a tuple of type names used when the key is absent.
+    `default` is a type name, or a table with a `type` and preset
+    parameters (a table the scenario writes without a `type` is laid over
+    the preset). With `many=True` the value is an array of tables (e.g. the
+    sensor list) and `default` a tuple of type names used when the key is
+    absent.
     The built value is a `ComponentSpec` (or a tuple of them).
     """
     metadata = {"help": help, "unit": "", "component": kind, "many": many}
@@ -218,6 +221,8 @@ def build_params(cls, table: dict, where: str, source: str, resolve_component):
         if f.name not in table:
             if kind and f.default is not _MISSING and isinstance(f.default, str):
                 kwargs[f.name] = resolve_component(kind, {"type": f.default}, key)
+            elif kind and isinstance(f.default, dict):
+                kwargs[f.name] = resolve_component(kind, dict(f.default), key)
             elif kind and f.metadata.get("many"):
                 kwargs[f.name] = tuple(
                     resolve_component(kind, {"type": t}, f"{key}[{i}]")
@@ -244,6 +249,12 @@ def build_params(cls, table: dict, where: str, source: str, resolve_component):
                 and isinstance(f.default, str)
             ):  # a table may omit its default type
                 value = {"type": f.default, **value}
+            elif (
+                isinstance(value, dict)
+                and isinstance(f.default, dict)
+                and value.get("type", f.default["type"]) == f.default["type"]
+            ):
+                value = {**f.default, **value}  # over the preset
             kwargs[f.name] = resolve_component(kind, value, key)
         elif isinstance(f.type, type) and attrs.has(f.type):
             if not isinstance(value, dict):

@@ -33,6 +33,9 @@ def _default(field) -> str:
         return "`[]`"
     if isinstance(value, ComponentSpec):
         return f"`{value.type}`"
+    if isinstance(value, dict) and field.metadata.get("component"):
+        preset = ", ".join(f"{k} = {v!r}" for k, v in value.items() if k != "type")
+        return f"`{value['type']}` ({preset})".replace("'", '"')
     if isinstance(value, str) and field.metadata.get("component"):
         return f"`{value}`"
     if attrs.has(type(value)):
@@ -86,6 +89,16 @@ def scenario_reference(registry: Registry) -> str:
         "`[sweep]` maps dotted keys to arrays of values, e.g.",
         '`"evolution.selection.pressure" = [0.0, 0.5, 1.0]`.',
         "",
+        "`[[schedule]]` tables change parameters during a run. Keys: `at` (a",
+        "step or generation, or an increasing array of them) or `every` (with",
+        "an optional `start`, default `every`); `unit` (`steps`, the default, or",
+        "`generations`, counted as generations every robot has completed);",
+        "`set` (dotted key = value, applied at each firing) and/or `cycle`",
+        "(dotted key = array; the k-th firing takes element k mod its length).",
+        "A change fires once the step or generation it names has completed.",
+        "Only the parameters each component lists below as changeable during",
+        "a run may be scheduled.",
+        "",
     ]
     for kind, summary in KINDS.items():
         names = registry.names(kind)
@@ -97,4 +110,7 @@ def scenario_reference(registry: Registry) -> str:
             doc = inspect.cleandoc(entry.cls.__doc__ or "")
             out += [f"### `{name}`", "", f"Plugin `{entry.plugin}`. {doc}", ""]
             out += _table(entry.cls.Params)
+            if entry.cls.live_params:
+                live = ", ".join(f"`{n}`" for n in sorted(entry.cls.live_params))
+                out += [f"A `[[schedule]]` may change during a run: {live}.", ""]
     return "\n".join(out).rstrip() + "\n"

@@ -32,6 +32,7 @@ from .params import (
     spec_to_dict,
 )
 from .plugins import Registry, build_registry, make_manager
+from .schedule import ScheduleEntry, check_schedule
 
 
 @attrs.frozen
@@ -88,7 +89,12 @@ class Setup:
     )
 
 
-TOP_LEVEL = ("scenario", "sweep", *(f.name for f in attrs.fields(Setup)))
+TOP_LEVEL = (
+    "scenario",
+    "sweep",
+    "schedule",
+    *(f.name for f in attrs.fields(Setup)),
+)
 
 
 @attrs.frozen
@@ -100,12 +106,15 @@ class Scenario:
     setup: Setup
     sweep: dict[str, tuple]
     registry: Registry = attrs.field(eq=False, repr=False)
+    schedule: tuple[ScheduleEntry, ...] = ()
 
     def to_dict(self) -> dict:
         """The resolved scenario (defaults filled in) as a TOML-ready dict."""
         out: dict[str, Any] = {"scenario": params_to_dict(self.meta)}
         if self.sweep:
             out["sweep"] = {k: list(v) for k, v in self.sweep.items()}
+        if self.schedule:
+            out["schedule"] = [copy.deepcopy(e.table) for e in self.schedule]
         for f in attrs.fields(Setup):
             value = getattr(self.setup, f.name)
             if isinstance(value, tuple):
@@ -251,10 +260,17 @@ def _build(data: dict, source: str, registry: Registry | None) -> Scenario:
         params = build_params(entry.cls.Params, table, where, source, resolve)
         return ComponentSpec(kind, name, params, entry.plugin)
 
-    body = {k: v for k, v in data.items() if k not in ("scenario", "sweep")}
-    setup = build_params(Setup, body, "", source, resolve)
+    def build_setup(table: dict) -> Setup:
+        body = {k: v for k, v in table.items() if k not in NOT_COMPONENTS}
+        return build_params(Setup, body, "", source, resolve)
+
+    setup = build_setup(data)
     sweep = _check_sweep(data, source, registry)
-    return Scenario(source, meta, setup, sweep, registry)
+    schedule = check_schedule(data, source, build_setup, registry)
+    return Scenario(source, meta, setup, sweep, registry, schedule)
+
+
+NOT_COMPONENTS = ("scenario", "sweep", "schedule")
 
 
 def _no_component(kind, table, where):
@@ -270,11 +286,12 @@ def _check_sweep(data: dict, source: str, registry: Registry) -> dict[str, tuple
         where = f"sweep.{key}"
         if not isinstance(values, list) or not values:
             raise ScenarioError(source, where, "must be a non-empty array of values")
-        if key.split(".")[0] in ("scenario", "sweep") and key != "scenario.seed":
+        if key.split(".")[0] in NOT_COMPONENTS and key != "scenario.seed":
             raise ScenarioError(source, where, "cannot sweep the scenario table")
         for value in values:
             trial = copy.deepcopy(data)
             trial.pop("sweep")
+            trial.pop("schedule", None)  # checked once, against the base values
             set_dotted(trial, key, value, source)
             try:
                 _build(trial, source, registry)

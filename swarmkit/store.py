@@ -10,11 +10,12 @@ Layout (format_version 1; documented in docs/hdf5-format.md):
     /summary               attrs: the task's end-of-run measures
     /samples/step          (S,) int64, then one (S,) float64 per measure
     /evaluations/{robot, generation, genome, fitness, step}
-    /lineage/{genome, robot, birth_step}   one row per genome born
+    /lineage/{genome, robot, birth_step, parent_fitness}   one row per genome
     /lineage/edges         (E, 2) int64 parent id -> child id
     /lineage/final         (N,) int64 genome each robot carried at the end
     /genomes/values        (sum of lengths,) float64, genomes back to back
     /genomes/offsets       (G + 1,) int64; genome row i is values[o[i]:o[i+1]]
+    /schedule/{step, key, value}   scheduled changes that fired (value: TOML)
 
 Rows of /genomes follow /lineage/genome. Every dataset is chunked,
 compressed and resizable; buffers are appended and the file flushed at
@@ -31,6 +32,7 @@ from pathlib import Path
 
 import h5py
 import numpy as np
+import tomli_w
 
 from .errors import RunFileError
 from .plugins import hookimpl
@@ -46,7 +48,13 @@ _TABLES = {
         "fitness": np.float64,
         "step": np.int64,
     },
-    "lineage": {"genome": np.int64, "robot": np.int32, "birth_step": np.int64},
+    "lineage": {
+        "genome": np.int64,
+        "robot": np.int32,
+        "birth_step": np.int64,
+        "parent_fitness": np.float64,
+    },
+    "schedule": {"step": np.int64, "key": "str", "value": "str"},
 }
 
 
@@ -114,6 +122,10 @@ class RunWriter:
         b["genome"].append(births.ids)
         b["robot"].append(births.robots)
         b["birth_step"].append(np.full(len(births.ids), births.step))
+        pf = births.parent_fitness
+        b["parent_fitness"].append(
+            np.full(len(births.ids), np.nan) if pf is None else np.asarray(pf, float)
+        )
         for child, parents in zip(births.ids.tolist(), births.parents, strict=True):
             self._edges.extend((int(p), child) for p in parents)
         self._genomes.extend(np.asarray(g, np.float64).ravel() for g in births.genomes)
@@ -127,6 +139,14 @@ class RunWriter:
         b["genome"].append(e.genome_ids)
         b["fitness"].append(e.fitness)
         b["step"].append(np.full(len(e.robots), e.step))
+
+    @hookimpl
+    def swarmkit_schedule(self, run, step, changes):
+        b = self._buf["schedule"]
+        for key, value in changes.items():
+            b["step"].append(np.array([step], np.int64))
+            b["key"].append(np.array([key], object))
+            b["value"].append(np.array([_toml_value(value)], object))
 
     @hookimpl
     def swarmkit_sample(self, run, step, measures):
@@ -187,7 +207,13 @@ class RunWriter:
         self._last_flush = time.monotonic()
 
 
+def _toml_value(value) -> str:
+    return tomli_w.dumps({"v": value})[len("v = ") :].strip()
+
+
 def _appendable(group, name, dtype, width=None):
+    if dtype == "str":
+        dtype = h5py.string_dtype()
     shape, maxshape = ((0,), (None,)) if width is None else ((0, width), (None, width))
     chunks = (4096,) if width is None else (4096, width)
     return group.create_dataset(
@@ -217,6 +243,14 @@ _MEANINGS = {
     "evaluations/generation": ("0-based generation of that robot", ""),
     "lineage/birth_step": ("step at which the genome was created", "steps"),
     "lineage/robot": ("robot that created the genome", ""),
+    "lineage/parent_fitness": (
+        "fitness the first parent had when selected (NaN for founders); a FAEA "
+        "history is this column along the line of first parents",
+        "",
+    ),
+    "schedule/step": ("steps completed when the change fired", "steps"),
+    "schedule/key": ("dotted scenario key that changed", ""),
+    "schedule/value": ("its new value, as TOML", ""),
     "genomes/values": ("genomes back to back, row order of lineage/genome", ""),
     "genomes/offsets": ("genome i is values[offsets[i]:offsets[i+1]]", ""),
     "samples/step": ("steps completed at the sample", "steps"),
@@ -269,6 +303,7 @@ class RunData:
                 self._offsets = f["genomes/offsets"][()]
                 self.summary = {k: _py(v) for k, v in f["summary"].attrs.items()}
                 self._samples = {k: f["samples"][k][()] for k in f["samples"]}
+                self._schedule = _read_schedule(f)
         except RunFileError:
             raise
         except (OSError, KeyError, ValueError) as exc:
@@ -317,6 +352,10 @@ class RunData:
         """Number of genomes in the lineage (founders included)."""
         return len(self._lineage["genome"])
 
+    def schedule(self) -> list[tuple[int, str, object]]:
+        """Scheduled changes that fired: (steps completed, key, new value)."""
+        return list(self._schedule)
+
     def samples(self) -> dict[str, np.ndarray]:
         """Every sampled measure by name, with 'step'."""
         return dict(self._samples)
@@ -352,6 +391,18 @@ class RunData:
         from .lineage import build_phylogeny
 
         return build_phylogeny(self._lineage, self._eval)
+
+
+def _read_schedule(f) -> list[tuple[int, str, object]]:
+    if "schedule" not in f:  # files written before schedules existed
+        return []
+    g = f["schedule"]
+    keys = g["key"].asstr()[()]
+    values = g["value"].asstr()[()]
+    return [
+        (int(s), str(k), tomllib.loads(f"v = {v}")["v"])
+        for s, k, v in zip(g["step"][()], keys, values, strict=True)
+    ]
 
 
 def _py(value):
