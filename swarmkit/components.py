@@ -36,7 +36,7 @@ KINDS: dict[str, str] = {
     "task": "per-step rewards and task rules (e.g. item collection)",
     "communication": "which robots can send a genome to which, per step",
     "observer": "sees run events (start, samples, births, end)",
-    "aggregate": "turns a lineage history of fitness values into one number (FAEA)",
+    "aggregate": "one number from a genome's lineage history of fitness values",
 }
 
 

@@ -29,6 +29,12 @@ def scenario(**changes):
     return data
 
 
+def same(a, b) -> bool:
+    """Equal arrays, NaN equal to NaN (the founders' parent fitness)."""
+    a, b = np.asarray(a), np.asarray(b)
+    return np.array_equal(a, b, equal_nan=a.dtype.kind == "f")
+
+
 def datasets(path) -> dict:
     out = {}
     with h5py.File(path) as f:
@@ -76,7 +82,7 @@ def test_local_executors_give_identical_files_and_rerun_skips(tmp_path):
             datasets(tmp_path / "b" / row["file"]),
         )
         assert da.keys() == db.keys()
-        assert all(np.array_equal(da[k], db[k]) for k in da)
+        assert all(same(da[k], db[k]) for k in da)
     again = run_experiment(sc, out=tmp_path / "a", replicates=2, jobs=1)
     assert (again.skipped, again.complete) == (6, 6)
     # an interrupted run and a corrupt file are redone; the rest are kept
@@ -134,7 +140,7 @@ def test_dask_local_cluster_matches_the_local_executor(tmp_path, monkeypatch):
     for row in read_index(tmp_path / "local"):
         a = datasets(tmp_path / "local" / row["file"])
         b = datasets(tmp_path / "dask" / row["file"])
-        assert all(np.array_equal(a[k], b[k]) for k in a), row["file"]
+        assert all(same(a[k], b[k]) for k in a), row["file"]
 
 
 def test_dask_without_an_address_starts_a_local_cluster(tmp_path):

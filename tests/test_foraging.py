@@ -220,3 +220,35 @@ def test_colour_entropy_and_similarity_by_hand():
     expected = (np.sort(a / np.linalg.norm(a)) @ np.sort(b)).item()
     differ = task.condition_measures([StubRun(a * 10), StubRun(b * 10)])
     assert differ["colour_similarity_median"] == pytest.approx(expected)
+
+
+def test_colour_rewards_pay_per_colour_and_can_be_scheduled(tmp_path):
+    data = testing.small_scenario(
+        world__items__colours=2,
+        task__colour_rewards=[1.0, -1.0],
+        scenario__steps=800,
+        scenario__sample_every=10,
+    )
+    data["world"]["items"]["count"] = 30
+    data["schedule"] = [
+        {"at": [400], "set": {"task.colour_rewards": [-1.0, 1.0]}},
+    ]
+    run = testing.run_small(data, tmp_path / "run.h5")
+    s = run.samples()
+    before, after = s["step"] <= 400, s["step"] > 400
+    c0, c1 = s["collected_colour_0"], s["collected_colour_1"]
+    np.testing.assert_allclose(s["reward"][before], (c0 - c1)[before])
+    np.testing.assert_allclose(s["reward"][after], (c1 - c0)[after])
+    assert (c0 + c1).sum() == s["items_collected"].sum() > 0
+    assert run.schedule() == [(400, "task.colour_rewards", [-1.0, 1.0])]
+    from swarmkit_plugins.foraging import ItemCollection
+
+    m = ItemCollection.run_measures(run)
+    assert set(m) >= {"reward_p1", "reward_p2", "early_reward_p2"}
+    assert m["reward_p2"] == pytest.approx(s["reward"][after].mean())
+
+
+def test_colour_rewards_must_match_the_colours(tmp_path):
+    data = testing.small_scenario(task__colour_rewards=[1.0, 0.0, 2.0])
+    with pytest.raises(swarmkit.RunFailed, match="3 values but the world has 1"):
+        swarmkit.run(data, out=tmp_path)

@@ -11,6 +11,12 @@ import swarmkit
 from swarmkit import RunFailed, RunFileError, RunInterrupted, testing
 
 
+def same(a, b) -> bool:
+    """Equal arrays, NaN equal to NaN (e.g. the founders' parent fitness)."""
+    a, b = np.asarray(a), np.asarray(b)
+    return np.array_equal(a, b, equal_nan=a.dtype.kind == "f")
+
+
 def datasets(path) -> dict:
     out = {}
     with h5py.File(path) as f:
@@ -52,7 +58,7 @@ def test_phylogeny_and_genomes(tmp_path, small):
     founders = [n for n in g if g.in_degree(n) == 0]
     assert len(founders) == 8
     for node, data in g.nodes(data=True):
-        assert set(data) == {"robot", "birth_step", "fitness"}
+        assert set(data) == {"robot", "birth_step", "fitness", "parent_fitness"}
         for parent in g.predecessors(node):
             assert g.nodes[parent]["birth_step"] <= data["birth_step"]
         if node not in founders:
@@ -73,7 +79,7 @@ def test_same_seed_identical_datasets_different_seed_differs(tmp_path, small):
     b = datasets(swarmkit.run(small, out=tmp_path / "b"))
     assert a.keys() == b.keys()
     for key in a:
-        assert np.array_equal(a[key], b[key]), key
+        assert same(a[key], b[key]), key
     c = datasets(swarmkit.run(small, out=tmp_path / "c", seed=2))
     assert not np.array_equal(a["genomes/values"], c["genomes/values"])
     assert not np.array_equal(a["evaluations/fitness"], c["evaluations/fitness"])

@@ -24,8 +24,26 @@ def test_scenario_validates_and_smoke_runs(path, tmp_path):
     for key, values in sc.sweep.items():  # every sweep value is a valid scenario
         for value in values:
             load_scenario(path, {key: value})
-    run = swarmkit.load(swarmkit.run(path, out=tmp_path, steps=300))
-    assert run.status == "complete" and run.attrs["steps_done"] == 300
+    steps = min(300, sc.meta.steps // 8)  # 30 generations of faea-regression
+    run = swarmkit.load(swarmkit.run(path, out=tmp_path, steps=steps))
+    assert run.status == "complete" and run.attrs["steps_done"] == steps
+
+
+def test_faea_regression_has_the_thesis_parameters():
+    sc = load_scenario(ROOT / "scenarios" / "faea-regression.toml")
+    s = sc.setup
+    assert s.robot.params.count == 80 and sc.meta.steps == 240
+    assert (s.controller.params.add_nodes, s.controller.params.add_connections) == (
+        15,
+        30,
+    )
+    ev = s.evolution.params
+    assert ev.history_probability == 0.5 and ev.selection.type == "roulette"
+    assert ev.variation.params.sigma == 0.2 and ev.variation.params.boundary == "none"
+    assert sc.sweep["evolution.history_probability"] == (0.5, 0.0)
+    (entry,) = sc.schedule
+    assert (entry.every, entry.unit) == (30, "generations")
+    assert entry.changes[0].values == (2, 1)
 
 
 def test_selection_pressure_is_thesis_scale():
