@@ -37,6 +37,7 @@ KINDS: dict[str, str] = {
     "communication": "which robots can send a genome to which, per step",
     "observer": "sees run events (start, samples, births, end)",
     "aggregate": "one number from a genome's lineage history of fitness values",
+    "marker": "innovation markers for new genes (gene clocks, timestamps)",
 }
 
 
@@ -341,6 +342,34 @@ class Aggregate(Component):
         raise NotImplementedError
 
 
+class Marker(Component):
+    """Issues innovation markers for new genes (NEAT, odNEAT; notes §4).
+
+    A marker is an int64 whose order is the innovation order; equal markers
+    mean the same gene. `setup(n_robots, n_initial_nodes, n_initial_links)`
+    is called once (the shared initial genes use markers 1..n with robot
+    -1); `new_node(robot, step)` and `new_link(robot, step)` issue one
+    marker each; `receive(receivers, senders)` is called for every genome
+    message of a step, accepted or not (Gene Clocks merge counters there).
+    """
+
+    kind = "marker"
+
+    def setup(self, n_robots: int, n_initial_nodes: int, n_initial_links: int):
+        """Prepare the clocks of `n_robots` robots."""
+
+    def new_node(self, robot: int, step: int) -> int:
+        """A marker for a node gene created by `robot` at `step`."""
+        raise NotImplementedError
+
+    def new_link(self, robot: int, step: int) -> int:
+        """A marker for a link gene created by `robot` at `step`."""
+        raise NotImplementedError
+
+    def receive(self, receivers: np.ndarray, senders: np.ndarray) -> None:
+        """Messages from `senders[i]` reached `receivers[i]` this step."""
+
+
 BASES: dict[str, type[Component]] = {
     "world": Component,
     "body": Body,
@@ -354,4 +383,5 @@ BASES: dict[str, type[Component]] = {
     "communication": Communication,
     "observer": Observer,
     "aggregate": Aggregate,
+    "marker": Marker,
 }
