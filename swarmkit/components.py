@@ -315,6 +315,15 @@ class Strategy(Component):
         """Advance every robot's algorithm by one step."""
         raise NotImplementedError
 
+    def sample(self) -> dict[str, float]:
+        """Strategy measures logged with every sample (name -> value).
+
+        A `swarm_fitness` measure replaces the per-generation sum of
+        evaluations as the run's swarm fitness (odNEAT: eq. 7.4, the mean
+        over robots of their current fitness).
+        """
+        return {}
+
 
 class Observer(Component):
     """Sees run events: an object whose methods are `@hookimpl` hooks.

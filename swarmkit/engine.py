@@ -320,4 +320,5 @@ class Run:
     def _sample(self, active) -> None:
         measures = {"active_robots": float(np.count_nonzero(active))}
         measures.update(self.task.sample())
+        measures.update(self.strategy.sample())
         self.pm.hook.swarmkit_sample(run=self, step=self.step, measures=measures)

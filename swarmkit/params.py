@@ -114,8 +114,9 @@ def describe_type(tp) -> str:
         if len(args) == 2 and args[1] is Ellipsis:
             return f"array of {describe_type(args[0])}"
         return "array [" + ", ".join(describe_type(a) for a in args) + "]"
-    if origin in (types.UnionType, typing.Union):
-        return " or ".join(describe_type(a) for a in typing.get_args(tp))
+    if origin in (types.UnionType, typing.Union):  # X | None: None = "not set"
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        return " or ".join(describe_type(a) for a in args)
     return {bool: "boolean", int: "integer", float: "number", str: "string"}.get(
         tp, getattr(tp, "__name__", str(tp))
     )
@@ -132,6 +133,8 @@ def convert(value: Any, tp, where: str, source: str):
         )
 
     origin = typing.get_origin(tp)
+    if tp is type(None):  # TOML has no null: a None default means "not set"
+        bad()
     if tp is bool:
         if not isinstance(value, bool):
             bad()

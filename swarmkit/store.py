@@ -335,8 +335,13 @@ class RunData:
         """Swarm fitness per generation, thesis eq. 5.1: sum over robots.
 
         Only generations that every robot completed are included (robots
-        are desynchronised, so the last generations are partial).
+        are desynchronised, so the last generations are partial). A run
+        whose strategy samples its own `swarm_fitness` (odNEAT, eq. 7.4:
+        the mean over robots every `sample_every` cycles) returns that
+        series instead, one value per sample.
         """
+        if "swarm_fitness" in self._samples:
+            return self._samples["swarm_fitness"]
         rf = self.robot_fitness
         complete = ~np.isnan(rf).any(axis=1)
         n = int(np.argmin(complete)) if not complete.all() else len(complete)

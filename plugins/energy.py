@@ -1,0 +1,118 @@
+"""Energy tasks and the energy sensor of odNEAT (thesis §7.4, notes §3.3, §3.8).
+
+A task's reward is the step's energy change Δe; the odNEAT strategy
+integrates it (clamped to [0, e_max]) and writes the result to
+`world.robot_state["energy"]`, which the `energy` sensor reads.
+
+- `energy-navigation` (eq. 7.2, the code's `updateEnergyNavigation`):
+  from the controller's (v_t, v_r) in [-1, 1], wheels
+  v_R = (v_t - v_r/2)/1.5 and v_L = (v_t + v_r/2)/1.5,
+  V = |v_R/2 + 1/2| + |v_L/2 + 1/2|, Δv = sqrt|v_R - v_L|, m = the smallest
+  ray distance over range (1: nothing in sight), and
+  Δe = 2 V (1 - Δv) m - 1. The thesis writes (1 - d) with d a normalised
+  proximity, which is the code's m; the speed term can reach 2, so Δe lies
+  in [-1, 3], not [-1, 1] (notes §3.3).
+- `energy-collection` (eq. 7.3): Δe = -0.1 each step and +10 for each item
+  whose footprint holds the robot's centre (the item is consumed and
+  respawns; the lowest robot index wins a shared item).
+"""
+
+from __future__ import annotations
+
+import attrs
+import numpy as np
+
+from swarmkit import Sensor, Task, at_least, hookimpl, param
+
+
+class EnergyNavigation(Task):
+    """Δe from speed, straightness and distance to obstacles (eq. 7.2)."""
+
+    name = "energy-navigation"
+
+    def setup(self, world) -> None:
+        if world.max_speed <= 0 or world.max_turn <= 0:
+            raise ValueError(
+                "energy-navigation needs a drive actuator (max speed, turn)"
+            )
+        self.total = 0.0
+
+    def step(self, world, active) -> np.ndarray:
+        vt = world.command_speed / world.max_speed
+        vr = world.command_turn / world.max_turn
+        right = (vt - vr / 2) / 1.5
+        left = (vt + vr / 2) / 1.5
+        speed = np.abs(right / 2 + 0.5) + np.abs(left / 2 + 0.5)
+        straight = 1.0 - np.sqrt(np.abs(right - left))
+        clearance = world.ray_first_dist.min(axis=1) / world.ray_range
+        delta = 2.0 * speed * straight * clearance - 1.0
+        self.total += float(delta.sum())
+        return delta
+
+
+@attrs.frozen
+class CollectionParams:
+    """Parameters of `energy-collection`."""
+
+    cost: float = param(0.1, help="energy spent every step", validator=at_least(0))
+    gain: float = param(10.0, help="energy of one item", validator=at_least(0))
+
+
+class EnergyCollection(Task):
+    """Δe = -cost each step, +gain per item consumed (eq. 7.3)."""
+
+    name = "energy-collection"
+    Params = CollectionParams
+
+    def setup(self, world) -> None:
+        if len(world.item_pos) == 0:
+            raise ValueError("energy-collection needs world.items.count > 0")
+        self._delta = np.zeros(world.n)
+        self.total = 0
+        self._since = 0
+
+    def step(self, world, active) -> np.ndarray:
+        self._delta[:] = -self.params.cost
+        robots, items = world.item_contacts(active)
+        if len(items):
+            items, first = np.unique(items, return_index=True)
+            self._delta[robots[first]] += self.params.gain
+            world.remove_items(items)
+            self.total += len(items)
+            self._since += len(items)
+        return self._delta
+
+    def sample(self) -> dict[str, float]:
+        out = {"items_collected": float(self._since)}
+        self._since = 0
+        return out
+
+    def summary(self) -> dict[str, float]:
+        return {"items collected": float(self.total)}
+
+
+@attrs.frozen
+class EnergySensorParams:
+    """Parameters of `energy`."""
+
+    scale: float = param(200.0, help="reading = energy / scale (e_max)",
+                         validator=at_least(1e-9))  # fmt: skip
+
+
+class EnergySensor(Sensor):
+    """The robot's own energy, e / e_max (odNEAT's input, notes §3.8)."""
+
+    name = "energy"
+    Params = EnergySensorParams
+
+    def setup(self, world) -> None:
+        self.width = 1
+        world.robot_state.setdefault("energy", np.zeros(world.n))
+
+    def read(self, world, out) -> None:
+        out[:, 0] = world.robot_state["energy"] / self.params.scale
+
+
+@hookimpl
+def swarmkit_register_components():
+    return [EnergyNavigation, EnergyCollection, EnergySensor]

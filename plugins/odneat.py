@@ -1,0 +1,538 @@
+"""odNEAT: online distributed NEAT (thesis ch. 7, Alg. 7.1, notes §3).
+
+Every robot carries an active genome, a virtual energy e (starts at
+e_init, clamped to [0, e_max]; the task's reward is Δe), a fitness f (the
+running mean of e sampled every `fitness_every` cycles, starting from
+e_init), a local population P of at most |P| genomes with their fitness,
+a speciation of P, and a tabu list. Each cycle:
+
+1. it broadcasts (genome, energy, marker counters) to the robots its rays
+   touch with probability F(S_a) / Σ F(S) over the species of its own P;
+2. a receiver first merges marker counters (every message), then inserts
+   the genome if the tabu list approves it (no entry within
+   `tabu_threshold`; matching entries get their timeout reset, the others
+   lose one unit per check and expire) and P accepts it (room, or a
+   non-active member less fit than the received energy);
+3. once e <= `energy_threshold` and the robot is past its maturation
+   period T_m, the active genome goes to P and the tabu list, and an
+   offspring becomes active: a species by roulette on F(S), two parents by
+   binary tournaments in it, crossover with p_mate, mutation with
+   p_mutate (add node with p_node, else add link with p_conn, else
+   weights with p_w). It enters P unconditionally, evicting the least fit
+   member to the tabu list when P is full; P is re-speciated.
+
+Species: walk P in insertion order and join the first species whose
+representative (its oldest member) is within `compatibility`; species
+fitness is mean(f)/|S| (the code's double sharing) or plain mean.
+Departures from the code are in docs/user-guide.md, "Fidelity".
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import Literal
+
+import attrs
+import numpy as np
+
+from swarmkit import (
+    Births,
+    ComponentSpec,
+    Controller,
+    Evaluations,
+    Strategy,
+    StrategyEvents,
+    at_least,
+    between,
+    component,
+    hookimpl,
+    param,
+)
+from swarmkit_plugins import neat
+
+_NOTHING = StrategyEvents()
+STEEPNESS = 4.924273  # NEAT's steepened sigmoid
+
+
+# -- the batched phenotype -----------------------------------------------------
+
+
+@attrs.frozen
+class NeatNetworkParams:
+    """Parameters of `neat-network`."""
+
+    weight_clip: float = param(
+        10.0, help="founders' weights N(0, 1) are clipped to +-weight_clip",
+        validator=at_least(0),
+    )  # fmt: skip
+
+
+class NeatNetwork(Controller):
+    """NEAT genomes compiled to padded dense weight matrices, one per robot.
+
+    Node order per robot: bias, inputs, outputs, hidden (by marker);
+    W[r, target, source] holds the enabled links. One control cycle is one
+    synchronous update of every neuron (NEAT's steepened sigmoid) from the
+    previous state, for the whole swarm in one batched matrix product;
+    outputs are mapped to [-1, 1] as 2 (o - 1/2). Only robots whose genome
+    changed are recompiled; the matrices grow when a genome outgrows them.
+    """
+
+    name = "neat-network"
+    Params = NeatNetworkParams
+
+    def setup(self, n_robots, n_inputs, n_outputs) -> None:
+        self.n_inputs, self.n_outputs = n_inputs, n_outputs
+        self.first_free = 1 + n_inputs
+        self.genome_size = 0  # variable: genomes are neat.Genome objects
+        self._alloc(n_robots, 1 + n_inputs + n_outputs + 8)
+
+    def _alloc(self, n, size) -> None:
+        old_w = getattr(self, "weights", None)
+        old_s = getattr(self, "state", None)
+        self.weights = np.zeros((n, size, size))
+        self.state = np.zeros((n, size))
+        if old_w is not None:
+            k = old_w.shape[1]
+            self.weights[:, :k, :k] = old_w
+            self.state[:, :k] = old_s
+
+    def random_genomes(self, n: int) -> list:
+        return [
+            neat.initial_genome(self.n_inputs, self.n_outputs, self.rng,
+                                self.params.weight_clip)
+            for _ in range(n)
+        ]  # fmt: skip
+
+    def compile(self, genome) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+        """(target index, source index, weight, node count) of enabled links."""
+        fixed = genome.node_key[genome.node_kind != neat.HIDDEN]
+        hidden = genome.node_key[genome.node_kind == neat.HIDDEN]
+        order = np.r_[fixed, hidden]  # node_key is sorted: fixed ones by marker
+        index = dict(zip(order.tolist(), range(len(order)), strict=True))
+        on = genome.enabled
+        dst = np.array([index[k] for k in genome.dst[on].tolist()], np.int64)
+        src = np.array([index[k] for k in genome.src[on].tolist()], np.int64)
+        return dst, src, genome.weight[on], len(order)
+
+    def load(self, robots, genomes) -> None:
+        for r, genome in zip(np.asarray(robots).tolist(), genomes, strict=True):
+            dst, src, w, size = self.compile(genome)
+            if size > self.weights.shape[1]:
+                self._alloc(self.weights.shape[0], max(size, 2 * self.weights.shape[1]))
+            self.weights[r] = 0.0
+            np.add.at(self.weights[r], (dst, src), w)
+            self.state[r] = 0.0
+
+    def forward(self, inputs: np.ndarray) -> np.ndarray:
+        s = self.state
+        s[:, 0] = 1.0
+        s[:, 1 : self.first_free] = inputs
+        act = np.matmul(self.weights, s[:, :, None])[:, :, 0]
+        s[:, self.first_free :] = 1.0 / (
+            1.0 + np.exp(-STEEPNESS * act[:, self.first_free :])
+        )
+        return 2.0 * s[:, self.first_free : self.first_free + self.n_outputs] - 1.0
+
+
+# -- the strategy ------------------------------------------------------------
+
+
+#: The tuned parameter sets of the research code (notes §3.2), by file name.
+#: The thesis's Table 7.2 labels gcNavTune "Navigation" and odNNavTune
+#: "Collection"; the code tuned odNNavTune (timestamps) on navigation and
+#: odNForTune (not in the thesis) on foraging. Keys: the parameters below.
+PRESETS: dict[str, dict[str, float]] = {
+    "gcNavTune": dict(p_mate=0.842, p_mutate=0.154, p_weight=0.575, p_node=0.057,
+                      p_conn=0.184, p_recur=0.376, sigma=0.442, maturation=19,
+                      population_size=5),
+    "odNNavTune": dict(p_mate=0.212, p_mutate=0.244, p_weight=0.559, p_node=0.422,
+                       p_conn=0.275, p_recur=0.526, sigma=0.114, maturation=27,
+                       population_size=7),
+    "odNForTune": dict(p_mate=0.085, p_mutate=0.784, p_weight=0.864, p_node=0.162,
+                       p_conn=0.583, p_recur=0.541, sigma=0.62, maturation=5,
+                       population_size=6),
+}  # fmt: skip
+
+
+def _probability(name: str, help: str):
+    def check(instance, attribute, value):
+        if value is not None and not 0 <= value <= 1:
+            from swarmkit.params import InvalidParam
+
+            raise InvalidParam(name, f"must be a number in [0, 1]; got {value!r}")
+
+    return param(None, help=f"{help} (default: from the preset)", validator=check)
+
+
+def _from_preset(help: str, unit: str = ""):
+    return param(None, help=f"{help} (default: from the preset)", unit=unit)
+
+
+@attrs.frozen
+class OdNeatParams:
+    """Parameters of `odneat`. The nine tuned ones default to `preset`'s
+    values; a value given in the scenario overrides its preset's."""
+
+    preset: Literal["gcNavTune", "odNNavTune", "odNForTune"] = param(
+        "odNNavTune",
+        help="tuned set of the research code: odNNavTune (navigation, thesis "
+        "Table 7.2 'Collection' column), gcNavTune (thesis 'Navigation' "
+        "column), odNForTune (foraging, not in the thesis)",
+    )
+    p_mate: float | None = _probability("p_mate", "crossover probability")
+    p_mutate: float | None = _probability("p_mutate", "mutation probability")
+    p_node: float | None = _probability("p_node", "add-node probability")
+    p_conn: float | None = _probability("p_conn", "add-link probability")
+    p_recur: float | None = _probability("p_recur", "recurrent share of added links")
+    p_weight: float | None = _probability("p_weight", "weight-mutation probability")
+    sigma: float | None = _from_preset("weight mutation sigma")
+    maturation: int | None = _from_preset("T_m, protection after birth", "cycles")
+    population_size: int | None = _from_preset("|P|, local population capacity")
+    energy_init: float = param(100.0, help="e_init", validator=at_least(0))
+    energy_max: float = param(200.0, help="e_max", validator=at_least(0))
+    energy_threshold: float = param(0.0, help="replacement when e <= this")
+    weight_clip: float = param(10.0, help="weights stay in +-weight_clip",
+                               validator=at_least(0))  # fmt: skip
+    compatibility: float = param(3.0, help="species threshold delta",
+                                 validator=at_least(0))  # fmt: skip
+    tabu_threshold: float = param(1.0, help="tabu rejects genomes closer than this",
+                                  validator=at_least(0))  # fmt: skip
+    tabu_timeout: int = param(50, help="tabu entry lifetime, in received-genome checks",
+                              validator=at_least(1))  # fmt: skip
+    c_excess: float = param(0.5, help="c1 of eq. 7.1", validator=at_least(0))
+    c_disjoint: float = param(1.5, help="c2 of eq. 7.1", validator=at_least(0))
+    c_weight: float = param(0.4, help="c3 of eq. 7.1", validator=at_least(0))
+    weight_term: Literal["sum", "mean"] = param(
+        "sum", help="W of eq. 7.1: sum of |dw| (the code) or mean (the thesis)"
+    )
+    fitness_every: int = param(10, help="energy sampling period of f", unit="cycles",
+                               validator=at_least(1))  # fmt: skip
+    received_fitness: Literal["mean", "latest"] = param(
+        "mean",
+        help="a genome heard again: running mean of the received energies, or "
+        "latest (the code's effective behaviour)",
+    )
+    species_fitness: Literal["shared", "mean"] = param(
+        "shared", help="F(S): mean(f)/|S| (the code) or mean(f)"
+    )
+    add_tries: int = param(20, help="attempts to find a link to add or split",
+                           validator=at_least(1))  # fmt: skip
+    marker: ComponentSpec = component(
+        "marker", "gene-clocks", help="innovation markers"
+    )
+
+    def __attrs_post_init__(self):
+        for key, value in PRESETS[self.preset].items():
+            if getattr(self, key) is None:
+                object.__setattr__(self, key, value)  # frozen: fill once
+        if self.sigma < 0 or self.maturation < 0 or self.population_size < 1:
+            from swarmkit.params import InvalidParam
+
+            raise InvalidParam(
+                "population_size", "sigma and maturation must be >= 0, "
+                "population_size >= 1",
+            )  # fmt: skip
+
+
+class _Robot:
+    """One robot's local population, species and tabu list."""
+
+    __slots__ = ("population", "species", "tabu")
+
+    def __init__(self, gid: int, fitness: float):
+        self.population: dict[int, list[float]] = {gid: [fitness, 1.0]}
+        self.species: list[list[int]] = [[gid]]
+        self.tabu: list[list[int]] = []  # [genome id, timeout]
+
+
+class OdNeat(Strategy):
+    """odNEAT with virtual energy, local populations, species, tabu lists."""
+
+    name = "odneat"
+    Params = OdNeatParams
+
+    def setup(self, run) -> StrategyEvents:
+        p = self.params
+        self.run = run
+        self.world = run.world
+        self.controller = run.controller
+        n = run.n_robots
+        self.n = n
+        c = self.controller
+        self.marker = run.build(p.marker, "evolution.marker")
+        self.marker.setup(
+            n,
+            1 + c.n_inputs + c.n_outputs,
+            neat.n_initial_links(c.n_inputs, c.n_outputs),
+        )
+        founders = c.random_genomes(n)
+        self.ids = run.new_genome_ids(n)
+        self.store = dict(zip(self.ids.tolist(), founders, strict=True))
+        self.energy = np.full(n, p.energy_init)
+        self.fitness = np.full(n, p.energy_init)
+        self.samples = np.ones(n)
+        self.birth = np.zeros(n, np.int64)
+        self.generation = np.zeros(n, np.int64)
+        self.robots = [_Robot(int(g), p.energy_init) for g in self.ids]
+        self.broadcast_p = np.array([self._broadcast_probability(r) for r in range(n)])
+        self.active = np.ones(n, bool)
+        self.generations_completed = 0
+        self._distances: dict[tuple[int, int], float] = {}
+        self.world.robot_state["energy"] = self.energy.copy()
+        c.load(np.arange(n), founders)
+        births = Births(
+            self.ids.copy(), np.arange(n), ((),) * n,
+            tuple(neat.encode(g) for g in founders), 0,
+        )  # fmt: skip
+        return StrategyEvents(births=births, loaded=np.arange(n))
+
+    @property
+    def genome_ids(self) -> np.ndarray:
+        """The active genome of each robot."""
+        return self.ids
+
+    # -- the cycle ---------------------------------------------------------------
+    def step(self, step, rewards, senders, receivers) -> StrategyEvents:
+        p = self.params
+        np.clip(self.energy + rewards, 0.0, p.energy_max, out=self.energy)
+        self.world.robot_state["energy"][:] = self.energy
+        if step % p.fitness_every == 0:
+            self._sample_fitness()
+        if len(senders):
+            sending = self.rng.random(self.n) < self.broadcast_p
+            ok = sending[senders]
+            if ok.any():
+                self._deliver(senders[ok], receivers[ok])
+        dead = (self.energy <= p.energy_threshold) & (step - self.birth > p.maturation)
+        if not dead.any():
+            return _NOTHING
+        return self._replace(step, np.flatnonzero(dead))
+
+    def _sample_fitness(self) -> None:
+        self.samples += 1
+        self.fitness += (self.energy - self.fitness) / self.samples
+        for r, robot in enumerate(self.robots):
+            robot.population[int(self.ids[r])][0] = float(self.fitness[r])
+            self.broadcast_p[r] = self._broadcast_probability(r)
+
+    def _deliver(self, senders, receivers) -> None:
+        self.marker.receive(receivers, senders)
+        for s, r in zip(senders.tolist(), receivers.tolist(), strict=True):
+            gid = int(self.ids[s])
+            if self._tabu_approves(r, gid) and self._accepts(r, self.energy[s]):
+                self._insert(r, gid, float(self.energy[s]))
+                self.broadcast_p[r] = self._broadcast_probability(r)
+
+    # -- local population ----------------------------------------------------------
+    def distance(self, a: int, b: int) -> float:
+        """Genotypic distance of two stored genomes (cached: genomes never change)."""
+        key = (a, b) if a < b else (b, a)
+        d = self._distances.get(key)
+        if d is None:
+            p = self.params
+            d = neat.distance(self.store[a], self.store[b], p.c_excess,
+                              p.c_disjoint, p.c_weight, p.weight_term)  # fmt: skip
+            if len(self._distances) > 2_000_000:
+                self._distances.clear()
+            self._distances[key] = d
+        return d
+
+    def _tabu_approves(self, r: int, gid: int) -> bool:
+        p = self.params
+        approved, kept = True, []
+        for entry in self.robots[r].tabu:
+            if self.distance(entry[0], gid) < p.tabu_threshold:
+                approved = False
+                entry[1] = p.tabu_timeout
+            else:
+                entry[1] -= 1
+            if entry[1] > 0:
+                kept.append(entry)
+        self.robots[r].tabu = kept
+        return approved
+
+    def _accepts(self, r: int, energy: float) -> bool:
+        pop = self.robots[r].population
+        if len(pop) < self.params.population_size:
+            return True
+        active = int(self.ids[r])
+        return any(f < energy for g, (f, _) in pop.items() if g != active)
+
+    def _insert(self, r: int, gid: int, energy: float) -> None:
+        pop = self.robots[r].population
+        if gid in pop:
+            entry = pop[gid]
+            if self.params.received_fitness == "latest":
+                entry[0] = energy
+            else:
+                entry[1] += 1
+                entry[0] += (energy - entry[0]) / entry[1]
+            return
+        if len(pop) >= self.params.population_size:
+            active = int(self.ids[r])
+            worst = min((g for g in pop if g != active), key=lambda g: pop[g][0])
+            if not pop[worst][0] < energy:
+                return
+            self._evict(r, worst)
+        pop[gid] = [energy, 1.0]
+        self._speciate(r)
+
+    def _evict(self, r: int, gid: int) -> None:
+        del self.robots[r].population[gid]
+        self._to_tabu(r, gid)
+
+    def _to_tabu(self, r: int, gid: int) -> None:
+        for entry in self.robots[r].tabu:
+            if entry[0] == gid:
+                entry[1] = self.params.tabu_timeout
+                return
+        self.robots[r].tabu.append([gid, self.params.tabu_timeout])
+
+    def _speciate(self, r: int) -> None:
+        species: list[list[int]] = []
+        for gid in self.robots[r].population:
+            for members in species:
+                if self.distance(members[0], gid) < self.params.compatibility:
+                    members.append(gid)
+                    break
+            else:
+                species.append([gid])
+        self.robots[r].species = species
+
+    def species_fitness(self, r: int) -> np.ndarray:
+        """F(S) of each species of robot r."""
+        pop = self.robots[r].population
+        out = []
+        for members in self.robots[r].species:
+            mean = sum(pop[g][0] for g in members) / len(members)
+            out.append(
+                mean / len(members) if self.params.species_fitness == "shared" else mean
+            )
+        return np.array(out)
+
+    def _broadcast_probability(self, r: int) -> float:
+        fitness = self.species_fitness(r)
+        total = fitness.sum()
+        if total <= 0:
+            return 0.0
+        active = int(self.ids[r])
+        k = next(i for i, m in enumerate(self.robots[r].species) if active in m)
+        return float(fitness[k] / total)
+
+    # -- end of life ---------------------------------------------------------------
+    def _replace(self, step, robots) -> StrategyEvents:
+        p = self.params
+        old_ids = self.ids[robots].copy()
+        evaluations = Evaluations(
+            robots.copy(), self.generation[robots].copy(), old_ids,
+            self.fitness[robots].copy(), step,
+        )  # fmt: skip
+        ids = self.run.new_genome_ids(len(robots))
+        children, parents, parent_fitness = [], [], []
+        for r, gid in zip(robots.tolist(), ids.tolist(), strict=True):
+            self._to_tabu(r, int(self.ids[r]))
+            child, pair, f = self._offspring(r, step)
+            self.store[gid] = child
+            self.ids[r] = gid
+            pop = self.robots[r].population
+            if len(pop) >= p.population_size:
+                self._evict(r, min(pop, key=lambda g: pop[g][0]))
+            pop[gid] = [p.energy_init, 1.0]
+            self._speciate(r)
+            children.append(child)
+            parents.append(pair)
+            parent_fitness.append(f)
+        self.energy[robots] = p.energy_init
+        self.world.robot_state["energy"][robots] = p.energy_init
+        self.fitness[robots] = p.energy_init
+        self.samples[robots] = 1
+        self.birth[robots] = step
+        self.generation[robots] += 1
+        self.generations_completed = int(self.generation.min())
+        for r in robots.tolist():
+            self.broadcast_p[r] = self._broadcast_probability(r)
+        self.controller.load(robots, children)
+        self._prune()
+        births = Births(
+            ids, robots.copy(), tuple(parents),
+            tuple(neat.encode(g) for g in children), step,
+            parent_fitness=np.array(parent_fitness),
+        )  # fmt: skip
+        return StrategyEvents(births=births, evaluations=evaluations, loaded=robots)
+
+    def _offspring(self, r, step):
+        """Species roulette, two binary tournaments, crossover, mutation."""
+        p, rng = self.params, self.rng
+        pop = self.robots[r].population
+        fitness = self.species_fitness(r)
+        species = self.robots[r].species
+        if fitness.sum() > 0:
+            k = int(rng.choice(len(species), p=fitness / fitness.sum()))
+        else:
+            k = int(rng.integers(len(species)))
+        p1, p2 = self._tournament(species[k], pop), self._tournament(species[k], pop)
+        child = self.store[p1]
+        pair: tuple[int, ...] = (p1,)
+        if p1 != p2 and rng.random() < p.p_mate:
+            child = neat.crossover(child, pop[p1][0], self.store[p2], pop[p2][0], rng)
+            pair = (p1, p2)
+        if rng.random() < p.p_mutate:
+            child = self._mutate(child, r, step)
+        return child, pair, float(pop[p1][0])
+
+    def _tournament(self, members, pop) -> int:
+        if len(members) == 1:
+            return members[0]
+        i, j = self.rng.choice(len(members), 2, replace=False)
+        a, b = members[int(i)], members[int(j)]
+        return a if pop[a][0] >= pop[b][0] else b
+
+    def _mutate(self, genome, robot, step):
+        """Alg. 7.2: add node, else add link, else weights (one branch)."""
+        p, rng = self.params, self.rng
+        new_link = partial(self.marker.new_link, robot, step)
+        if rng.random() < p.p_node:
+            new_node = partial(self.marker.new_node, robot, step)
+            grown = neat.add_node(genome, rng, new_node, new_link, p.add_tries)
+        elif rng.random() < p.p_conn:
+            grown = neat.add_link(genome, rng, p.p_recur, new_link, p.add_tries)
+        elif rng.random() < p.p_weight:
+            grown = neat.mutate_weights(genome, rng, p.sigma, p.weight_clip)
+        else:
+            grown = None
+        return genome if grown is None else grown
+
+    def _prune(self) -> None:
+        """Forget genomes no robot holds any more (store and distance cache)."""
+        if len(self.store) < 4 * self.n * (self.params.population_size + 2):
+            return
+        live = set(self.ids.tolist())
+        for robot in self.robots:
+            live.update(robot.population)
+            live.update(g for g, _ in robot.tabu)
+        self.store = {g: v for g, v in self.store.items() if g in live}
+        self._distances = {
+            k: v for k, v in self._distances.items() if k[0] in live and k[1] in live
+        }
+
+    # -- measures ------------------------------------------------------------------
+    def sample(self) -> dict[str, float]:
+        """Eq. 7.4 swarm fitness (mean f over robots) and the ch.7 measures."""
+        sizes = [self.store[int(g)].size for g in self.ids]
+        hidden = [self.store[int(g)].n_hidden for g in self.ids]
+        return {
+            "swarm_fitness": float(self.fitness.mean()),
+            "mean_energy": float(self.energy.mean()),
+            "species_per_robot": float(np.mean([len(r.species) for r in self.robots])),
+            "population_per_robot": float(
+                np.mean([len(r.population) for r in self.robots])
+            ),
+            "controller_size": float(np.mean(sizes)),
+            "hidden_neurons": float(np.mean(hidden)),
+        }
+
+
+@hookimpl
+def swarmkit_register_components():
+    return [NeatNetwork, OdNeat]
