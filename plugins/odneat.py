@@ -43,7 +43,6 @@ from swarmkit import (
     Strategy,
     StrategyEvents,
     at_least,
-    between,
     component,
     hookimpl,
     param,
