@@ -1,0 +1,254 @@
+"""odNEAT: the batched phenotype, energy and fitness, tabu and population rules,
+species, and whole runs with each marker."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from test_neat import evolve
+
+from swarmkit import testing
+from swarmkit.scenario import set_dotted
+from swarmkit_plugins import neat
+from swarmkit_plugins.odneat import PRESETS, STEEPNESS
+
+
+def odneat_scenario(**changes) -> dict:
+    data = {
+        "scenario": {"name": "od", "seed": 3, "steps": 600, "sample_every": 100},
+        "world": {"type": "rectangular-arena", "width": 200.0, "height": 200.0},
+        "robot": {"type": "circular", "count": 12, "radius": 5.0, "ray_range": 30.0},
+        "sensors": [
+            {"type": "obstacle-rays", "encoding": "distance"},
+            {"type": "energy"},
+        ],
+        "actuators": [{"type": "differential-drive", "max_speed": 2.0}],
+        "controller": {"type": "neat-network"},
+        "task": {"type": "energy-navigation"},
+        "evolution": {"type": "odneat", "preset": "odNForTune"},
+    }
+    for key, value in changes.items():
+        set_dotted(data, key.replace("__", "."), value, "test")
+    return data
+
+
+def reference_forward(genome, inputs, cycles):
+    """Per-node synchronous updates with NEAT's steepened sigmoid."""
+    kinds = dict(zip(genome.node_key.tolist(), genome.node_kind.tolist(), strict=True))
+    state = dict.fromkeys(kinds, 0.0)
+    inputs_keys = [k for k in genome.node_key.tolist() if kinds[k] == neat.INPUT]
+    outputs = [k for k in genome.node_key.tolist() if kinds[k] == neat.OUTPUT]
+    for _ in range(cycles):
+        for k in kinds:
+            if kinds[k] == neat.BIAS:
+                state[k] = 1.0
+        for k, v in zip(inputs_keys, inputs, strict=True):
+            state[k] = v
+        total = dict.fromkeys(kinds, 0.0)
+        g = genome
+        links = zip(
+            g.src.tolist(), g.dst.tolist(), g.weight.tolist(), g.enabled.tolist()
+        )
+        for s, d, w, e in links:
+            if e:
+                total[d] += w * state[s]
+        state = {
+            k: (
+                1 / (1 + math.exp(-STEEPNESS * total[k]))
+                if kinds[k] >= neat.OUTPUT
+                else state[k]
+            )
+            for k in kinds
+        }
+    return [2 * state[k] - 1 for k in outputs]
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    st.lists(
+        st.tuples(st.integers(0, 10**6), st.integers(0, 30)), min_size=3, max_size=3
+    )
+)
+def test_dense_compilation_matches_a_per_node_evaluation(specs):
+    run = testing.build_run(
+        odneat_scenario(robot__count=3, sensors=[{"type": "energy"}] * 3)
+    )
+    controller = run.controller  # 3 inputs, 2 outputs, as test_neat's genomes
+    genomes = [evolve(seed, steps) for seed, steps in specs]
+    controller.load(np.arange(3), genomes)
+    x = np.array([[0.3, -0.2, 0.9], [0.0, 1.0, -1.0], [0.5, 0.5, 0.5]])
+    for _ in range(4):
+        out = controller.forward(x)
+    for r, g in enumerate(genomes):
+        np.testing.assert_allclose(out[r], reference_forward(g, x[r], 4), atol=1e-12)
+
+
+def test_loading_one_robot_leaves_the_others_alone():
+    run = testing.build_run(
+        odneat_scenario(robot__count=3, sensors=[{"type": "energy"}] * 3)
+    )
+    c = run.controller
+    c.forward(np.ones((3, 3)))
+    w0, s0 = c.weights[0].copy(), c.state[0].copy()
+    big = evolve(5, 120)  # may outgrow the matrices
+    c.load(np.array([1]), [big])
+    k = w0.shape[0]
+    np.testing.assert_array_equal(c.weights[0][:k, :k], w0)
+    np.testing.assert_array_equal(c.state[0][:k], s0)
+    assert c.weights.shape[1] >= 1 + 3 + 2 + big.n_hidden
+    assert not c.state[1].any()  # a new controller starts from rest
+
+
+def test_navigation_energy_on_hand_values():
+    run = testing.build_run(odneat_scenario())
+    w = run.world
+    w.sense()
+    w.command_speed[:] = w.max_speed  # v_t = 1, v_r = 0: straight at full speed
+    w.command_turn[:] = 0.0
+    w.ray_first_dist[:] = w.ray_range  # nothing in sight
+    delta = run.task.step(w, np.ones(12, bool))
+    np.testing.assert_allclose(delta, 2 * 2 * (1 / 3 + 0.5) - 1)
+    w.ray_first_dist[:, 3] = w.ray_range / 4  # an obstacle at a quarter of the range
+    w.command_turn[:] = w.max_turn  # v_r = 1: v_R = 1/3, v_L = 1
+    right, left = 1 / 3, 1.0
+    speed = abs(right / 2 + 0.5) + abs(left / 2 + 0.5)
+    want = 2 * speed * (1 - math.sqrt(abs(right - left))) * 0.25 - 1
+    np.testing.assert_allclose(run.task.step(w, np.ones(12, bool)), want)
+
+
+def step(strategy, t, rewards):
+    none = np.zeros(0, int)
+    return strategy.step(t, np.asarray(rewards, float), none, none)
+
+
+def test_energy_is_clamped_fitness_is_a_running_mean_and_maturation_protects():
+    run = testing.build_run(odneat_scenario())
+    s = run.strategy
+    p = s.params
+    assert (p.maturation, p.population_size) == (5, 6)  # odNForTune
+    step(s, 1, np.full(12, 500.0))
+    assert np.all(s.energy == 200.0)  # clamped at e_max
+    for t in range(2, 31):
+        step(s, t, np.full(12, -3.0))
+    assert np.all(s.energy == 200.0 - 3 * 29)
+    step(s, 31, np.full(12, -1000.0))
+    assert np.all(s.energy == 100.0)  # clamped at 0, then replaced: e_init
+    # f: mean of e_init and the energies sampled every 10 cycles
+    run2 = testing.build_run(odneat_scenario())
+    s2 = run2.strategy
+    samples = [100.0]
+    for t in range(1, 31):
+        step(s2, t, np.full(12, 1.0))
+        if t % 10 == 0:
+            samples.append(s2.energy[0])
+    assert s2.fitness[0] == pytest.approx(np.mean(samples))
+    # at zero energy inside the maturation period nobody is replaced
+    run3 = testing.build_run(odneat_scenario())
+    s3 = run3.strategy
+    assert step(s3, 3, np.full(12, -1000.0)).births is None
+    events = step(s3, 6, np.zeros(12))
+    assert events.births is not None and len(events.births.ids) == 12
+
+
+def test_end_of_life_keeps_the_old_genome_and_starts_the_child_fresh():
+    run = testing.build_run(odneat_scenario())
+    s = run.strategy
+    old = int(s.ids[0])
+    rewards = np.zeros(12)
+    rewards[0] = -1000.0
+    events = step(s, 10, rewards)
+    (child,) = events.births.ids.tolist()
+    assert events.evaluations.genome_ids.tolist() == [old]
+    robot = s.robots[0]
+    assert int(s.ids[0]) == child and s.energy[0] == 100.0 and s.fitness[0] == 100.0
+    assert old in robot.population and child in robot.population
+    assert [g for g, _ in robot.tabu] == [old]
+    assert events.births.parents == ((old,),)  # alone: its own genome is the parent
+    decoded = neat.decode(events.births.genomes[0])
+    np.testing.assert_array_equal(decoded.link_key, s.store[child].link_key)
+
+
+def test_tabu_rejects_similar_genomes_and_forgets_after_its_timeout():
+    run = testing.build_run(odneat_scenario(evolution__tabu_timeout=3))
+    s = run.strategy
+    a, b = int(s.ids[0]), int(s.ids[1])
+    s._to_tabu(0, a)
+    assert not s._tabu_approves(0, a)  # distance 0 < 1: rejected, timeout reset
+    assert s.robots[0].tabu == [[a, 3]]
+    far = int(s.run.new_genome_ids(1)[0])
+    g = s.store[a]
+    s.store[far] = g.with_links(weight=g.weight + 50.0)  # W far above the threshold
+    for expected in (2, 1):
+        assert s._tabu_approves(0, far)
+        assert s.robots[0].tabu == [[a, expected]]
+    assert s._tabu_approves(0, far) and s.robots[0].tabu == []  # expired
+    assert b != a
+
+
+def test_a_full_population_takes_a_fitter_newcomer_and_evicts_the_worst():
+    run = testing.build_run(odneat_scenario(evolution__population_size=2))
+    s = run.strategy
+    r, active = 0, int(s.ids[0])
+    x, y = int(s.ids[1]), int(s.ids[2])
+    s._insert(r, x, 50.0)
+    assert list(s.robots[r].population) == [active, x]
+    assert not s._accepts(r, 40.0) and s._accepts(r, 60.0)
+    s._insert(r, y, 60.0)
+    assert list(s.robots[r].population) == [active, y]
+    assert [g for g, _ in s.robots[r].tabu] == [x]
+    s._insert(r, y, 80.0)  # heard again: running mean of the received energies
+    assert s.robots[r].population[y][0] == pytest.approx(70.0)
+
+
+def test_species_fitness_and_broadcast_probability():
+    run = testing.build_run(odneat_scenario(evolution__population_size=4))
+    s = run.strategy
+    r, active = 0, int(s.ids[0])
+    twin = int(s.run.new_genome_ids(1)[0])
+    far = int(s.run.new_genome_ids(1)[0])
+    g = s.store[active]
+    s.store[twin] = g
+    s.store[far] = g.with_links(weight=g.weight + 50.0)
+    s._insert(r, twin, 50.0)
+    s._insert(r, far, 80.0)
+    assert s.robots[r].species == [[active, twin], [far]]
+    f = s.species_fitness(r)
+    np.testing.assert_allclose(f, [(100 + 50) / 2 / 2, 80.0])  # mean / |S|
+    assert s._broadcast_probability(r) == pytest.approx(f[0] / f.sum())
+
+
+@pytest.mark.parametrize("marker", ["gene-clocks", "timestamps", "drifting-timestamps"])
+def test_whole_runs_store_decodable_networks(marker, tmp_path):
+    data = odneat_scenario(
+        evolution__marker__type=marker, evolution__preset="odNNavTune"
+    )
+    run = testing.run_small(data, tmp_path / "run.h5")
+    s = run.samples()
+    assert {"swarm_fitness", "species_per_robot", "controller_size"} <= set(s)
+    np.testing.assert_array_equal(run.swarm_fitness, s["swarm_fitness"])
+    genes: dict[int, set] = {}
+    for gid in run._lineage["genome"].tolist():
+        g = neat.decode(run.genome(gid))
+        for k, a, b in zip(
+            g.link_key.tolist(), g.src.tolist(), g.dst.tolist(), strict=True
+        ):
+            genes.setdefault(k, set()).add((a, b))
+    assert len(genes) > neat.n_initial_links(9, 2)  # structure was added
+    if marker != "drifting-timestamps":  # a marker always names one connection
+        assert all(len(v) == 1 for v in genes.values())
+
+
+def test_presets_fill_only_what_the_scenario_leaves_open():
+    from swarmkit.scenario import load_scenario
+
+    sc = load_scenario(
+        odneat_scenario(evolution__preset="gcNavTune", evolution__p_mate=0.5)
+    )
+    p = sc.setup.evolution.params
+    assert p.p_mate == 0.5 and p.p_mutate == PRESETS["gcNavTune"]["p_mutate"]
+    again = load_scenario(__import__("tomllib").loads(sc.to_toml()))
+    assert again.setup.evolution.params == p
