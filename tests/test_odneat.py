@@ -50,9 +50,7 @@ def reference_forward(genome, inputs, cycles):
             state[k] = v
         total = dict.fromkeys(kinds, 0.0)
         g = genome
-        links = zip(
-            g.src.tolist(), g.dst.tolist(), g.weight.tolist(), g.enabled.tolist()
-        )
+        links = zip(g.src, g.dst, g.weight, g.enabled, strict=True)
         for s, d, w, e in links:
             if e:
                 total[d] += w * state[s]
