@@ -96,6 +96,10 @@ class NeatNetwork(Controller):
             self.weights[:, :k, :k] = old_w
             self.state[:, :k] = old_s
 
+    @classmethod
+    def genome_graph(cls, values):
+        return neat.to_networkx(neat.decode(values))
+
     def random_genomes(self, n: int) -> list:
         return [
             neat.initial_genome(self.n_inputs, self.n_outputs, self.rng,

@@ -455,6 +455,67 @@ def _best_genome(data) -> int:
     return int(e["genome"][row])
 
 
+@main.command()
+@click.argument("run_file", type=click.Path(dir_okay=False))
+@click.argument("genome_id", type=int)
+@click.option(
+    "--out",
+    "-o",
+    "out",
+    type=click.Path(dir_okay=False),
+    help="FILE.png/.pdf/.svg (needs the plot extra) or FILE.graphml/.gexf/.json; "
+    "default RUN-genomeID.png.",
+)
+@_clean_errors
+def network(run_file, genome_id, out):
+    """Draw or export the network of genome GENOME_ID of RUN_FILE."""
+    from pathlib import Path
+
+    from . import lineage as lin
+    from .plugins import build_registry, make_manager
+    from .store import RunData
+
+    data = RunData(run_file)
+    try:
+        values = data.genome(genome_id)
+    except KeyError as exc:
+        raise click.ClickException(exc.args[0]) from None
+    ctype = data.scenario.get("controller", {}).get("type", "")
+    registry = build_registry(
+        make_manager(data.scenario.get("scenario", {}).get("plugins", ()))
+    )
+    try:
+        cls = registry.get("controller", ctype).cls
+        graph = cls.genome_graph(values)
+    except KeyError as exc:
+        raise click.ClickException(f"{run_file}: {exc.args[0]}") from None
+    except (NotImplementedError, ValueError) as exc:
+        raise click.ClickException(f"{run_file}: genome {genome_id}: {exc}") from None
+    path = Path(out or f"{Path(run_file).with_suffix('')}-genome{genome_id}.png")
+    if path.suffix.lower() in lin.EXPORT_FORMATS:
+        lin.export(graph, path)
+    else:
+        try:
+            from .plots import plot_network
+        except ImportError:
+            raise click.ClickException(
+                "drawing needs matplotlib: pip install 'swarmkit[plot]', or write "
+                "FILE.graphml instead"
+            ) from None
+        try:
+            plot_network(
+                graph, path, title=f"{Path(run_file).name}, genome {genome_id}"
+            )
+        except ValueError as exc:  # an unknown image format
+            raise click.ClickException(f"{path}: {exc}") from None
+    kinds = [d["kind"] for _, d in graph.nodes(data=True)]
+    enabled = sum(1 for *_, d in graph.edges(data=True) if d.get("enabled", True))
+    click.echo(
+        f"wrote {path}: {kinds.count('hidden')} hidden neurons, "
+        f"{enabled} enabled links ({graph.number_of_edges()} genes)"
+    )
+
+
 def _lineage_text(graph, genome) -> str:
     from . import lineage as lin
 

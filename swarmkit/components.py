@@ -142,6 +142,18 @@ class Controller(Component):
         """One control step for every robot."""
         raise NotImplementedError
 
+    @classmethod
+    def genome_graph(cls, values: np.ndarray):
+        """A stored genome (its run-file values) as a `networkx.DiGraph`.
+
+        Nodes carry `kind` (bias, input, output, hidden) and `label`; edges
+        `weight`, `enabled`, `recurrent`. `swarmkit network` draws or exports
+        it. Optional; the default says the family cannot be drawn.
+        """
+        raise NotImplementedError(
+            f"controller '{cls.name}' does not describe its genomes as networks"
+        )
+
     def evaluate(self, inputs: np.ndarray) -> np.ndarray:
         """Stateless outputs of every robot's network for a batch of inputs.
 

@@ -88,3 +88,65 @@ def _measures_figure(per_condition):
         ax.grid(alpha=0.3, axis="y")
     fig.tight_layout()
     return fig
+
+
+def plot_network(graph, path, title: str = "") -> None:
+    """Draw a network genome (`Controller.genome_graph`) to an image file.
+
+    Columns: bias and inputs on the left, outputs on the right, hidden
+    neurons in between by their depth along feed-forward links. Edge colour
+    is the sign of the weight, width its size; disabled links are dotted,
+    recurrent ones curved.
+    """
+    import networkx as nx
+
+    kinds = nx.get_node_attributes(graph, "kind")
+    ff = nx.DiGraph(
+        (a, b) for a, b, d in graph.edges(data=True)
+        if d.get("enabled", True) and not d.get("recurrent", False)
+    )  # fmt: skip
+    ff.add_nodes_from(graph)
+    depth = {n: 0 for n in graph if kinds[n] in ("bias", "input")}
+    if nx.is_directed_acyclic_graph(ff):
+        for n in nx.topological_sort(ff):
+            preds = [depth[p] for p in ff.predecessors(n) if p in depth]
+            if n not in depth:
+                depth[n] = 1 + max(preds, default=0)
+    last = max([d for n, d in depth.items() if kinds[n] == "hidden"], default=0) + 1
+    columns: dict[float, list] = {}
+    for n in graph:
+        x = last if kinds[n] == "output" else depth.get(n, last / 2)
+        columns.setdefault(x, []).append(n)
+    pos = {}
+    for x, nodes in columns.items():
+        for i, n in enumerate(sorted(nodes, key=str)):
+            pos[n] = (x, i - (len(nodes) - 1) / 2)
+    fig, ax = plt.subplots(
+        figsize=(2 + 1.5 * last, 1 + 0.5 * max(map(len, columns.values())))
+    )
+    colours = {
+        "bias": "#999999",
+        "input": "#4c72b0",
+        "output": "#dd8452",
+        "hidden": "#55a868",
+    }
+    weights = [abs(d.get("weight", 1.0)) for _, _, d in graph.edges(data=True)]
+    scale = max(weights, default=1.0) or 1.0
+    for a, b, d in graph.edges(data=True):
+        w = d.get("weight", 1.0)
+        nx.draw_networkx_edges(
+            graph, pos, edgelist=[(a, b)], ax=ax, width=0.5 + 2.5 * abs(w) / scale,
+            edge_color="#c44e52" if w < 0 else "#4c72b0",
+            style="solid" if d.get("enabled", True) else "dotted",
+            connectionstyle="arc3,rad=0.35" if d.get("recurrent") else "arc3",
+            arrows=True, arrowsize=8, node_size=300,
+        )  # fmt: skip
+    nx.draw_networkx_nodes(
+        graph, pos, ax=ax, node_size=300,
+        node_color=[colours.get(kinds[n], "#cccccc") for n in graph],
+    )  # fmt: skip
+    ax.set_title(title, fontsize=9)
+    ax.axis("off")
+    fig.tight_layout()
+    fig.savefig(path, dpi=150)
+    plt.close(fig)

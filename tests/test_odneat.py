@@ -250,3 +250,34 @@ def test_presets_fill_only_what_the_scenario_leaves_open():
     assert p.p_mate == 0.5 and p.p_mutate == PRESETS["gcNavTune"]["p_mutate"]
     again = load_scenario(__import__("tomllib").loads(sc.to_toml()))
     assert again.setup.evolution.params == p
+
+
+def test_network_command_draws_and_exports_a_genome(tmp_path):
+    import networkx as nx
+    from click.testing import CliRunner
+
+    from swarmkit.cli import main
+
+    run = testing.run_small(
+        odneat_scenario(evolution__preset="odNNavTune"), tmp_path / "r.h5"
+    )
+    gid = int(run.final_genomes[0])
+    invoke = CliRunner().invoke
+    out = invoke(
+        main, ["network", str(run.path), str(gid), "-o", str(tmp_path / "g.graphml")]
+    )
+    assert out.exit_code == 0, out.output
+    graph = nx.read_graphml(tmp_path / "g.graphml")
+    genome = neat.decode(run.genome(gid))
+    assert graph.number_of_edges() == len(genome.link_key)
+    assert graph.number_of_nodes() == len(genome.node_key)
+    out = invoke(
+        main, ["network", str(run.path), str(gid), "-o", str(tmp_path / "g.png")]
+    )
+    assert out.exit_code == 0 and (tmp_path / "g.png").stat().st_size > 1000
+    out = invoke(main, ["network", str(run.path), "99999999"])
+    assert out.exit_code == 1 and "no genome with id 99999999" in out.output
+    plain = testing.run_small(testing.small_scenario(), tmp_path / "p.h5")
+    out = invoke(main, ["network", str(plain.path), "0"])
+    assert out.exit_code == 1 and "does not describe its genomes" in out.output
+    assert "Traceback" not in out.output
