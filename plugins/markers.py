@@ -11,7 +11,9 @@
   t_r = offset_r + (1 + drift_r) * step, in ticks of `1 / ticks_per_cycle`
   cycles, and never reuses its own value. Across robots, equal readings
   collide (two different genes look like one) and late innovations can sort
-  before early ones: the real-robot failure Gene Clocks avoids.
+  before early ones: the real-robot failure Gene Clocks avoids. Defaults:
+  a 100 ms clock on robots with a 10 ms cycle, offsets of about 5 s
+  (500 cycles) and 1 % rate errors.
 """
 
 from __future__ import annotations
@@ -86,7 +88,7 @@ class DriftParams:
     """Parameters of `drifting-timestamps`."""
 
     offset_sd: float = param(
-        50.0, help="standard deviation of each robot's clock offset", unit="cycles",
+        500.0, help="standard deviation of each robot's clock offset", unit="cycles",
         validator=at_least(0),
     )  # fmt: skip
     drift_sd: float = param(
@@ -94,7 +96,8 @@ class DriftParams:
         validator=at_least(0),
     )  # fmt: skip
     ticks_per_cycle: float = param(
-        1.0, help="clock resolution: readings per control cycle",
+        0.1, help="clock resolution: readings per control cycle (0.1: a 100 ms "
+        "clock on a 10 ms control cycle)",
         validator=lambda i, a, v: _positive(v),
     )  # fmt: skip
 

@@ -524,7 +524,16 @@ class OdNeat(Strategy):
         """Eq. 7.4 swarm fitness (mean f over robots) and the ch.7 measures."""
         sizes = [self.store[int(g)].size for g in self.ids]
         hidden = [self.store[int(g)].n_hidden for g in self.ids]
+        # one marker naming different connections: a timestamp collision
+        connections: dict[int, set] = {}
+        for g in self.ids.tolist():
+            genome = self.store[g]
+            for k, a, b in zip(genome.link_key.tolist(), genome.src.tolist(),
+                               genome.dst.tolist(), strict=True):  # fmt: skip
+                connections.setdefault(k, set()).add((a, b))
+        conflicts = sum(1 for v in connections.values() if len(v) > 1)
         return {
+            "marker_conflicts": float(conflicts),
             "swarm_fitness": float(self.fitness.mean()),
             "mean_energy": float(self.energy.mean()),
             "species_per_robot": float(np.mean([len(r.species) for r in self.robots])),

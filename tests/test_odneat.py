@@ -238,6 +238,7 @@ def test_whole_runs_store_decodable_networks(marker, tmp_path):
     assert len(genes) > neat.n_initial_links(9, 2)  # structure was added
     if marker != "drifting-timestamps":  # a marker always names one connection
         assert all(len(v) == 1 for v in genes.values())
+        assert not s["marker_conflicts"].any()
 
 
 def test_presets_fill_only_what_the_scenario_leaves_open():
