@@ -4,7 +4,10 @@
   and interquartile band of each condition (thesis Fig. 5.2), with the
   budget point and the target marked;
 - `measures.png/.pdf`: one violin per condition for each online measure,
-  with every run as a point (thesis Fig. 5.3).
+  with every run as a point (thesis Fig. 5.3);
+- `samples.png/.pdf`: every sampled measure (the task's and the
+  strategy's, e.g. odNEAT's species per robot and controller size, thesis
+  Fig. 7.4-7.7) over the run, median and IQR per condition.
 """
 
 from __future__ import annotations
@@ -32,7 +35,36 @@ def plot_experiment(exp, per_condition, target, budget, out: Path) -> list[Path]
     return [
         *save_figure(_fitness_figure(exp, target, budget), out, "swarm_fitness"),
         *save_figure(_measures_figure(per_condition), out, "measures"),
+        *save_figure(_samples_figure(exp), out, "samples"),
     ]
+
+
+def _samples_figure(exp):
+    runs = [r for c in exp.conditions for r in exp.runs[c]]
+    keys = sorted(set.intersection(*(set(r.samples()) for r in runs)) - {"step"})
+    cols = 3
+    rows = max(1, -(-len(keys) // cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(11, 2.6 * rows), squeeze=False)
+    length = min(len(r.samples()["step"]) for r in runs)
+    steps = runs[0].samples()["step"][:length]
+    colours = plt.cm.viridis(np.linspace(0, 0.9, len(exp.conditions)))
+    for ax, key in zip(axes.flat, keys, strict=False):
+        for colour, c in zip(colours, exp.conditions, strict=True):
+            if not exp.runs[c]:
+                continue
+            series = np.stack([r.samples()[key][:length] for r in exp.runs[c]])
+            q1, med, q3 = np.nanpercentile(series, [25, 50, 75], axis=0)
+            ax.plot(steps, med, color=colour, lw=1.2, label=c)
+            ax.fill_between(steps, q1, q3, color=colour, alpha=0.2, lw=0)
+        ax.set_title(key, fontsize=9)
+        ax.grid(alpha=0.3)
+    for ax in axes.flat[len(keys) :]:
+        ax.axis("off")
+    axes.flat[0].legend(fontsize=6, frameon=False)
+    for ax in axes[-1]:
+        ax.set_xlabel("step")
+    fig.tight_layout()
+    return fig
 
 
 def save_figure(fig, out: Path, name: str) -> list[Path]:
@@ -60,8 +92,16 @@ def _fitness_figure(exp, target, budget):
     b = metrics.budget_index(exp.generations, budget)
     ax.axvline(b, color="grey", ls=":", lw=1, label=f"budget ({budget:g})")
     ax.axhline(target, color="grey", ls="--", lw=1, label="target")
-    ax.set_xlabel("generation")
-    ax.set_ylabel("swarm fitness (eq. 5.1)")
+    sampled = any(
+        "swarm_fitness" in r.samples() for c in exp.conditions for r in exp.runs[c]
+    )
+    if sampled:  # the strategy's own series (odNEAT: eq. 7.4, one per sample)
+        every = exp.scenario.get("scenario", {}).get("sample_every", "")
+        ax.set_xlabel(f"sample (every {every} steps)")
+        ax.set_ylabel("swarm fitness (mean over robots, eq. 7.4)")
+    else:
+        ax.set_xlabel("generation")
+        ax.set_ylabel("swarm fitness (eq. 5.1)")
     ax.set_title(exp.scenario.get("scenario", {}).get("name", ""))
     ax.legend(fontsize=7, frameon=False)
     ax.grid(alpha=0.3)

@@ -165,6 +165,8 @@ def set_dotted(data: dict, key: str, value: Any, source: str) -> None:
     """Set `data[a][b][c] = value` for key 'a.b.c' (tables created as needed).
 
     A number selects an element of an array of tables: `actuators.1.encoding`.
+    Setting a component's `type` to a different one drops the parameters of
+    the old type from its table (they would not be valid for the new one).
     """
     parts = key.split(".")
     node: Any = data
@@ -184,6 +186,8 @@ def set_dotted(data: dict, key: str, value: Any, source: str) -> None:
         if not isinstance(node, dict):
             raise ScenarioError(source, ".".join(parts[:i]), "is a value, not a table")
         if last:
+            if part == "type" and node.get("type", value) != value:
+                node.clear()  # the old type's parameters do not apply to the new
             node[part] = value
             return
         node = node.setdefault(part, {})

@@ -165,3 +165,15 @@ def test_any_wrong_value_gives_a_scenario_error_not_a_crash(value):
         return  # 3.0 is accepted as 3
     with pytest.raises(ScenarioError, match="evolution.evaluation_steps"):
         load_scenario(data)
+
+
+def test_changing_a_component_type_drops_the_old_types_parameters():
+    from swarmkit.scenario import set_dotted
+
+    data = {"evolution": {"marker": {"type": "gene-clocks", "update": False}}}
+    set_dotted(data, "evolution.marker.type", "timestamps", "t")
+    assert data == {"evolution": {"marker": {"type": "timestamps"}}}
+    set_dotted(data, "evolution.marker.type", "timestamps", "t")  # same type: kept
+    data["evolution"]["marker"]["x"] = 1
+    set_dotted(data, "evolution.marker.type", "timestamps", "t")
+    assert data["evolution"]["marker"] == {"type": "timestamps", "x": 1}

@@ -69,3 +69,14 @@ def test_quickstart_is_a_real_run_in_seconds(tmp_path):
     )
     assert run.status == "complete" and run.generations >= 20
     assert run.summary["items collected"] > 0
+
+
+def test_an_experiment_over_component_types_plans_valid_runs():
+    from swarmkit.experiment import plan
+
+    sc = load_scenario(ROOT / "scenarios" / "odneat-navigation.toml")
+    runs = plan(sc, replicates=1)
+    types = [r.scenario["evolution"]["marker"]["type"] for r in runs]
+    assert types == ["gene-clocks", "timestamps", "drifting-timestamps"]
+    for r in runs:  # the resolved gene-clocks parameters do not leak across
+        load_scenario(r.scenario, registry=sc.registry)
