@@ -1,4 +1,9 @@
-"""Step throughput of the selection-pressure setup at N = 50, 200, 1000 robots.
+"""Step throughput of a thesis setup at several swarm sizes.
+
+`--setup selection-pressure` (default; N = 50, 200, 1000) or
+`--setup odneat-navigation` (ch. 7: odNEAT, Gene Clocks, NEAT networks,
+energy navigation; N = 100, 400, 1000, the thesis density of 100 robots in
+512 x 512 px).
 
 Measures the real step (sensing, control, motion, collisions, collection,
 communication and the two-phase mEDEA strategy) with the arena area and the
@@ -25,30 +30,35 @@ import time
 import tomllib
 from pathlib import Path
 
-SCENARIO = (
-    Path(__file__).resolve().parent.parent / "scenarios" / "selection-pressure.toml"
-)
+SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
+#: setup -> (robots, arena side, items per robot) of the thesis density
+SETUPS = {
+    "selection-pressure": (50, 1024, 3),
+    "odneat-navigation": (100, 512, 0),
+}
+SIZES = {"selection-pressure": [50, 200, 1000], "odneat-navigation": [100, 400, 1000]}
 
 
-def scaled_scenario(n: int) -> dict:
-    """The selection-pressure scenario with area and items scaled to n robots."""
-    data = tomllib.loads(SCENARIO.read_text())
+def scaled_scenario(n: int, setup: str = "selection-pressure") -> dict:
+    """The setup's scenario with area (and items) scaled to n robots."""
+    data = tomllib.loads((SCENARIOS / f"{setup}.toml").read_text())
     data.pop("sweep", None)
-    scale = math.sqrt(n / 50)
+    base_n, side, items = SETUPS[setup]
+    scale = math.sqrt(n / base_n)
     world = data["world"]
-    world["width"] = world["height"] = 1024 * scale
+    world["width"] = world["height"] = side * scale
     world["walls"] = [[c * scale for c in seg] for seg in world["walls"]]
-    world["items"]["count"] = 3 * n
+    world["items"]["count"] = items * n
     data["robot"]["count"] = n
     return data
 
 
-def measure(n: int, steps: int, repeats: int) -> None:
+def measure(n: int, steps: int, repeats: int, setup: str) -> None:
     """Time `repeats` runs of `steps` steps (after a warm-up) and print a line."""
     from swarmkit.engine import Run
     from swarmkit.scenario import load_scenario
 
-    data = scaled_scenario(n)
+    data = scaled_scenario(n, setup)
     rates = []
     for r in range(repeats + 1):
         data["scenario"]["steps"] = steps if r else 50
@@ -61,7 +71,7 @@ def measure(n: int, steps: int, repeats: int) -> None:
             rates.append(n * steps / elapsed)
     peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(
-        f"robots={n} robot_steps_per_s={statistics.median(rates):.0f} "
+        f"setup={setup} robots={n} robot_steps_per_s={statistics.median(rates):.0f} "
         f"peak_mib={peak_mib:.0f}",
         flush=True,
     )
@@ -69,7 +79,8 @@ def measure(n: int, steps: int, repeats: int) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sizes", type=int, nargs="+", default=[50, 200, 1000])
+    parser.add_argument("--setup", choices=list(SETUPS), default="selection-pressure")
+    parser.add_argument("--sizes", type=int, nargs="+")
     parser.add_argument(
         "--robot-steps",
         type=int,
@@ -80,9 +91,13 @@ def main() -> None:
     parser.add_argument("--one", type=int, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.one:
-        measure(args.one, max(200, args.robot_steps // args.one), args.repeats)
+        measure(
+            args.one, max(200, args.robot_steps // args.one), args.repeats, args.setup
+        )
         return
-    for n in args.sizes:  # one process per size, so peak memory is per size
+    for n in (
+        args.sizes or SIZES[args.setup]
+    ):  # one process per size, so peak memory is per size
         subprocess.run(
             [
                 sys.executable,
@@ -93,6 +108,8 @@ def main() -> None:
                 str(args.robot_steps),
                 "--repeats",
                 str(args.repeats),
+                "--setup",
+                args.setup,
             ],
             check=True,
         )

@@ -222,10 +222,15 @@ def summary_text(data) -> str:
         f"{data.n_robots} robots)",
         f"status          {data.status}",
         f"steps           {data.attrs['steps_done']} of {data.attrs['steps']}",
-        f"generations     {len(sf)} completed by every robot",
+        f"generations     {data.generations} completed by every robot",
     ]
     if len(sf):
-        lines.append(f"swarm fitness   first {sf[0]:g}, last {sf[-1]:g} (eq. 5.1)")
+        how = (
+            "mean over robots, eq. 7.4, per sample"
+            if data.fitness_is_sampled
+            else "eq. 5.1, per generation"
+        )
+        lines.append(f"swarm fitness   first {sf[0]:g}, last {sf[-1]:g} ({how})")
     for key, value in data.summary.items():
         lines.append(f"{key:<15} {value:g}")
     lines += [
@@ -561,7 +566,7 @@ def info(run_file):
         ("seed", a["seed"]),
         ("steps", f"{a['steps_done']} of {a['steps']}"),
         ("robots", data.n_robots),
-        ("generations", len(sf)),
+        ("generations", data.generations),
         ("final swarm fitness", final),
         ("genomes", data.genomes_born),
         ("swarmkit version", a["swarmkit_version"]),

@@ -291,7 +291,8 @@ def move_robots(
 ):
     """Turn, then move every robot in index order, resolving collisions.
 
-    A move that would overlap a wall, a robot or an active item is retried
+    A move that would overlap a wall, a robot or an active solid item (any
+    item when `item_radius` > 0; none when it is 0) is retried
     once with the speed lowered by 1 px/step (Roborobo's rule); if that
     collides too the robot stays put with speed 0. Rotation always applies.
     Robots with `active[i]` False stand still (no turn, no move).
@@ -304,7 +305,8 @@ def move_robots(
     n = pos.shape[0]
     two_pi = 2.0 * math.pi
     rr = (2.0 * radius) ** 2
-    ri = (radius + item_radius) ** 2
+    # item_radius 0: items do not block (robots drive over them)
+    ri = (radius + item_radius) ** 2 if item_radius > 0.0 else -1.0
     r2 = radius * radius
     fp2 = item_footprint * item_footprint
     for i in range(n):

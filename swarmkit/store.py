@@ -340,8 +340,16 @@ class RunData:
         the mean over robots every `sample_every` cycles) returns that
         series instead, one value per sample.
         """
-        if "swarm_fitness" in self._samples:
+        if self.fitness_is_sampled:
             return self._samples["swarm_fitness"]
+        return self._generation_fitness()
+
+    @property
+    def fitness_is_sampled(self) -> bool:
+        """Whether the swarm fitness is the strategy's sampled series."""
+        return "swarm_fitness" in self._samples
+
+    def _generation_fitness(self) -> np.ndarray:
         rf = self.robot_fitness
         complete = ~np.isnan(rf).any(axis=1)
         n = int(np.argmin(complete)) if not complete.all() else len(complete)
@@ -350,7 +358,7 @@ class RunData:
     @property
     def generations(self) -> int:
         """Number of generations completed by every robot."""
-        return len(self.swarm_fitness)
+        return len(self._generation_fitness())
 
     @property
     def genomes_born(self) -> int:

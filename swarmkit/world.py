@@ -50,7 +50,7 @@ LAYERS = ("walls", "robots", "items")
 
 @attrs.frozen
 class ItemLayer:
-    """Parameters of a world's item layer (solid discs with a footprint)."""
+    """Parameters of a world's item layer (discs with a footprint)."""
 
     count: int = param(
         0, help="number of items (kept constant by respawn)", validator=at_least(0)
@@ -77,6 +77,11 @@ class ItemLayer:
         help="steps before a collected item reappears",
         unit="steps",
         validator=at_least(0),
+    )
+    solid: bool = param(
+        True,
+        help="robots collide with the disc (ch. 5/6); false: robots drive over "
+        "items, which are still seen by rays (ch. 7 energy items)",
     )
 
 
@@ -117,6 +122,7 @@ class World(Component):
         items: ItemLayer = getattr(self.params, "items", ItemLayer())
         self.item_radius = float(items.radius)
         self.item_footprint = float(items.footprint)
+        self.item_solid = bool(items.solid)
         self.item_respawn_delay = int(items.respawn_delay)
         self.pos = np.zeros((n_robots, 2))
         self.heading = np.zeros(n_robots)
@@ -283,7 +289,7 @@ class World(Component):
             self._r_order,
             self.item_pos,
             self.item_active,
-            self.item_radius,
+            self.item_radius if self.item_solid else 0.0,
             self.item_footprint,
             self._i_start,
             self._i_order,

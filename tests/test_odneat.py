@@ -282,3 +282,29 @@ def test_network_command_draws_and_exports_a_genome(tmp_path):
     out = invoke(main, ["network", str(plain.path), "0"])
     assert out.exit_code == 1 and "does not describe its genomes" in out.output
     assert "Traceback" not in out.output
+
+
+@pytest.mark.parametrize("solid", [True, False])
+def test_items_block_robots_only_when_solid(solid):
+    data = odneat_scenario(
+        task={"type": "energy-collection"},
+        world__items={"count": 1, "radius": 6.0, "footprint": 10.0, "solid": solid},
+    )
+    run = testing.build_run(data)
+    w = run.world
+    w.pos[:] = [[20.0 + 12 * i, 180.0] for i in range(12)]  # out of the way
+    w.pos[0] = w.item_pos[0] - [20.0, 0.0]
+    w.heading[0] = 0.0
+    w.command_speed[:] = 0.0
+    w.command_speed[0] = 2.0
+    w.command_turn[:] = 0.0
+    reached = False
+    for _ in range(15):
+        w.sense()
+        w.move(np.ones(12, bool))
+        reached |= w.on_item[0] == 0
+    gap = np.linalg.norm(w.pos[0] - w.item_pos[0])
+    if solid:  # stopped at the disc: radius 5 + 6, outside the 10 px footprint
+        assert not reached and gap >= 11.0 - 1e-9
+    else:  # drove over the item, through its footprint
+        assert reached and w.pos[0, 0] > w.item_pos[0, 0]
