@@ -9,7 +9,10 @@ int64 that sorts like the thesis's innovation numbers: Gene Clocks'
 r = -1 for the genes every robot starts with), a timestamp is `t << 20`.
 Equal markers mean the same gene; the `marker` plugins issue them.
 
-Genomes never change in place; every operator returns a new one. They are
+Markers are unique within a genome: a structural mutation whose new
+marker is already in the genome (possible only with unsynchronised
+timestamps) is dropped. Genomes never change in place; every operator
+returns a new one. They are
 stored in run files as float64 arrays (`encode` / `decode`, no pickle);
 markers stay exact below 2**53.
 """
@@ -147,6 +150,8 @@ def add_node(genome: Genome, rng, new_node: NewMarker, new_link: NewMarker,
     del tries  # every candidate qualifies: no retry needed
     node = new_node()
     k1, k2 = new_link(), new_link()
+    if node in genome.node_key or k1 in genome.link_key or k2 in genome.link_key:
+        return None  # a marker collision (unsynchronised clocks): no innovation
     s, d = int(genome.src[pick]), int(genome.dst[pick])
     enabled = genome.enabled.copy()
     enabled[pick] = False
@@ -190,8 +195,11 @@ def add_link(genome: Genome, rng, recurrent_probability: float,
         if recurrent != want_recurrent:
             continue
         weight = rng.choice([-1.0, 1.0]) * rng.random()
+        key = new_link()
+        if key in genome.link_key:
+            return None  # a marker collision (unsynchronised clocks): no innovation
         return genome.with_links(**_sorted_links(
-            np.r_[genome.link_key, new_link()], np.r_[genome.src, s],
+            np.r_[genome.link_key, key], np.r_[genome.src, s],
             np.r_[genome.dst, d], np.r_[genome.weight, weight],
             np.r_[genome.enabled, True], np.r_[genome.recurrent, recurrent],
         ))  # fmt: skip

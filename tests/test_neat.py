@@ -216,3 +216,12 @@ def test_timestamps_are_global_and_drifting_clocks_collide():
     late, early = (0, 1) if skew.offset[0] < skew.offset[1] else (1, 0)
     # the robot whose clock runs behind marks a later innovation as older
     assert skew.new_link(late, 100) < skew.new_link(early, 50)
+
+
+def test_a_colliding_marker_drops_the_innovation():
+    rng = np.random.default_rng(0)
+    g = initial_genome(N_IN, N_OUT, rng)
+    taken = int(g.link_key[0])
+    assert add_link(g, rng, 0.0, lambda: taken) is None
+    fresh = iter([marker(99, 0), taken, marker(100, 0)])
+    assert add_node(g, rng, lambda: marker(50, 0), lambda: next(fresh)) is None
