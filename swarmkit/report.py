@@ -143,13 +143,16 @@ def write_report(
             by_condition[c] = task.condition_measures(exp.runs[c])
     out = Path(out) if out is not None else exp.folder / "report"
     out.mkdir(parents=True, exist_ok=True)
+    sampled = any(r.fitness_is_sampled for rs in exp.runs.values() for r in rs)
+    unit = "sample" if sampled else "generation"  # odNEAT: eq. 7.4 per sample
     lines = [
         f"experiment {exp.folder}: {len(exp.conditions)} conditions, "
         f"{sum(len(r) for r in exp.runs.values())} complete runs"
         + (f", {len(exp.skipped)} skipped" if exp.skipped else ""),
-        f"generations {exp.generations}"
+        f"{unit}s {exp.generations}"
+        + (" (swarm fitness sampled by the strategy)" if sampled else "")
         + (" (runs truncated to the shortest)" if exp.truncated else ""),
-        f"budget {budget:g} (b = generation "
+        f"budget {budget:g} (b = {unit} "
         f"{metrics.budget_index(exp.generations, budget)}), target "
         f"{target_frac:g} x max = {target:g}",
     ]
