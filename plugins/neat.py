@@ -22,6 +22,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import attrs
+import numba
 import numpy as np
 
 BIAS, INPUT, OUTPUT, HIDDEN = 0, 1, 2, 3
@@ -258,22 +259,38 @@ def distance(a: Genome, b: Genome, c1: float = 0.5, c2: float = 1.5,
     of the other list), D the disjoint ones; W the sum (the code) or mean
     (the thesis) of |w_a - w_b| over matching genes enabled in both.
     """
-    ka, kb = a.link_key, b.link_key
-    n = max(len(ka), len(kb))
+    n = max(len(a.link_key), len(b.link_key))
     if n == 0:
         return 0.0
-    common, ia, ib = np.intersect1d(ka, kb, assume_unique=True, return_indices=True)
-    limit = min(ka[-1] if len(ka) else -1, kb[-1] if len(kb) else -1)
-    only = np.setxor1d(ka, kb, assume_unique=True)
-    excess = int(np.count_nonzero(only > limit))
-    disjoint = len(only) - excess
-    both = a.enabled[ia] & b.enabled[ib]
-    diffs = np.abs(a.weight[ia] - b.weight[ib])[both]
-    if weight_term == "mean":
-        w = float(diffs.mean()) if len(diffs) else 0.0
-    else:
-        w = float(diffs.sum())
+    excess, disjoint, w_sum, w_count = _align(
+        a.link_key, a.weight, a.enabled, b.link_key, b.weight, b.enabled
+    )
+    w = w_sum if weight_term != "mean" else (w_sum / w_count if w_count else 0.0)
     return c1 * excess / n + c2 * disjoint / n + c3 * w
+
+
+@numba.njit(cache=True)
+def _align(ka, wa, ea, kb, wb, eb):
+    """Walk two sorted marker lists: (excess, disjoint, sum |dw|, matches)."""
+    i = j = 0
+    disjoint = 0
+    w_sum = 0.0
+    w_count = 0
+    while i < ka.shape[0] and j < kb.shape[0]:
+        if ka[i] == kb[j]:
+            if ea[i] and eb[j]:
+                w_sum += abs(wa[i] - wb[j])
+                w_count += 1
+            i += 1
+            j += 1
+        elif ka[i] < kb[j]:
+            disjoint += 1
+            i += 1
+        else:
+            disjoint += 1
+            j += 1
+    excess = (ka.shape[0] - i) + (kb.shape[0] - j)
+    return excess, disjoint, w_sum, w_count
 
 
 def encode(genome: Genome) -> np.ndarray:
