@@ -21,8 +21,14 @@ class ScenarioError(SwarmkitError):
     def __init__(self, source: str, key: str | None, message: str):
         self.source = source
         self.key = key
+        self.message = message
         where = f"{source}: {key}" if key else source
         super().__init__(f"{where}: {message}")
+
+    @property
+    def detail(self) -> str:
+        """The message with its key but without the file (for nesting)."""
+        return f"{self.key}: {self.message}" if self.key else self.message
 
 
 class PluginError(SwarmkitError):

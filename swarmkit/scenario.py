@@ -301,7 +301,7 @@ def _check_sweep(data: dict, source: str, registry: Registry) -> dict[str, tuple
                 _build(trial, source, registry)
             except ScenarioError as exc:
                 raise ScenarioError(
-                    source, where, f"value {value!r} is invalid: {exc}"
+                    source, where, f"value {value!r} is invalid: {exc.detail}"
                 ) from None
         out[key] = tuple(values)
     return out

@@ -186,7 +186,7 @@ def _change(key, value, part, where, source, base, build) -> Change:
             setup = build(trial)
         except ScenarioError as exc:
             raise ScenarioError(
-                source, where, f"value {v!r} is invalid: {exc}"
+                source, where, f"value {v!r} is invalid: {exc.detail}"
             ) from None
         try:
             role, spec, path = _locate(setup, parts)
