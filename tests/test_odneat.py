@@ -308,3 +308,18 @@ def test_items_block_robots_only_when_solid(solid):
         assert not reached and gap >= 11.0 - 1e-9
     else:  # drove over the item, through its footprint
         assert reached and w.pos[0, 0] > w.item_pos[0, 0]
+
+
+def test_a_marker_experiment_reports_on_the_sampled_swarm_fitness(tmp_path):
+    from swarmkit.experiment import run_experiment
+    from swarmkit.report import write_report
+    from swarmkit.scenario import load_scenario
+
+    data = odneat_scenario(scenario__sample_every=50, scenario__replicates=2)
+    data["sweep"] = {"evolution.marker.type": ["gene-clocks", "timestamps"]}
+    result = run_experiment(load_scenario(data), out=tmp_path / "exp")
+    assert result.failed == 0
+    text, folder = write_report(tmp_path / "exp", target_frac=0.8)
+    assert "samples 12 (swarm fitness sampled by the strategy)" in text
+    assert "f_c  type=gene-clocks vs type=timestamps" in text
+    assert (folder / "samples.png").exists() and (folder / "swarm_fitness.png").exists()
