@@ -355,7 +355,9 @@ def report(experiment, budget, target_frac, out, no_plots):
 @click.option(
     "--best",
     is_flag=True,
-    help="Print the ancestry of the best genome of the last generation.",
+    help="Print the ancestry of the best genome of the last generation (with "
+    "lifetimes that differ per robot, as odNEAT's: the best of each robot's "
+    "latest evaluation).",
 )
 @click.option(
     "--export",
@@ -450,12 +452,19 @@ def _phylogeny_summary(data, graph, final) -> str:
 def _best_genome(data) -> int:
     import numpy as np
 
+    e = data._eval
+    if data.fitness_is_sampled and len(e["robot"]):
+        # lifetimes differ per robot (odNEAT): each robot's latest evaluation
+        last = {}
+        for i, r in enumerate(e["robot"].tolist()):
+            last[r] = i
+        rows = np.array(list(last.values()))
+        return int(e["genome"][rows[np.argmax(e["fitness"][rows])]])
     rf = data.robot_fitness
     g = data.generations - 1
     if g < 0:
         raise click.ClickException(f"{data.path}: no complete generation yet")
     robot = int(np.nanargmax(rf[g]))
-    e = data._eval
     row = np.flatnonzero((e["generation"] == g) & (e["robot"] == robot))[0]
     return int(e["genome"][row])
 

@@ -323,3 +323,20 @@ def test_a_marker_experiment_reports_on_the_sampled_swarm_fitness(tmp_path):
     assert "samples 12 (swarm fitness sampled by the strategy)" in text
     assert "f_c  type=gene-clocks vs type=timestamps" in text
     assert (folder / "samples.png").exists() and (folder / "swarm_fitness.png").exists()
+
+
+def test_best_genome_of_an_odneat_run_is_the_best_latest_evaluation(tmp_path):
+    from click.testing import CliRunner
+
+    from swarmkit.cli import main
+
+    run = testing.run_small(
+        odneat_scenario(evolution__preset="odNNavTune"), tmp_path / "r.h5"
+    )
+    e = run._eval
+    latest = {r: i for i, r in enumerate(e["robot"].tolist())}
+    rows = list(latest.values())
+    best = int(e["genome"][rows[int(np.argmax(e["fitness"][rows]))]])
+    out = CliRunner().invoke(main, ["phylogeny", str(run.path), "--best"])
+    assert out.exit_code == 0, out.output
+    assert out.output.startswith(f"ancestry of genome {best} ")
