@@ -321,11 +321,15 @@ class OdNeat(Strategy):
 
     def _deliver(self, senders, receivers) -> None:
         self.marker.receive(receivers, senders)
+        energy = self.energy.tolist()
+        changed = set()
         for s, r in zip(senders.tolist(), receivers.tolist(), strict=True):
             gid = int(self.ids[s])
-            if self._tabu_approves(r, gid) and self._accepts(r, self.energy[s]):
-                self._insert(r, gid, float(self.energy[s]))
-                self.broadcast_p[r] = self._broadcast_probability(r)
+            if self._tabu_approves(r, gid) and self._accepts(r, energy[s]):
+                self._insert(r, gid, energy[s])
+                changed.add(r)
+        for r in changed:  # p_b is next used at the next step's broadcast
+            self.broadcast_p[r] = self._broadcast_probability(r)
 
     # -- local population ----------------------------------------------------------
     def distance(self, a: int, b: int) -> float:
@@ -406,12 +410,14 @@ class OdNeat(Strategy):
     def species_fitness(self, r: int) -> np.ndarray:
         """F(S) of each species of robot r."""
         pop = self.robots[r].population
+        shared = self.params.species_fitness == "shared"
         out = []
         for members in self.robots[r].species:
-            mean = sum(pop[g][0] for g in members) / len(members)
-            out.append(
-                mean / len(members) if self.params.species_fitness == "shared" else mean
-            )
+            total = 0.0
+            for g in members:
+                total += pop[g][0]
+            k = len(members)
+            out.append(total / (k * k) if shared else total / k)
         return np.array(out)
 
     def _broadcast_probability(self, r: int) -> float:
