@@ -29,6 +29,8 @@ def _default(field) -> str:
     if field.default is attrs.NOTHING:
         return "required"
     value = field.default
+    if value is None:
+        return "unset"  # the component fills it (e.g. from a preset)
     if isinstance(value, attrs.Factory):
         return "`[]`"
     if isinstance(value, ComponentSpec):
@@ -60,10 +62,8 @@ def _rows(cls, prefix: str = "") -> list[str]:
         else:
             tp = describe_type(f.type)
         unit = f.metadata.get("unit", "")
-        rows.append(
-            f"| `{key}` | {tp} | {_default(f)} | {unit} | "
-            f"{f.metadata.get('help', '')} |"
-        )
+        meaning = f.metadata.get("help", "").replace("|", "\\|")  # e.g. |P|
+        rows.append(f"| `{key}` | {tp} | {_default(f)} | {unit} | {meaning} |")
         if not kind and isinstance(f.type, type) and attrs.has(f.type):
             rows += _rows(f.type, prefix=f"{key}.")
     return rows
