@@ -340,3 +340,29 @@ def test_best_genome_of_an_odneat_run_is_the_best_latest_evaluation(tmp_path):
     out = CliRunner().invoke(main, ["phylogeny", str(run.path), "--best"])
     assert out.exit_code == 0, out.output
     assert out.output.startswith(f"ancestry of genome {best} ")
+
+
+def test_coarse_unsynchronised_clocks_show_up_as_marker_conflicts():
+    data = odneat_scenario(
+        evolution__marker={
+            "type": "drifting-timestamps",
+            "offset_sd": 0.0,
+            "drift_sd": 0.0,
+            "ticks_per_cycle": 0.001,  # every innovation of the run in one tick
+        }
+    )
+    run = testing.build_run(data)
+    s = run.strategy
+    rng = np.random.default_rng(1)
+    grown = {}
+    for r in range(12):  # each robot adds one random link at the same cycle
+        g = s.store[int(s.ids[r])]
+        new = neat.add_link(g, rng, 1.0, lambda r=r: s.marker.new_link(r, 7))
+        if new is not None:
+            grown[r] = new
+            s.store[int(s.ids[r])] = new
+    pairs = {(int(g.src[-1]), int(g.dst[-1])) for g in grown.values()}
+    keys = {int(g.link_key.max()) for g in grown.values()}
+    assert len(keys) == 1  # one marker for every robot's innovation
+    assert s.sample()["marker_conflicts"] == (1.0 if len(pairs) > 1 else 0.0)
+    assert len(pairs) > 1
