@@ -304,3 +304,14 @@ def _join(where: str, key: str | None) -> str:
     if not key:
         return where
     return f"{where}.{key}" if where else key
+
+
+def dotted_items(table: dict, prefix: str = ""):
+    """(dotted key, value) pairs of a table whose keys may be quoted dotted
+    keys or nested tables (`[sweep]`, a schedule's `set` and `cycle`)."""
+    for key, value in table.items():
+        full = f"{prefix}.{key}" if prefix else key
+        if isinstance(value, dict):
+            yield from dotted_items(value, full)
+        else:
+            yield full, value

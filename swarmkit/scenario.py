@@ -27,6 +27,7 @@ from .params import (
     at_least,
     build_params,
     component,
+    dotted_items,
     param,
     params_to_dict,
     spec_to_dict,
@@ -286,7 +287,7 @@ def _check_sweep(data: dict, source: str, registry: Registry) -> dict[str, tuple
     if not isinstance(sweep, dict):
         raise ScenarioError(source, "sweep", "must be a table of dotted key = [values]")
     out = {}
-    for key, values in _flatten(sweep):
+    for key, values in dotted_items(sweep):
         where = f"sweep.{key}"
         if not isinstance(values, list) or not values:
             raise ScenarioError(source, where, "must be a non-empty array of values")
@@ -305,13 +306,3 @@ def _check_sweep(data: dict, source: str, registry: Registry) -> dict[str, tuple
                 ) from None
         out[key] = tuple(values)
     return out
-
-
-def _flatten(table: dict, prefix: str = ""):
-    """Sweep keys may be quoted dotted keys or nested tables."""
-    for key, value in table.items():
-        full = f"{prefix}.{key}" if prefix else key
-        if isinstance(value, dict):
-            yield from _flatten(value, full)
-        else:
-            yield full, value

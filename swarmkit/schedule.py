@@ -22,7 +22,7 @@ from typing import Any
 import attrs
 
 from .errors import ScenarioError
-from .params import ComponentSpec
+from .params import ComponentSpec, dotted_items
 
 UNITS = ("steps", "generations")
 _ENTRY_KEYS = ("at", "every", "start", "unit", "set", "cycle")
@@ -134,7 +134,7 @@ def _entry(table, where, source, base, build, registry) -> ScheduleEntry:
             raise ScenarioError(
                 source, f"{where}.{part}", "must be a table of dotted key = value"
             )
-        for key, value in _flatten(values):
+        for key, value in dotted_items(values):
             changes.append(
                 _change(key, value, part, f"{where}.{part}.{key}", source, base, build)
             )
@@ -215,15 +215,6 @@ def _check_live(changes, source, setup, registry) -> None:
                 f"cannot change during a run: {spec.kind} '{spec.type}' allows "
                 f"changing only: {live}.",
             )
-
-
-def _flatten(table: dict, prefix: str = ""):
-    for key, value in table.items():
-        full = f"{prefix}.{key}" if prefix else key
-        if isinstance(value, dict):
-            yield from _flatten(value, full)
-        else:
-            yield full, value
 
 
 class Scheduler:
