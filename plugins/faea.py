@@ -104,9 +104,7 @@ class Faea(Strategy):
         self.active = np.ones(n, bool)
         self.generations_completed = 0
         self.controller.load(np.arange(n), self.genomes)
-        births = Births(
-            self.ids.copy(), np.arange(n), ((),) * n, tuple(self.genomes), 0
-        )
+        births = Births.founders(self.ids, self.genomes)
         return StrategyEvents(births=births, loaded=np.arange(n))
 
     @property

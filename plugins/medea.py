@@ -264,9 +264,7 @@ class EmbodiedEvolution(Strategy):
         self.active = np.ones(n, bool)
         self._set_masks()
         self.controller.load(np.arange(n), np.asarray(self.genomes))
-        births = Births(
-            self.ids.copy(), np.arange(n), ((),) * n, tuple(self.genomes), 0
-        )
+        births = Births.founders(self.ids, self.genomes)
         return StrategyEvents(births=births, loaded=np.arange(n))
 
     @property

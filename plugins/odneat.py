@@ -284,10 +284,7 @@ class OdNeat(Strategy):
         self._distances: dict[tuple[int, int], float] = {}
         self.world.robot_state["energy"] = self.energy.copy()
         c.load(np.arange(n), founders)
-        births = Births(
-            self.ids.copy(), np.arange(n), ((),) * n,
-            tuple(neat.encode(g) for g in founders), 0,
-        )  # fmt: skip
+        births = Births.founders(self.ids, (neat.encode(g) for g in founders))
         return StrategyEvents(births=births, loaded=np.arange(n))
 
     @property

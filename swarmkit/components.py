@@ -272,6 +272,12 @@ class Births:
     # FAEA history is this value along the line of first parents
     parent_fitness: np.ndarray | None = None
 
+    @classmethod
+    def founders(cls, ids: np.ndarray, genomes) -> Births:
+        """The births of a founding population: robot i gets genome i."""
+        n = len(ids)
+        return cls(np.array(ids, copy=True), np.arange(n), ((),) * n, tuple(genomes), 0)
+
 
 @attrs.frozen
 class Evaluations:
