@@ -272,6 +272,7 @@ class Run:
         scheduler = self._scheduler
         by_generation = scheduler is not None and scheduler.by_generation
         next_change = scheduler.next_step if scheduler is not None else float("inf")
+        generations = strategy.generations_completed
         role = "world"
         t0 = time.perf_counter()
         try:
@@ -306,10 +307,13 @@ class Run:
                 if self.step % self.sample_every == 0 or self.step == self.steps:
                     self.wall_time = time.perf_counter() - t0
                     self._sample(active)
-                if self.step >= next_change or by_generation:  # after the sample:
-                    role = "schedule"  # it describes the step just taken
+                if self.step >= next_change or (
+                    by_generation and strategy.generations_completed != generations
+                ):  # after the sample: it describes the step just taken
+                    role = "schedule"
                     self._apply_schedule()
                     next_change = scheduler.next_step
+                    generations = strategy.generations_completed
         except (KeyboardInterrupt, ComponentFailed):
             raise
         except Exception as exc:
