@@ -204,6 +204,24 @@ class LocalLists:
             del self.extra[r][worst_extra]
         return True
 
+    def checkpoint_state(self) -> dict:
+        """Everything the lists hold, as plain data (for checkpoints)."""
+        return {
+            "gid": self.gid,
+            "fitness": self.fitness,
+            "count": self.count,
+            "extra": self.extra,
+            "genome": self.genome,
+        }
+
+    def restore_state(self, state: dict) -> None:
+        """Take back a `checkpoint_state()` (the capacity comes from the parameters)."""
+        self.gid[...] = state["gid"]
+        self.fitness[...] = state["fitness"]
+        self.count[...] = state["count"]
+        self.extra = [dict(e) for e in state["extra"]]
+        self.genome = dict(state["genome"])
+
     def entries(self, r) -> tuple[list[int], list[float], list[np.ndarray]]:
         """Robot r's list as (genome ids, fitness values, genomes)."""
         slots = np.flatnonzero(self.gid[r] >= 0)

@@ -192,6 +192,7 @@ class FixedTopologyNetwork(Controller):
 
     name = "fixed-topology-network"
     Params = FixedTopologyParams
+    transient = frozenset({"structure"})  # drawn once in setup, never changed
 
     def setup(self, n_robots, n_inputs, n_outputs) -> None:
         p = self.params

@@ -254,6 +254,35 @@ class OdNeat(Strategy):
 
     name = "odneat"
     Params = OdNeatParams
+    # store and robots are saved by checkpoint_state; distances are a cache
+    transient = frozenset({"store", "robots", "_distances"})
+
+    def checkpoint_state(self) -> dict:
+        """The arrays, plus every stored genome's genes and each robot's
+        population, species and tabu list as plain data."""
+        state = super().checkpoint_state()
+        state["store"] = {
+            gid: attrs.asdict(g, recurse=False) for gid, g in self.store.items()
+        }
+        state["robots"] = [
+            {"population": r.population, "species": r.species, "tabu": r.tabu}
+            for r in self.robots
+        ]
+        return state
+
+    def restore_state(self, state: dict) -> None:
+        state = dict(state)
+        store, robots = state.pop("store"), state.pop("robots")
+        super().restore_state(state)
+        self.store = {int(g): neat.Genome(**genes) for g, genes in store.items()}
+        self.robots = []
+        for saved in robots:
+            robot = _Robot.__new__(_Robot)
+            robot.population = {int(g): list(e) for g, e in saved["population"].items()}
+            robot.species = [list(m) for m in saved["species"]]
+            robot.tabu = [list(e) for e in saved["tabu"]]
+            self.robots.append(robot)
+        self._distances = {}
 
     def setup(self, run) -> StrategyEvents:
         p = self.params

@@ -102,6 +102,7 @@ class Regression(Task):
     Params = RegressionParams
     controller_io = (1, 1)
     live_params = frozenset({"target"})
+    transient = frozenset({"targets"})  # drawn once in setup, never changed
 
     def setup(self, world) -> None:
         p = self.params

@@ -54,10 +54,45 @@ class Component:
     Params: ClassVar[type] = NoParams
     #: Parameters a `[[schedule]]` may change during a run (top-level names).
     live_params: ClassVar[frozenset[str]] = frozenset()
+    #: Attributes left out of checkpoints: what `setup` rebuilds identically
+    #: and no step changes (static structures, caches whose contents never
+    #: change a result).
+    transient: ClassVar[frozenset[str]] = frozenset()
 
     def __init__(self, params: Any, rng: np.random.Generator):
         self.params = params
         self.rng = rng
+
+    def checkpoint_state(self) -> dict[str, Any]:
+        """The component's run state, as a tree of plain data (`swarmkit.state`).
+
+        A checkpoint saves it at the end of a step; resuming calls
+        `restore_state` on a freshly set-up component. The default is every
+        attribute — arrays, numbers, text, generators (`self.rng`
+        included), lists, tuples and dicts of these — except references
+        (other components, the run, parameters, functions) and the names in
+        `transient`. A component holding other objects overrides both
+        methods (or gives those objects `checkpoint_state()` and
+        `restore_state()`).
+        """
+        from .state import default_state
+
+        return default_state(self, self.label())
+
+    def restore_state(self, state: dict[str, Any]) -> None:
+        """Put back a tree saved by `checkpoint_state()` (after `setup`).
+
+        The default assigns each saved attribute, copying into the live
+        arrays, dicts and lists in place so arrays shared with other
+        components stay shared, and restoring generators' states.
+        """
+        from .state import default_restore
+
+        default_restore(self, state, self.label())
+
+    def label(self) -> str:
+        """How messages name this component: "task 'item-collection'"."""
+        return f"{self.kind} '{self.name}'"
 
     def reconfigure(self, params: Any) -> None:
         """Take new parameters during a run (a `[[schedule]]` change).

@@ -15,18 +15,20 @@ from collections.abc import Iterable
 import numpy as np
 
 from .components import StrategyEvents
-from .interrupts import InterruptState, deferred_sigint
+from .interrupts import InterruptState, deferred_signals
 from .params import ComponentSpec
 from .scenario import Scenario
 from .schedule import Scheduler, evolve_path
+from .state import CheckpointError, check_tree, expand
 
 
 class ComponentFailed(Exception):
     """A component raised during a run (wraps the original exception)."""
 
-    def __init__(self, component: str, exc: BaseException):
+    def __init__(self, component: str, exc: BaseException, role: str | None = None):
         self.component = component
         self.original = exc
+        self.role = role  # the scenario table ("task", "sensors[0]"), if known
         super().__init__(f"{component}: {type(exc).__name__}: {exc}")
 
 
@@ -42,8 +44,16 @@ class Run:
     `Scenario`), `seed`, `steps` (planned), `step` (completed so far),
     `n_robots`, `world`, `sensors`, `actuators`, `controller`, `task`,
     `strategy`, `path` (the run
-    file, or None), `wall_time` (seconds since the first step).
+    file, or None), `wall_time` (seconds spent stepping, over every
+    resumption), `resumed_from` (the step a resumed run started from, or
+    None).
+
+    :param resume: a `swarmkit.store.checkpoint.Checkpoint` to resume from:
+        the run is set up as usual, then every component's state and the
+        engine's counters are restored, and stepping goes on from there.
     """
+
+    _not_state = True  # components holding the run do not save it
 
     def __init__(
         self,
@@ -51,14 +61,19 @@ class Run:
         *,
         path=None,
         observers: Iterable[object] = (),
+        resume=None,
     ):
         self.scenario = scenario
         self.seed = scenario.meta.seed
         self.steps = scenario.meta.steps
         self.sample_every = scenario.meta.sample_every
+        self.checkpoint_every = scenario.meta.checkpoint_every
         self.path = path
         self.step = 0
         self.wall_time = 0.0
+        self._wall_before = 0.0
+        self._resume = resume
+        self.resumed_from: int | None = None
         self.genomes_born = 0
         self.status = "created"
         self.pm = scenario.registry.pm
@@ -152,7 +167,80 @@ class Run:
         founders = self._guard("evolution", self.strategy.setup, self)
         self._guard("task", self.task.attach, self)
         self._scheduler = self._guard("schedule", self._check_schedule)
-        self._emit(founders)
+        self._schedule_applied: dict[str, list[int]] = {}
+        if self.checkpoint_every:
+            for role in self.components:
+                self._guard(role, self._check_checkpointable, role)
+        if self._resume is None:
+            self._emit(founders)
+        else:
+            self._restore(self._resume)
+
+    def _check_checkpointable(self, role: str) -> None:
+        try:
+            check_tree(self.components[role].checkpoint_state(), self._labels[role])
+        except CheckpointError as exc:
+            raise CheckpointError(
+                f"{exc} Or set scenario.checkpoint_every = 0 to run without "
+                f"checkpoints."
+            ) from None
+
+    # -- checkpoints --------------------------------------------------------------
+    def checkpoint_state(self) -> dict:
+        """The whole simulation state at the end of the current step.
+
+        `{"engine": counters, "components": {role: state tree}}`; trees hold
+        live arrays, so write them out before the next step.
+        """
+        engine = {
+            "step": self.step,
+            "next_id": self._next_id,
+            "genomes_born": self.genomes_born,
+            "wall_time": float(self.wall_time),
+            "schedule_applied": dict(self._schedule_applied),
+        }
+        if self._scheduler is not None:
+            engine["scheduler"] = self._scheduler.state()
+        return {
+            "engine": engine,
+            "components": {
+                role: expand(c.checkpoint_state())
+                for role, c in self.components.items()
+            },
+        }
+
+    def _restore(self, checkpoint) -> None:
+        state = checkpoint.state
+        engine = state["engine"]
+        saved = state["components"]
+        if set(saved) != set(self.components):
+            raise ComponentFailed(
+                "checkpoint",
+                CheckpointError(
+                    f"{checkpoint.path} holds the state of "
+                    f"{', '.join(sorted(saved))} but this run has "
+                    f"{', '.join(sorted(self.components))}"
+                ),
+            )
+        if self._scheduler is not None:
+            self._guard("schedule", self._scheduler.restore, engine["scheduler"])
+            entries = self.scenario.schedule
+            for key, (i, j, k) in engine["schedule_applied"].items():
+                change = entries[i].changes[j]
+                self._guard("schedule", self._reconfigure, change, k)
+                self._schedule_applied[key] = [i, j, k]
+        for role, component in self.components.items():
+            self._guard(role, component.restore_state, saved[role])
+        self.step = int(engine["step"])
+        self._next_id = int(engine["next_id"])
+        self.genomes_born = int(engine["genomes_born"])
+        self._wall_before = float(engine["wall_time"])
+        self.wall_time = self._wall_before
+        self.resumed_from = self.step
+
+    def _checkpoint(self) -> None:
+        if self.checkpoint_every:
+            self.pm.hook.swarmkit_checkpoint(run=self, step=self.step)
 
     def _controller_io(self) -> tuple[int, int]:
         io = self.task.controller_io
@@ -184,6 +272,11 @@ class Run:
                         f"for {change.role}"
                     )
         scheduler = Scheduler(entries)
+        self._change_index = {
+            id(ch): (i, j)
+            for i, entry in enumerate(entries)
+            for j, ch in enumerate(entry.changes)
+        }
         if scheduler.by_generation and self.strategy.generations_completed is None:
             raise ValueError(
                 f"strategy '{self.strategy.name}' does not count generations: "
@@ -198,11 +291,16 @@ class Run:
             return
         applied = {}
         for change, k in changes:
-            component = self.components[change.role]
-            new = evolve_path(component.params, change.path, change.values[k])
-            component.reconfigure(new)
+            self._reconfigure(change, k)
             applied[change.key] = change.raw[k]
+            self._schedule_applied[change.key] = [*self._change_index[id(change)], k]
         self.pm.hook.swarmkit_schedule(run=self, step=self.step, changes=applied)
+
+    def _reconfigure(self, change, k: int) -> None:
+        component = self.components[change.role]
+        component.reconfigure(
+            evolve_path(component.params, change.path, change.values[k])
+        )
 
     def _guard(self, role: str, fn, *args):
         try:
@@ -210,7 +308,7 @@ class Run:
         except (KeyboardInterrupt, ComponentFailed):
             raise
         except Exception as exc:
-            raise ComponentFailed(self._labels.get(role, role), exc) from exc
+            raise ComponentFailed(self._labels.get(role, role), exc, role) from exc
 
     def _emit(self, events: StrategyEvents) -> None:
         if events.births is not None and len(events.births.ids):
@@ -225,12 +323,13 @@ class Run:
 
         A component that raises ends the run with status "failed" (the
         exception is re-raised as `ComponentFailed` after the observers have
-        closed); Ctrl-C ends it with "interrupted" and re-raises
-        KeyboardInterrupt. `swarmkit_run_end` always fires once the run started.
+        closed); Ctrl-C, SIGTERM or SIGHUP end it with "interrupted" at the
+        end of a step, after a checkpoint, and re-raise KeyboardInterrupt.
+        `swarmkit_run_end` always fires once the run started.
         """
         started = False
         error = None
-        with deferred_sigint() as interrupt:
+        with deferred_signals() as interrupt:
             self._interrupt = interrupt
             interrupt.immediate = True  # during set-up, Ctrl-C stops at once
             try:
@@ -274,10 +373,14 @@ class Run:
         next_change = scheduler.next_step if scheduler is not None else float("inf")
         generations = strategy.generations_completed
         role = "world"
-        t0 = time.perf_counter()
+        every = self.checkpoint_every
+        t0 = time.perf_counter() - self._wall_before
         try:
             for t in range(self.step, self.steps):
                 if self._interrupt.requested:
+                    role = "observers"
+                    self.wall_time = time.perf_counter() - t0
+                    self._checkpoint()  # the last step is whole: resume here
                     raise KeyboardInterrupt
                 role = "world"
                 if respawn:
@@ -314,10 +417,14 @@ class Run:
                     self._apply_schedule()
                     next_change = scheduler.next_step
                     generations = strategy.generations_completed
+                if every and self.step % every == 0 and self.step < self.steps:
+                    role = "observers"
+                    self.wall_time = time.perf_counter() - t0
+                    self._checkpoint()
         except (KeyboardInterrupt, ComponentFailed):
             raise
         except Exception as exc:
-            raise ComponentFailed(self._labels.get(role, role), exc) from exc
+            raise ComponentFailed(self._labels.get(role, role), exc, role) from exc
         finally:
             self.wall_time = time.perf_counter() - t0
 

@@ -44,26 +44,69 @@ class OutputError(SwarmkitError):
 
 
 class RunFailed(SwarmkitError):
-    """A component raised during a run; the run file keeps what was written."""
+    """A component raised during a run; the run file keeps what was written.
 
-    def __init__(self, path, component: str, message: str):
+    `path` is the file holding the failed run (`NAME.h5.part`), `where` the
+    scenario file and table of the component that raised.
+    """
+
+    def __init__(self, path, component: str, message: str, where: str = ""):
         self.path = path
         self.component = component
+        prefix = f"{where}: " if where else ""
         super().__init__(
-            f"the run failed in {component}: {message}. The run file {path} "
-            f"keeps everything logged up to the failure, with status 'failed'."
+            f"{prefix}the run failed in {component}: {message.rstrip('.')}. The "
+            f"run file {path} keeps everything logged up to the failure, with status "
+            f"'failed'."
+        )
+
+
+class RunStopped(RunFailed):
+    """The run stopped for lack of a resource (disk, quota, memory); it resumes.
+
+    `checkpoint_step` is the step the last checkpoint holds (None: none yet).
+    """
+
+    def __init__(self, path, cause: str, step: int, checkpoint, detail: str = ""):
+        self.path = path
+        self.component = "resources"
+        self.cause = cause
+        self.step = step
+        self.checkpoint_step = None if checkpoint is None else checkpoint[1]
+        if checkpoint is None:
+            resume = (
+                "There is no checkpoint yet, so running the same command again "
+                "starts from step 0."
+            )
+        else:
+            resume = (
+                f"The last checkpoint, {checkpoint[0]} (step {checkpoint[1]}), is "
+                f"whole and readable: once that is fixed, run the same command "
+                f"again to resume from step {checkpoint[1]}."
+            )
+        SwarmkitError.__init__(
+            self,
+            f"the run stopped at step {step}: {cause}"
+            + (f" ({detail})" if detail else "")
+            + f". {path} keeps what was written before. {resume}",
         )
 
 
 class RunInterrupted(SwarmkitError):
-    """The run was interrupted (Ctrl-C); the file is closed and readable."""
+    """The run was interrupted (Ctrl-C, SIGTERM, SIGHUP); its files are readable."""
 
-    def __init__(self, path, step: int):
+    def __init__(self, path, step: int, checkpoint: bool = False):
         self.path = path
         self.step = step
+        resume = (
+            f" A checkpoint at step {step} was written: run the same command "
+            f"again to resume from there."
+            if checkpoint
+            else ""
+        )
         super().__init__(
             f"interrupted at step {step}; {path} is closed with status "
-            f"'interrupted' and everything logged so far is readable."
+            f"'interrupted' and everything logged so far is readable.{resume}"
         )
 
 

@@ -39,6 +39,9 @@ def swarmkit_run_start(run):
 
     Fires once per run, after every component is set up and the founders'
     births were reported. Observers open files or progress displays here.
+    A resumed run fires it again with `run.resumed_from` set to the step it
+    resumed from (None for a run that starts at step 0); the founders and
+    everything up to that step are already in the run file then.
     """
 
 
@@ -89,6 +92,22 @@ def swarmkit_schedule(run, step, changes):
     :param changes: dict of dotted scenario key -> new value (as written).
 
     Fires once per step in which at least one scheduled change fired.
+    """
+
+
+@hookspec
+def swarmkit_checkpoint(run, step):
+    """A checkpoint is due: the run's state is consistent at the end of `step`.
+
+    :param run: the running `Run`; `run.checkpoint_state()` is the whole
+        simulation state (engine counters and every component's
+        `checkpoint_state()`).
+    :param step: steps completed.
+
+    Fires every `scenario.checkpoint_every` steps (not after the last step)
+    and when the run stops on Ctrl-C, SIGTERM or SIGHUP. The run store
+    writes the checkpoint file here; another observer may flush its own
+    output so that it matches the checkpoint.
     """
 
 

@@ -73,13 +73,18 @@ class InvalidParam(ValueError):
         self.field = field
 
 
+def _num(x) -> str:
+    return str(x) if isinstance(x, int) else f"{x:g}"
+
+
 def between(lo: float, hi: float):
     """Validator: a number in the closed interval [lo, hi]."""
 
     def check(instance, attribute, value):
         if not (lo <= value <= hi):
             raise InvalidParam(
-                attribute.name, f"must be a number in [{lo:g}, {hi:g}]; got {value!r}"
+                attribute.name,
+                f"must be a number in [{_num(lo)}, {_num(hi)}]; got {value!r}",
             )
 
     return check
@@ -92,7 +97,7 @@ def at_least(lo: float, *, strict: bool = False):
         if value < lo or (strict and value == lo):
             sign = ">" if strict else ">="
             raise InvalidParam(
-                attribute.name, f"must be a number {sign} {lo:g}; got {value!r}"
+                attribute.name, f"must be a number {sign} {_num(lo)}; got {value!r}"
             )
 
     return check
@@ -148,9 +153,14 @@ def convert(value: Any, tp, where: str, source: str):
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             bad()
-        value = float(value)
-        if math.isnan(value):
+        try:
+            value = float(value)
+        except OverflowError:  # an integer beyond any float
             bad()
+        if not math.isfinite(value):
+            raise ScenarioError(
+                source, where, f"must be a finite number; got {value!r}"
+            )
         return value
     if tp is str:
         if not isinstance(value, str):

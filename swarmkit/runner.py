@@ -1,23 +1,40 @@
-"""One run from a scenario to a file: output folder checks, then the engine.
+"""One run from a scenario to a file: the lock, what is already there, the engine.
 
 The run file is `OUT/<scenario name>-seed<seed>.h5` with the resolved
-scenario beside it as `.toml`. If that file already exists: a complete run
-of the same resolved scenario is kept (and reported as such); an
-unfinished run of the same scenario is redone; a run of a different
-scenario is refused unless `overwrite=True`.
+scenario beside it as `.toml`. One process at a time writes it (a lock
+beside it, `swarmkit.locks`). What happens depends on what is there:
+
+- a complete run of the same resolved scenario is kept (and reported);
+- a checkpoint of the same run (`NAME.h5.ckpt`, left by a run that was
+  interrupted, killed or stopped by a full disk) is resumed from;
+- a run of a different scenario — complete or not — is refused unless
+  `overwrite=True`, and even then replaced only when the new one completes;
+- otherwise the run starts from step 0.
+
+`scenario.checkpoint_every` does not make two runs different: a run may be
+resumed with another checkpoint interval.
 """
 
 from __future__ import annotations
 
-import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 import attrs
 
 from .engine import ComponentFailed, Run
-from .errors import OutputError, RunFailed, RunFileError, RunInterrupted
-from .scenario import Scenario, load_scenario
-from .store import RunData, RunWriter
+from .errors import OutputError, RunFailed, RunFileError, RunInterrupted, RunStopped
+from .locks import FileLock, describe_holder
+from .scenario import Scenario, load_scenario, run_identity
+from .store import RunData, RunFiles, RunWriter
+from .store.checkpoint import (
+    Checkpoint,
+    checkpoint_step,
+    read_checkpoint,
+    rebuild_part,
+)
+from .store.checkpoint import software_versions as _software
+from .store.safety import resource_problem, write_text_atomically
 
 
 @attrs.frozen
@@ -26,6 +43,16 @@ class RunResult:
 
     path: Path
     reused: bool = False
+    resumed_from: int | None = None  # the checkpoint step it resumed from
+
+
+@attrs.frozen
+class RunPlan:
+    """What `execute_at` will do with the files already there."""
+
+    reuse: bool = False
+    checkpoint: Checkpoint | None = None
+    note: str = ""  # said to the user before the run (e.g. why it restarts)
 
 
 def prepare_scenario(scenario, *, seed=None, steps=None, overrides=None) -> Scenario:
@@ -46,37 +73,82 @@ def prepare_scenario(scenario, *, seed=None, steps=None, overrides=None) -> Scen
 
 
 def run_path(scenario: Scenario, out=None) -> Path:
-    """Where the run file of `scenario` goes."""
+    """Where the run file of `scenario` goes (always inside `out`)."""
     folder = Path(out) if out is not None else Path("runs") / scenario.meta.name
     return folder / f"{scenario.meta.name}-seed{scenario.meta.seed}.h5"
 
 
-def check_output(path: Path, scenario: Scenario, overwrite: bool) -> bool:
-    """Check the output folder; return True if a finished identical run is there."""
-    folder = path.parent
+def prepare_folder(folder: Path) -> None:
+    """Create the output folder and check it can be written."""
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=folder, prefix=".swarmkit-write-test"):
-            pass
+        probe = folder / f".swarmkit-write-test-{id(folder)}"
+        probe.write_bytes(b"")
+        probe.unlink()
     except OSError as exc:
         raise OutputError(
             f"{folder}: the output folder cannot be written ({exc.strerror or exc}). "
             f"Choose another with --out."
         ) from None
-    if overwrite or not path.exists():
-        return False
+
+
+def plan_run(files: RunFiles, scenario: Scenario, overwrite: bool) -> RunPlan:
+    """Decide from the files already there: keep, resume, or start afresh."""
+    mine = run_identity(scenario.to_toml())
+    if files.final.exists() and not overwrite:
+        try:
+            old = RunData(files.final)
+        except RunFileError:
+            raise OutputError(
+                f"{files.final} already exists and is not a readable swarmkit run "
+                f"file; refusing to replace it. Use --overwrite, or another --out "
+                f"folder."
+            ) from None
+        if run_identity(old.scenario_toml) != mine:
+            raise OutputError(
+                f"{files.final} holds a different run (its resolved scenario "
+                f"differs from this one). Refusing to overwrite it: use "
+                f"--overwrite, or another --out folder."
+            )
+        if old.status == "complete":
+            return RunPlan(reuse=True)
+    if overwrite:
+        return RunPlan()
+    if files.checkpoint.exists():
+        return _plan_from_checkpoint(files, scenario, mine)
+    if files.part.exists():
+        try:
+            old = RunData(files.part)
+        except RunFileError:
+            return RunPlan()  # killed before its first checkpoint: nothing kept
+        if run_identity(old.scenario_toml) != mine:
+            raise _different_unfinished(files.part, old)
+    return RunPlan()
+
+
+def _plan_from_checkpoint(files: RunFiles, scenario: Scenario, mine: str) -> RunPlan:
     try:
-        old = RunData(path)
-    except RunFileError:
-        raise OutputError(
-            f"{path} already exists and is not a readable swarmkit run file; "
-            f"refusing to replace it. Use --overwrite, or another --out folder."
-        ) from None
-    if old.scenario_toml == scenario.to_toml():
-        return old.status == "complete"
-    raise OutputError(
-        f"{path} holds a different run (its resolved scenario differs from this "
-        f"one). Refusing to overwrite it: use --overwrite, or another --out folder."
+        old = RunData(files.checkpoint)
+        checkpoint = read_checkpoint(files.checkpoint)
+    except RunFileError as exc:
+        return RunPlan(note=f"note: {exc} Starting the run again from step 0.")
+    if run_identity(old.scenario_toml) != mine:
+        raise _different_unfinished(files.checkpoint, old)
+    now = _software(scenario.registry.pm)
+    if checkpoint.software != now:
+        return RunPlan(
+            note=f"note: {files.checkpoint} was written by {checkpoint.software}; "
+            f"this is {now}. Resuming could mix two versions' behaviour in one "
+            f"run, so it starts again from step 0."
+        )
+    return RunPlan(checkpoint=checkpoint)
+
+
+def _different_unfinished(path: Path, old: RunData) -> OutputError:
+    return OutputError(
+        f"{path} holds an unfinished run of a different scenario (status "
+        f"{old.status}, {old.attrs['steps_done']} steps); refusing to discard it. "
+        f"Use --overwrite, or another --out folder."
     )
 
 
@@ -90,6 +162,7 @@ def run_scenario(
     overwrite=False,
     observers=(),
     progress=False,
+    notify=None,
 ) -> Path:
     """Run one scenario into its run file; see `swarmkit.run`."""
     return execute(
@@ -98,11 +171,18 @@ def run_scenario(
         overwrite=overwrite,
         observers=observers,
         progress=progress,
+        notify=notify,
     ).path
 
 
 def execute(
-    scenario: Scenario, *, out=None, overwrite=False, observers=(), progress=False
+    scenario: Scenario,
+    *,
+    out=None,
+    overwrite=False,
+    observers=(),
+    progress=False,
+    notify=None,
 ) -> RunResult:
     """Run an already validated scenario into its default file under `out`."""
     return execute_at(
@@ -111,29 +191,100 @@ def execute(
         overwrite=overwrite,
         observers=observers,
         progress=progress,
+        notify=notify,
     )
 
 
 def execute_at(
-    scenario: Scenario, path: Path, *, overwrite=False, observers=(), progress=False
+    scenario: Scenario,
+    path: Path,
+    *,
+    overwrite=False,
+    observers=(),
+    progress=False,
+    notify: Callable[[str], None] | None = None,
 ) -> RunResult:
-    """Run an already validated scenario into the run file `path`."""
-    if check_output(path, scenario, overwrite):
-        return RunResult(path, reused=True)
-    path.with_suffix(".toml").write_text(scenario.to_toml(), encoding="utf-8")
-    extra = [RunWriter(path), *observers]
+    """Run an already validated scenario into the run file `path`.
+
+    :param notify: receives one-line notes for the user (resuming, why a
+        run starts again).
+    """
+    files = RunFiles.of(path)
+    prepare_folder(files.final.parent)
+    lock = FileLock(files.lock, f"run file {files.final}").acquire()
+    try:
+        plan = plan_run(files, scenario, overwrite)
+        if plan.reuse:
+            return RunResult(files.final, reused=True)
+        say = notify or (lambda text: None)
+        if plan.note:
+            say(plan.note)
+        write_text_atomically(files.final.with_suffix(".toml"), scenario.to_toml())
+        checkpoint = plan.checkpoint
+        if checkpoint is not None:
+            rebuild_part(files, checkpoint)
+            gone = (
+                f"; the process that was writing it ({describe_holder(lock.previous)}) "
+                f"is gone"
+                if lock.previous
+                else ""
+            )
+            say(
+                f"resuming {files.final} from step {checkpoint.step} (checkpoint of "
+                f"{checkpoint.created}){gone}"
+            )
+        else:
+            files.checkpoint.unlink(missing_ok=True)  # not this run's, or stale
+        return _execute(scenario, files, lock, checkpoint, observers, progress)
+    finally:
+        lock.release()
+
+
+def _execute(scenario, files, lock, checkpoint, observers, progress) -> RunResult:
+    writer = RunWriter(files.final, lock=lock)
+    extra = [writer, *observers]
     if progress:
         extra.append(_progress_observer(scenario))
-    run = Run(scenario, path=path, observers=[o for o in extra if o is not None])
+    run = Run(
+        scenario,
+        path=files.final,
+        observers=[o for o in extra if o is not None],
+        resume=checkpoint,
+    )
     try:
         run.execute()
     except ComponentFailed as exc:
-        raise RunFailed(
-            path, exc.component, f"{type(exc.original).__name__}: {exc.original}"
-        ) from exc.original
+        raise _failure(scenario, files, run, writer, exc) from exc.original
     except KeyboardInterrupt:
-        raise RunInterrupted(path, run.step) from None
-    return RunResult(path)
+        step = _checkpoint_step(files)
+        raise RunInterrupted(
+            files.part, run.step, checkpoint=step is not None and step == run.step
+        ) from None
+    return RunResult(files.final, resumed_from=run.resumed_from)
+
+
+def _failure(scenario, files, run, writer, exc: ComponentFailed) -> RunFailed:
+    original = exc.original
+    cause = resource_problem(original)
+    if cause is not None:
+        step = _checkpoint_step(files)
+        kept = None if step is None else (files.checkpoint, step)
+        where = files.part
+        if writer.broken is not None:
+            where = f"{files.part} (damaged by the failed write; do not use it)"
+        return RunStopped(where, cause, run.step, kept, detail=str(original)[:300])
+    files.checkpoint.unlink(missing_ok=True)  # a failed run starts again
+    where = scenario.source + (f": {exc.role}" if exc.role else "")
+    return RunFailed(
+        files.part,
+        exc.component,
+        f"{type(original).__name__}: {original}",
+        where=where,
+    )
+
+
+def _checkpoint_step(files: RunFiles) -> int | None:
+    return checkpoint_step(files.checkpoint) if files.checkpoint.exists() else None
 
 
 def _progress_observer(scenario: Scenario):

@@ -14,6 +14,7 @@ back with tomli-w into every run file, so a run can be repeated from its log.
 from __future__ import annotations
 
 import copy
+import re
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -24,7 +25,9 @@ import tomli_w
 from .errors import PluginError, ScenarioError, closest
 from .params import (
     ComponentSpec,
+    InvalidParam,
     at_least,
+    between,
     build_params,
     component,
     dotted_items,
@@ -35,22 +38,54 @@ from .params import (
 from .plugins import Registry, build_registry, make_manager
 from .schedule import ScheduleEntry, check_schedule
 
+#: what a scenario name may be: it names files and folders under --out
+SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
+
+
+def _safe_name(instance, attribute, value):
+    if not SAFE_NAME.fullmatch(value) or value.endswith(".") or ".." in value:
+        raise InvalidParam(
+            attribute.name,
+            f"must be a file name of 1 to 100 characters: letters, digits, '.', "
+            f"'_' and '-', starting with a letter or digit, without '..'; got "
+            f"{value!r}",
+        )
+
 
 @attrs.frozen
 class ScenarioMeta:
     """The `[scenario]` table: what the run is and how long it lasts."""
 
-    name: str = param("unnamed", help="name of the scenario (used in file names)")
+    name: str = param(
+        "unnamed",
+        help="name of the scenario (used in file names: letters, digits, '.', "
+        "'_', '-')",
+        validator=_safe_name,
+    )
     description: str = param("", help="free text, kept in the run file")
-    seed: int = param(0, help="root seed; every component's generator derives from it")
-    steps: int = param(10_000, help="run length", unit="steps", validator=at_least(1))
+    seed: int = param(
+        0,
+        help="root seed in 0..2^64-1; every component's generator derives from it",
+        validator=between(0, 2**64 - 1),
+    )
+    steps: int = param(
+        10_000, help="run length", unit="steps", validator=between(1, 2**53)
+    )
     sample_every: int = param(
         100, help="interval between logged samples", unit="steps", validator=at_least(1)
+    )
+    checkpoint_every: int = param(
+        25_000,
+        help="steps between checkpoints of the whole simulation, from which an "
+        "interrupted or killed run resumes (0 = none; each costs a copy of the "
+        "run file, see docs/reliability.md)",
+        unit="steps",
+        validator=at_least(0),
     )
     replicates: int = param(
         1,
         help="replicates per condition (used by the sweep runner)",
-        validator=at_least(1),
+        validator=between(1, 100_000),
     )
     plugins: tuple[str, ...] = param(
         (), help="extra plugin modules to import and register for this scenario"
@@ -127,6 +162,24 @@ class Scenario:
     def to_toml(self) -> str:
         """The resolved scenario as TOML text."""
         return tomli_w.dumps(self.to_dict())
+
+
+#: resolved keys that do not change what a run computes
+NOT_IDENTITY = ("checkpoint_every",)
+
+
+def run_identity(toml_text: str) -> str:
+    """What makes two runs the same: the resolved scenario without the keys
+    that do not change results (the checkpoint interval)."""
+    try:
+        data = tomllib.loads(toml_text)
+    except tomllib.TOMLDecodeError:
+        return toml_text
+    meta = data.get("scenario")
+    if isinstance(meta, dict):
+        for key in NOT_IDENTITY:
+            meta.pop(key, None)
+    return tomli_w.dumps(data)
 
 
 def read_toml(path: str | Path) -> dict:

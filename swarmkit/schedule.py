@@ -240,6 +240,22 @@ class Scheduler:
                 self._next[i] = next(self._iters[i], None)
         return out
 
+    def state(self) -> dict:
+        """How many times each entry fired (enough to resume it)."""
+        return {"count": list(self._count)}
+
+    def restore(self, state: dict) -> None:
+        """Fast-forward every entry to a saved `state()`."""
+        counts = state.get("count", [])
+        if len(counts) != len(self.entries):
+            raise ValueError("the checkpoint's schedule has a different entry count")
+        for i, count in enumerate(counts):
+            self._iters[i] = self.entries[i].times()
+            self._next[i] = next(self._iters[i])
+            for _ in range(int(count)):
+                self._next[i] = next(self._iters[i], None)
+            self._count[i] = int(count)
+
     @property
     def next_step(self) -> float:
         """The earliest step-unit firing still to come (inf if none)."""

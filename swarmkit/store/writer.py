@@ -1,0 +1,305 @@
+"""The run writer: an observer that appends a run to its HDF5 working file.
+
+It writes `NAME.h5.part` as the run goes (buffers appended, the file
+flushed at least every `flush_seconds` with a heartbeat), writes a
+checkpoint file at every `swarmkit_checkpoint`, and renames the working
+file to `NAME.h5` when the run completes (see `layout.RunFiles`). Before
+every write it checks the write fits, so a full disk stops the run while
+the file is still whole (`safety`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as dt
+import os
+import socket
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import tomli_w
+
+from ..plugins import hookimpl
+from . import checkpoint as ckpt
+from .layout import CHUNK_ROWS, FORMAT_VERSION, MEANINGS, TABLES, RunFiles
+from .safety import DiskFullError, abandon, ensure_space, fsync_path, resource_problem
+
+
+def _now() -> str:
+    return dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
+
+
+class RunWriter:
+    """Observer that writes a run to its HDF5 files as the run goes.
+
+    :param path: the run's final file (`NAME.h5`); the run is written to
+        `NAME.h5.part` and renamed when it completes.
+    :param lock: the run's `swarmkit.locks.FileLock`, refreshed with a
+        heartbeat at every flush (optional).
+    """
+
+    def __init__(self, path: str | Path, flush_seconds: float = 2.0, *, lock=None):
+        self.files = RunFiles.of(path)
+        self.path = self.files.final
+        self.flush_seconds = flush_seconds
+        self.lock = lock
+        self.file: h5py.File | None = None
+        self.broken: BaseException | None = None  # a write failed: file abandoned
+        self._buf = {name: {c: [] for c in cols} for name, cols in TABLES.items()}
+        self._edges: list[tuple[int, int]] = []
+        self._genomes: list[np.ndarray] = []
+        self._samples: dict[str, list[float]] = {}
+        self._last_flush = time.monotonic()
+
+    # -- events ---------------------------------------------------------------
+    @hookimpl
+    def swarmkit_run_start(self, run):
+        resumed = getattr(run, "resumed_from", None)
+        self._guarded(self._open_resumed if resumed is not None else self._create, run)
+
+    def _create(self, run) -> None:
+        from .. import __version__
+
+        self.files.final.parent.mkdir(parents=True, exist_ok=True)
+        ensure_space(self.files.part, 2**20, "the run file", 2**20)
+        f = h5py.File(self.files.part, "w")
+        self.file = f
+        f.attrs.update(
+            format_version=FORMAT_VERSION,
+            software="swarmkit",
+            swarmkit_version=__version__,
+            scenario_name=run.scenario.meta.name,
+            seed=run.seed,
+            robots=run.n_robots,
+            steps=run.steps,
+            steps_done=0,
+            status="running",
+            error="",
+            created=_now(),
+            finished="",
+            wall_time_s=0.0,
+        )
+        self._identify(f)
+        f.create_dataset("scenario", data=run.scenario.to_toml())
+        f["scenario"].attrs["meaning"] = "resolved scenario (TOML), defaults filled in"
+        for name, cols in TABLES.items():
+            group = f.create_group(name)
+            for col, dtype in cols.items():
+                _appendable(group, col, dtype)
+        _appendable(f["lineage"], "edges", np.int64, width=2)
+        g = f.create_group("genomes")
+        _appendable(g, "values", np.float64)
+        _appendable(g, "offsets", np.int64)
+        _append(g["offsets"], np.zeros(1, np.int64))
+        s = f.create_group("samples")
+        _appendable(s, "step", np.int64)
+        s.attrs["sample_every"] = run.sample_every
+        f.create_group("summary")
+        for key, (meaning, unit) in MEANINGS.items():
+            f[key].attrs["meaning"] = meaning
+            f[key].attrs["unit"] = unit
+        self._flush(run)
+
+    def _open_resumed(self, run) -> None:
+        f = h5py.File(self.files.part, "a")
+        self.file = f
+        previous = np.atleast_1d(np.asarray(f.attrs.get("resumed_from", []), np.int64))
+        f.attrs.update(
+            status="running",
+            error="",
+            finished="",
+            resumed_from=np.append(previous, int(run.resumed_from)),
+        )
+        self._identify(f)
+        self._flush(run)
+
+    def _identify(self, f) -> None:
+        f.attrs.update(host=socket.gethostname(), pid=os.getpid(), heartbeat=_now())
+
+    @hookimpl
+    def swarmkit_births(self, run, births):
+        b = self._buf["lineage"]
+        b["genome"].append(births.ids)
+        b["robot"].append(births.robots)
+        b["birth_step"].append(np.full(len(births.ids), births.step))
+        pf = births.parent_fitness
+        b["parent_fitness"].append(
+            np.full(len(births.ids), np.nan) if pf is None else np.asarray(pf, float)
+        )
+        for child, parents in zip(births.ids.tolist(), births.parents, strict=True):
+            self._edges.extend((int(p), child) for p in parents)
+        self._genomes.extend(np.asarray(g, np.float64).ravel() for g in births.genomes)
+
+    @hookimpl
+    def swarmkit_evaluations(self, run, evaluations):
+        b = self._buf["evaluations"]
+        e = evaluations
+        b["robot"].append(e.robots)
+        b["generation"].append(e.generations)
+        b["genome"].append(e.genome_ids)
+        b["fitness"].append(e.fitness)
+        b["step"].append(np.full(len(e.robots), e.step))
+
+    @hookimpl
+    def swarmkit_schedule(self, run, step, changes):
+        b = self._buf["schedule"]
+        for key, value in changes.items():
+            b["step"].append(np.array([step], np.int64))
+            b["key"].append(np.array([key], object))
+            b["value"].append(np.array([_toml_value(value)], object))
+
+    @hookimpl
+    def swarmkit_sample(self, run, step, measures):
+        self._samples.setdefault("step", []).append(step)
+        for key, value in measures.items():
+            self._samples.setdefault(key, []).append(value)
+        if time.monotonic() - self._last_flush >= self.flush_seconds:
+            self._guarded(self._flush, run)
+
+    @hookimpl
+    def swarmkit_checkpoint(self, run, step):
+        self._guarded(self._checkpoint, run)
+
+    def _checkpoint(self, run) -> None:
+        self._flush(run)
+        ckpt.write_checkpoint(self.files, self.file, run, self._lengths())
+
+    @hookimpl
+    def swarmkit_run_end(self, run, status, error):
+        f = self.file
+        if f is None:
+            return  # never opened, or abandoned after a failed write
+        try:
+            with contextlib.suppress(DiskFullError):
+                self._flush(run)  # no room: the last rows come back on resume
+            if status == "complete":
+                for key, value in run.task.summary().items():
+                    f["summary"].attrs[key] = value
+                final = getattr(getattr(run, "strategy", None), "genome_ids", None)
+                if final is not None:
+                    ds = f["lineage"].create_dataset(
+                        "final", data=np.asarray(final, np.int64)
+                    )
+                    ds.attrs["meaning"] = (
+                        "genome carried by each robot when the run ended"
+                    )
+            f.attrs.update(status=status, error=error or "", finished=_now())
+            f.close()
+        except Exception as exc:
+            if resource_problem(exc) is None:
+                raise
+            abandon(f)
+            self.broken = exc
+            raise
+        finally:
+            self.file = None
+        if status == "complete":
+            fsync_path(self.files.part)
+            os.replace(self.files.part, self.files.final)
+            fsync_path(self.files.final.parent)
+            self.files.checkpoint.unlink(missing_ok=True)
+
+    # -- writing ----------------------------------------------------------------
+    def _guarded(self, fn, run) -> None:
+        """Run a write; a failed HDF5 write abandons the file (never closed)."""
+        try:
+            fn(run)
+        except DiskFullError:
+            raise  # refused before writing: the file is whole
+        except Exception as exc:
+            if self.file is not None and resource_problem(exc) is not None:
+                abandon(self.file)
+                self.file = None
+                self.broken = exc
+            raise
+
+    def _pending_bytes(self) -> int:
+        n = sum(
+            np.asarray(c).nbytes if not isinstance(c, np.ndarray) else c.nbytes
+            for cols in self._buf.values()
+            for chunks in cols.values()
+            for c in chunks
+        )
+        n += 16 * len(self._edges) + sum(g.nbytes + 8 for g in self._genomes)
+        n += 8 * sum(len(v) for v in self._samples.values())
+        # every appended dataset may rewrite its last, partial chunk
+        return n + 2 * CHUNK_ROWS * 8 * (len(self._samples) + 16)
+
+    def _flush(self, run=None) -> None:
+        f = self.file
+        need = self._pending_bytes()
+        size = self.files.part.stat().st_size if self.files.part.exists() else 0
+        ensure_space(self.files.part, need, "the run file", size + need)
+        for name, cols in self._buf.items():
+            for col, chunks in cols.items():
+                if chunks:
+                    _append(f[name][col], np.concatenate(chunks))
+                    chunks.clear()
+        if self._edges:
+            _append(f["lineage/edges"], np.array(self._edges, np.int64))
+            self._edges.clear()
+        if self._genomes:
+            lengths = np.array([len(g) for g in self._genomes], np.int64)
+            end = f["genomes/offsets"][-1]
+            _append(f["genomes/values"], np.concatenate(self._genomes))
+            _append(f["genomes/offsets"], end + np.cumsum(lengths))
+            self._genomes.clear()
+        if self._samples.get("step"):
+            for key, values in self._samples.items():
+                if key not in f["samples"]:
+                    dtype = np.int64 if key == "step" else np.float64
+                    _appendable(f["samples"], key, dtype)
+                _append(f["samples"][key], np.asarray(values))
+                values.clear()
+        beat = _now()
+        f.attrs["heartbeat"] = beat
+        if run is not None:
+            f.attrs["steps_done"] = run.step
+            f.attrs["wall_time_s"] = float(run.wall_time)
+        f.flush()
+        if self.lock is not None:
+            self.lock.update(heartbeat=beat, step=int(run.step) if run else 0)
+        self._last_flush = time.monotonic()
+
+    def _lengths(self) -> dict[str, int]:
+        out = {}
+
+        def visit(name, obj):
+            if (
+                isinstance(obj, h5py.Dataset)
+                and obj.maxshape
+                and obj.maxshape[0] is None
+            ):
+                out[name] = int(obj.shape[0])
+
+        self.file.visititems(visit)
+        return out
+
+
+def _toml_value(value) -> str:
+    return tomli_w.dumps({"v": value})[len("v = ") :].strip()
+
+
+def _appendable(group, name, dtype, width=None):
+    if dtype == "str":
+        dtype = h5py.string_dtype()
+    shape, maxshape = ((0,), (None,)) if width is None else ((0, width), (None, width))
+    chunks = (CHUNK_ROWS,) if width is None else (CHUNK_ROWS, width)
+    return group.create_dataset(
+        name,
+        shape=shape,
+        maxshape=maxshape,
+        dtype=dtype,
+        chunks=chunks,
+        compression="gzip",
+        compression_opts=4,
+    )
+
+
+def _append(ds, values) -> None:
+    values = np.asarray(values)
+    n = ds.shape[0]
+    ds.resize(n + len(values), axis=0)
+    ds[n:] = values
