@@ -134,7 +134,13 @@ def run(
             "note: a single run executes here; --executor applies to experiments.",
             err=True,
         )
-    result = execute(sc, out=out, overwrite=overwrite, progress=not quiet)
+    result = execute(
+        sc,
+        out=out,
+        overwrite=overwrite,
+        progress=not quiet,
+        notify=lambda text: click.echo(text, err=True),
+    )
     data = RunData(result.path)
     if result.reused:
         click.echo(
@@ -197,21 +203,40 @@ def _run_experiment(
         sys.exit(130)
     if tty and not quiet:
         click.echo("", err=True)
-    kept = f" ({result.skipped} already complete, kept)" if result.skipped else ""
-    click.echo(
-        f"experiment {result.folder}: {result.total} runs, "
-        f"{result.complete} complete{kept}, {result.failed} failed, "
-        f"{result.interrupted} interrupted"
-    )
-    click.echo(
-        f"index {result.folder / 'index.csv'}; report with: swarmkit report "
-        f"{result.folder}"
-    )
+    click.echo(experiment_text(result))
     if result.failed:
         lines = [f"  {file}: {error}" for file, error in result.errors]
+        others = result.total - result.failed
+        went_on = f"the other {others} went on" if others else "no run of it completed"
         raise click.ClickException(
-            f"{result.failed} run(s) failed; the others went on:\n" + "\n".join(lines)
+            f"{result.failed} of {result.total} runs failed; {went_on}:\n"
+            + "\n".join(lines)
         )
+
+
+def experiment_text(result) -> str:
+    """The end-of-experiment lines printed by `swarmkit run`."""
+    parts = [f"{result.completed} completed now"]
+    if result.skipped:
+        parts.append(f"{result.skipped} skipped (already complete)")
+    parts += [f"{result.failed} failed", f"{result.interrupted} interrupted"]
+    notes = []
+    if result.resumed:
+        notes.append(f"{result.resumed} resumed from a checkpoint")
+    if result.retried:
+        notes.append(f"{result.retried} retried after losing their worker")
+    not_run = result.total - result.complete - result.failed - result.interrupted
+    if not_run:
+        notes.append(f"{not_run} not started")
+    return "\n".join(
+        [
+            f"experiment {result.folder}: {result.total} runs, {result.complete} "
+            f"complete ({', '.join(parts)})"
+            + (f"; {', '.join(notes)}" if notes else ""),
+            f"index {result.folder / 'index.csv'}; report with: swarmkit report "
+            f"{result.folder}",
+        ]
+    )
 
 
 def summary_text(data) -> str:
@@ -494,15 +519,23 @@ def network(run_file, genome_id, out):
         values = data.genome(genome_id)
     except KeyError as exc:
         raise click.ClickException(exc.args[0]) from None
-    ctype = data.scenario.get("controller", {}).get("type", "")
-    registry = build_registry(
-        make_manager(data.scenario.get("scenario", {}).get("plugins", ()))
-    )
+    ctype = str(data.scenario.get("controller", {}).get("type", ""))
+    # installed plugins only: a module a run file names is never imported
+    registry = build_registry(make_manager())
     try:
         cls = registry.get("controller", ctype).cls
-        graph = cls.genome_graph(values)
     except KeyError as exc:
-        raise click.ClickException(f"{run_file}: {exc.args[0]}") from None
+        named = data.scenario.get("scenario", {}).get("plugins", [])
+        hint = (
+            f" The run names plugin modules {named} in scenario.plugins; swarmkit "
+            f"never imports code a run file names: install that plugin as a "
+            f"package (a swarmkit.plugins entry point) to draw its genomes."
+            if named
+            else ""
+        )
+        raise click.ClickException(f"{run_file}: {exc.args[0]}{hint}") from None
+    try:
+        graph = cls.genome_graph(values)
     except (NotImplementedError, ValueError) as exc:
         raise click.ClickException(f"{run_file}: genome {genome_id}: {exc}") from None
     path = Path(out or f"{Path(run_file).with_suffix('')}-genome{genome_id}.png")
@@ -561,7 +594,7 @@ def _lineage_text(graph, genome) -> str:
 @click.argument("run_file", type=click.Path(dir_okay=False))
 @_clean_errors
 def info(run_file):
-    """Print what RUN_FILE holds."""
+    """Print what RUN_FILE holds (for an unfinished run: its working file)."""
     from .store import RunData
 
     data = RunData(run_file)
@@ -571,7 +604,7 @@ def info(run_file):
     rows = [
         ("run file", str(data.path)),
         ("scenario", a["scenario_name"]),
-        ("status", data.status + (f" ({a['error']})" if a.get("error") else "")),
+        ("status", _status_text(data)),
         ("seed", a["seed"]),
         ("steps", f"{a['steps_done']} of {a['steps']}"),
         ("robots", data.n_robots),
@@ -582,8 +615,48 @@ def info(run_file):
         ("format version", a["format_version"]),
         ("created", a["created"]),
     ]
+    if a.get("resumed_from"):
+        rows.append(("resumed from", ", ".join(f"step {s}" for s in a["resumed_from"])))
+    rows += _checkpoint_rows(data)
     for key, value in rows:
         click.echo(f"{key:<20} {value}")
+
+
+def _status_text(data) -> str:
+    a = data.attrs
+    if data.status in ("running", "stale"):
+        age = data.heartbeat_age()
+        when = f"{a.get('heartbeat')} ({_ago(age)})" if age is not None else "unknown"
+        who = f"pid {a.get('pid', '?')} on host {a.get('host') or '?'}"
+        if data.status == "running":
+            return f"running ({who}; last advanced {when})"
+        return (
+            f"stale: the process that wrote it ({who}) is gone; it last advanced "
+            f"at {when}. Run the same command again to resume it"
+        )
+    return data.status + (f" ({a['error']})" if a.get("error") else "")
+
+
+def _ago(seconds: float) -> str:
+    seconds = max(0, int(seconds))
+    if seconds < 120:
+        return f"{seconds} s ago"
+    if seconds < 7200:
+        return f"{seconds // 60} min ago"
+    return f"{seconds // 3600} h ago"
+
+
+def _checkpoint_rows(data) -> list[tuple[str, str]]:
+    from .store import RunFiles
+    from .store.checkpoint import checkpoint_step
+
+    if data.status == "complete":
+        return []
+    ckpt = RunFiles.of(data.path).checkpoint
+    step = checkpoint_step(ckpt) if ckpt.exists() else None
+    if step is None:
+        return [("checkpoint", "none (a rerun starts from step 0)")]
+    return [("checkpoint", f"step {step} in {ckpt} (a rerun resumes from there)")]
 
 
 if __name__ == "__main__":  # pragma: no cover

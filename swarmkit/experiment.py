@@ -9,6 +9,12 @@ that asks for more than one replicate, is an *experiment*. Its folder holds
     OUT/<condition>/rep-NNN.h5 one run file per (condition, replicate), with
                                its resolved single-run scenario beside it
 
+One process at a time runs an experiment in a folder (`experiment.lock`);
+the index is rewritten atomically under its own short lock, so that a pool
+worker whose parent died can still record how its run ended, and the index
+always says what the files say (`planned`, `running`, `complete`, `failed`,
+`interrupted`, `stale`).
+
 Conditions are named from the axis values (`pressure=0.5`). The seed of a
 run comes from the scenario seed and the run's position in the grid — the
 index of each axis value in the scenario's `[sweep]` lists and the
@@ -22,6 +28,7 @@ from __future__ import annotations
 
 import copy
 import csv
+import hashlib
 import itertools
 import math
 import re
@@ -62,13 +69,21 @@ class PlannedRun:
 
 
 def condition_label(values: Sequence[tuple[str, Any]]) -> str:
-    """`pressure=0.5,sigma=0.1` from the axis values (short keys if unique)."""
+    """`pressure=0.5,sigma=0.1` from the axis values (short keys if unique).
+
+    A safe folder name: letters, digits and `.,=+-_` only, never `.` or
+    `..`, and at most 120 characters (longer ones end in a hash).
+    """
     if not values:
         return "base"
     short = [key.rsplit(".", 1)[-1] for key, _ in values]
     keys = short if len(set(short)) == len(short) else [key for key, _ in values]
     text = ",".join(f"{k}={_fmt(v)}" for k, (_, v) in zip(keys, values, strict=True))
-    return re.sub(r"[^\w.,=+-]", "_", text)
+    label = re.sub(r"[^A-Za-z0-9.,=+_-]", "_", text)
+    if len(label) > 120:
+        digest = hashlib.sha256(label.encode()).hexdigest()[:12]
+        label = f"{label[:100]}-{digest}"
+    return label if label.strip(".") else f"_{label}"
 
 
 def _fmt(value) -> str:
@@ -201,9 +216,11 @@ def check_folder(folder: Path, scenario: Scenario, overwrite: bool) -> None:
 
 def create_folder(folder: Path, scenario: Scenario) -> None:
     """Create the folder (checking it is writable) and write experiment.toml."""
+    from .store.safety import write_text_atomically
+
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        (folder / "experiment.toml").write_text(scenario.to_toml())
+        write_text_atomically(folder / "experiment.toml", scenario.to_toml())
     except OSError as exc:
         raise OutputError(
             f"{folder}: the output folder cannot be written "
@@ -232,8 +249,19 @@ def _flat(data, prefix=""):
     return out
 
 
+def _index_lock(folder: Path):
+    from .locks import FileLock
+
+    return FileLock(folder / "index.csv.lock", f"the index of {folder}")
+
+
 def write_index(folder: Path, runs: list[PlannedRun], status: dict[str, tuple]) -> None:
     """Rewrite index.csv (atomically): every planned run and its status."""
+    with _index_lock(folder).acquire(wait=10):
+        _write_index(folder, runs, status)
+
+
+def _write_index(folder: Path, runs: list[PlannedRun], status: dict[str, tuple]):
     axes = [k for k, _ in runs[0].values] if runs else []
     planned = {r.file for r in runs}
     # runs of this experiment outside this (narrowed) plan are kept
@@ -252,17 +280,39 @@ def write_index(folder: Path, runs: list[PlannedRun], status: dict[str, tuple]) 
         row.update({k: v for k, v in r.values})
         rows.append(row)
     rows.sort(key=_grid_order)
+    _save_rows(folder, rows, [*INDEX_COLUMNS, *axes])
+
+
+def _save_rows(folder: Path, rows: list[dict], fields: list[str]) -> None:
     tmp = folder / ".index.csv.tmp"
     with tmp.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=[*INDEX_COLUMNS, *axes])
+        writer = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
         writer.writeheader()
         writer.writerows(rows)
     tmp.replace(folder / "index.csv")
 
 
+def record_outcome(folder, file: str, status: str, error: str = "") -> None:
+    """Set one run's status in index.csv (a worker whose parent is gone)."""
+    folder = Path(folder)
+    with _index_lock(folder).acquire(wait=10):
+        path = folder / "index.csv"
+        with path.open(newline="") as f:
+            reader = csv.DictReader(f)
+            fields = list(reader.fieldnames or INDEX_COLUMNS)
+            rows = list(reader)
+        for row in rows:
+            if row.get("file") == file:
+                row["status"], row["error"] = status, error
+        _save_rows(folder, rows, fields)
+
+
 def _grid_order(row: dict) -> tuple:
-    position = tuple(int(p) for p in str(row.get("position", "")).split("-") if p)
-    return position, int(row["replicate"])
+    try:
+        position = tuple(int(p) for p in str(row.get("position", "")).split("-") if p)
+        return position, int(row["replicate"])
+    except (TypeError, ValueError):
+        return (), 0
 
 
 def read_index(folder: Path) -> list[dict]:
@@ -270,8 +320,23 @@ def read_index(folder: Path) -> list[dict]:
     path = Path(folder) / "index.csv"
     if not path.exists():
         return []
-    with path.open(newline="") as f:
-        return list(csv.DictReader(f))
+    with path.open(newline="", encoding="utf-8", errors="replace") as f:
+        return [row for row in csv.DictReader(f) if isinstance(row.get("file"), str)]
+
+
+def index_entry_path(folder: Path, file: str) -> Path | None:
+    """The run file an index entry names, or None if it is not a relative path
+    inside the experiment folder (an entry may never point elsewhere)."""
+    if not file or "\x00" in file:
+        return None
+    rel = Path(file)
+    if rel.is_absolute() or ".." in rel.parts or rel.suffix != ".h5":
+        return None
+    full = (folder / rel).resolve()
+    root = folder.resolve()
+    if root not in full.parents:
+        return None
+    return folder / rel
 
 
 def eta_text(seconds: float) -> str:
@@ -288,7 +353,12 @@ def eta_text(seconds: float) -> str:
 
 @attrs.frozen
 class ExperimentResult:
-    """What `run_experiment` did."""
+    """What `run_experiment` did.
+
+    `complete` counts every complete run of the plan (`completed` of them in
+    this invocation, `skipped` already complete before it); `resumed` runs
+    went on from a checkpoint, `retried` ones lost a worker once.
+    """
 
     folder: Path
     total: int
@@ -297,6 +367,9 @@ class ExperimentResult:
     interrupted: int
     skipped: int  # complete before this invocation, kept
     errors: tuple[tuple[str, str], ...] = ()  # (file, error) of failed runs
+    completed: int = 0
+    resumed: int = 0
+    retried: int = 0
 
 
 def run_experiment(
@@ -317,67 +390,104 @@ def run_experiment(
     :param progress: optional callable receiving a dict (done, running,
         failed, total, eta_s) after each run.
     """
-    from .errors import RunFileError
-    from .executors import make_executor
-    from .scenario import load_scenario
-    from .store import RunData
+    from .locks import FileLock
 
     folder = Path(out) if out is not None else Path("runs") / scenario.meta.name
     runs = plan(scenario, fixed=fixed, axes=axes, replicates=replicates)
-    check_folder(folder, scenario, overwrite)
+    created = not folder.exists()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(
+            f"{folder}: the output folder cannot be written "
+            f"({exc.strerror or exc}). Choose another with --out."
+        ) from None
+    lock = FileLock(folder / "experiment.lock", f"experiment folder {folder}")
+    lock.acquire()
+    ex = None
+    try:
+        check_folder(folder, scenario, overwrite)
+        status, todo = _todo(folder, runs, scenario, overwrite)
+        # start the executor before writing anything: a scheduler that does not
+        # answer leaves no half-made folder behind
+        from .executors import make_executor
+
+        ex = make_executor(executor, jobs, scheduler) if todo else None
+        create_folder(folder, scenario)
+        return _run(folder, runs, status, todo, ex, progress)
+    finally:
+        if ex is not None:
+            ex.close()
+        lock.release()
+        if created and not any(folder.iterdir()):
+            folder.rmdir()  # nothing was run: leave nothing behind
+
+
+def _todo(folder, runs, scenario, overwrite):
+    """The statuses the files show now, and the tasks of the runs to do."""
+    from .errors import RunFileError
+    from .scenario import load_scenario, run_identity
+    from .store.reader import peek
+
     status: dict[str, tuple[str, str]] = {}
     todo = []
     for r in runs:
         path = folder / r.file
         resolved = load_scenario(r.scenario, registry=scenario.registry).to_toml()
-        if path.exists():
-            try:
-                old = RunData(path)
-                if old.status == "complete" and old.scenario_toml == resolved:
-                    status[r.file] = ("complete", "")
-                    continue
-            except RunFileError:
-                pass  # unreadable: run it again
-        todo.append({"scenario": r.scenario, "path": str(path)})
+        try:
+            attrs, text, _ = peek(path)
+        except RunFileError:
+            attrs = None
+        if attrs is not None and not overwrite:
+            same = run_identity(text) == run_identity(resolved)
+            if same and attrs["status"] == "complete" and path.exists():
+                status[r.file] = ("complete", "")
+                continue
+            status[r.file] = (attrs["status"], attrs.get("error", ""))
+        todo.append(
+            {
+                "scenario": r.scenario,
+                "path": str(path),
+                "overwrite": overwrite,
+                "index": {"folder": str(folder), "file": r.file},
+            }
+        )
+    return status, todo
+
+
+def _run(folder, runs, status, todo, ex, progress) -> ExperimentResult:
     skipped = len(runs) - len(todo)
-    # start the executor before writing anything: a scheduler that does not
-    # answer leaves no half-made folder behind
-    ex = make_executor(executor, jobs, scheduler) if todo else None
     by_path = {str(folder / r.file): r.file for r in runs}
     counts = {"complete": 0, "failed": 0, "interrupted": 0}
-    errors = []
-    walls: list[float] = []
-    try:
-        create_folder(folder, scenario)
+    errors, walls = [], []
+    resumed = retried = 0
+    write_index(folder, runs, status)
+    for outcome in ex.results(todo) if ex else ():
+        file = by_path[outcome["path"]]
+        state = outcome["status"]
+        status[file] = (state, outcome.get("error", "") if state != "running" else "")
         write_index(folder, runs, status)
-        for outcome in ex.results(todo) if ex else ():
-            file = by_path[outcome["path"]]
-            status[file] = (outcome["status"], outcome.get("error", ""))
-            counts[outcome["status"]] = counts.get(outcome["status"], 0) + 1
-            if outcome["status"] == "failed":
-                errors.append((file, outcome.get("error", "")))
-            walls.append(outcome.get("wall_s", 0.0))
-            write_index(folder, runs, status)
-            if progress is not None:
-                finished = sum(counts.values())
-                remaining = len(todo) - finished
-                eta = (
-                    np.mean(walls) * remaining / max(1, ex.workers)
-                    if walls
-                    else math.inf
-                )
-                progress(
-                    {
-                        "done": skipped + counts["complete"],
-                        "failed": counts["failed"],
-                        "running": min(ex.workers, remaining),
-                        "total": len(runs),
-                        "eta_s": eta,
-                    }
-                )
-    finally:
-        if ex is not None:
-            ex.close()
+        if state == "running":
+            continue
+        counts[state] = counts.get(state, 0) + 1
+        if state == "failed":
+            errors.append((file, outcome.get("error", "")))
+        resumed += outcome.get("resumed_from") is not None
+        retried += outcome.get("attempts", 1) > 1
+        walls.append(outcome.get("wall_s", 0.0))
+        if progress is not None:
+            finished = sum(counts.values())
+            remaining = len(todo) - finished
+            eta = np.mean(walls) * remaining / max(1, ex.workers) if walls else math.inf
+            progress(
+                {
+                    "done": skipped + counts["complete"],
+                    "failed": counts["failed"],
+                    "running": min(ex.workers, remaining),
+                    "total": len(runs),
+                    "eta_s": eta,
+                }
+            )
     return ExperimentResult(
         folder,
         len(runs),
@@ -386,4 +496,7 @@ def run_experiment(
         counts["interrupted"],
         skipped,
         tuple(errors),
+        completed=counts["complete"],
+        resumed=resumed,
+        retried=retried,
     )

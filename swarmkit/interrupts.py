@@ -21,13 +21,39 @@ STOP_SIGNALS = tuple(
 )  # fmt: skip
 
 
+_STOP = threading.Event()
+
+
+def request_stop() -> None:
+    """Ask the run in progress (in this process) to stop at its next step.
+
+    For threads (a pool worker's control channel, a watcher of the parent
+    process): unlike a signal it never counts as a second Ctrl-C.
+    """
+    _STOP.set()
+
+
+def clear_stop() -> None:
+    """Forget a `request_stop()` (before a worker's next task)."""
+    _STOP.clear()
+
+
 class InterruptState:
-    """Whether a stop signal arrived while the context was active."""
+    """Whether a stop signal (or `request_stop()`) came while the context was active."""
 
     def __init__(self) -> None:
-        self.requested = False
+        self._requested = False
         self.immediate = False  # raise on the first signal (e.g. during set-up)
         self.signal: int | None = None  # the first signal received
+
+    @property
+    def requested(self) -> bool:
+        """Whether the code should stop at its next safe point."""
+        return self._requested or _STOP.is_set()
+
+    @requested.setter
+    def requested(self, value: bool) -> None:
+        self._requested = value
 
 
 @contextlib.contextmanager
@@ -39,7 +65,7 @@ def deferred_signals():
         return
 
     def handler(signum, frame):
-        if state.requested or state.immediate:
+        if state._requested or state.immediate:
             raise KeyboardInterrupt
         state.requested = True
         state.signal = signum
@@ -56,10 +82,6 @@ def deferred_signals():
     finally:
         for sig, old in previous.items():
             signal.signal(sig, old)
-
-
-#: the former name (Ctrl-C only, before SIGTERM and SIGHUP joined it)
-deferred_sigint = deferred_signals
 
 
 def absorb_sigint() -> None:

@@ -66,16 +66,24 @@ class FileLock:
         self._fd: int | None = None
         self.previous: dict = {}  # the contents left by a dead holder, if any
 
-    def acquire(self) -> FileLock:
-        """Take the lock or raise LockedError naming the holder."""
-        for attempt in range(20):
+    def acquire(self, wait: float = 0.0) -> FileLock:
+        """Take the lock or raise LockedError naming the holder.
+
+        :param wait: seconds to keep trying while another process holds it
+            (0: refuse at once, after a few quick retries).
+        """
+        deadline = time.monotonic() + wait
+        attempt = 0
+        while True:
+            attempt += 1
             fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
                 holder = describe_holder(_read_info(fd))
                 os.close(fd)
-                if attempt < 5:  # `holder()` probes hold it for microseconds
+                # `holder()` probes hold it for microseconds: retry a little
+                if attempt < 5 or time.monotonic() < deadline:
                     time.sleep(0.02)
                     continue
                 raise LockedError(
@@ -91,12 +99,13 @@ class FileLock:
                 same = False
             if not same:
                 os.close(fd)
+                if attempt > 100:
+                    raise LockedError(f"{self.what}: cannot take its lock {self.path}.")
                 continue
             self.previous = _read_info(fd)
             self._fd = fd
             self.update()
             return self
-        raise LockedError(f"{self.what}: could not take its lock {self.path}.")
 
     def update(self, **extra) -> None:
         """Rewrite the holder information (with `extra` fields, e.g. a heartbeat)."""
@@ -132,7 +141,7 @@ class FileLock:
         return self._fd is not None
 
     def __enter__(self) -> FileLock:
-        return self.acquire()
+        return self if self.held else self.acquire()
 
     def __exit__(self, *exc) -> None:
         self.release()

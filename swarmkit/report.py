@@ -20,8 +20,9 @@ import numpy as np
 
 from . import metrics
 from .errors import RunFileError, SwarmkitError
-from .experiment import read_index
+from .experiment import index_entry_path, read_index
 from .store import RunData
+from .store.reader import MAX_SCENARIO_BYTES, check_regular_file
 
 
 class Experiment:
@@ -35,8 +36,6 @@ class Experiment:
     """
 
     def __init__(self, folder):
-        import tomllib
-
         self.folder = Path(folder)
         marker = self.folder / "experiment.toml"
         if not marker.exists():
@@ -44,9 +43,15 @@ class Experiment:
                 f"{self.folder}: not an experiment folder (no experiment.toml); "
                 f"run one with swarmkit run SCENARIO --replicates N."
             )
-        self.scenario = tomllib.loads(marker.read_text())
-        self.axes = list(self.scenario.get("sweep", {}))
-        rows = read_index(self.folder)
+        self.scenario = _read_experiment_toml(marker)
+        sweep = self.scenario.get("sweep", {})
+        self.axes = list(sweep) if isinstance(sweep, dict) else []
+        try:
+            rows = read_index(self.folder)
+        except (OSError, csv.Error) as exc:
+            raise SwarmkitError(
+                f"{self.folder / 'index.csv'}: cannot be read ({exc})."
+            ) from None
         self.conditions: list[str] = []
         self.values: dict[str, dict[str, str]] = {}
         self.runs: dict[str, list[RunData]] = {}
@@ -57,7 +62,12 @@ class Experiment:
                 self.conditions.append(label)
                 self.runs[label] = []
                 self.values[label] = {k: row.get(k, "") for k in self.axes}
-            path = self.folder / row["file"]
+            path = index_entry_path(self.folder, row["file"])
+            if path is None:
+                self.skipped.append(
+                    (row["file"], "the index names a file outside the experiment")
+                )
+                continue
             try:
                 run = RunData(path)
             except RunFileError as exc:
@@ -65,6 +75,10 @@ class Experiment:
                 continue
             if run.status != "complete":
                 self.skipped.append((row["file"], f"status {run.status}"))
+                continue
+            problem = _unusable(run, self.task_class())
+            if problem:
+                self.skipped.append((row["file"], problem))
                 continue
             self.runs[label].append(run)
         self.lengths = {
@@ -88,15 +102,21 @@ class Experiment:
 
     def task_class(self):
         """The class of the experiment's task (None if it is not registered)."""
+        if hasattr(self, "_task"):
+            return self._task
+        self._task = self._find_task()
+        return self._task
+
+    def _find_task(self):
         from .plugins import build_registry, make_manager
 
         meta = self.scenario.get("scenario", {})
+        block = meta.get("block", ()) if isinstance(meta, dict) else ()
         try:
-            registry = build_registry(
-                make_manager(meta.get("plugins", ()), meta.get("block", ()))
-            )
-            return registry.get("task", self.scenario["task"]["type"]).cls
-        except (KeyError, SwarmkitError):
+            # installed plugins only: a module the folder names is never imported
+            registry = build_registry(make_manager((), [str(b) for b in block]))
+            return registry.get("task", str(self.scenario["task"]["type"])).cls
+        except (KeyError, TypeError, SwarmkitError):
             return None
 
     def measures(
@@ -114,6 +134,37 @@ class Experiment:
             {c: metrics.online_measures(f, target, budget) for c, f in groups.items()},
             target,
         )
+
+
+def _unusable(run: RunData, task) -> str:
+    """Why a readable run cannot enter the report ('' if it can)."""
+    try:
+        fitness = run.swarm_fitness
+        if task is not None:
+            task.run_measures(run)
+    except RunFileError as exc:
+        return str(exc).split(": ", 1)[-1]
+    except Exception as exc:  # crafted contents a task's measures cannot use
+        return f"its data cannot be measured ({type(exc).__name__}: {exc})"
+    if not np.isfinite(fitness).all():
+        return "its swarm fitness holds NaN or infinite values"
+    return ""
+
+
+def _read_experiment_toml(path: Path) -> dict:
+    import tomllib
+
+    try:
+        check_regular_file(path, "experiment scenario")
+        if path.stat().st_size > MAX_SCENARIO_BYTES:
+            raise SwarmkitError(f"{path}: is larger than any scenario (16 MiB).")
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except RunFileError as exc:
+        raise SwarmkitError(str(exc)) from None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise SwarmkitError(
+            f"{path}: cannot be read as the experiment's scenario ({exc})."
+        ) from None
 
 
 def load_experiment(folder) -> Experiment:

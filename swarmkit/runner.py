@@ -26,7 +26,7 @@ from .engine import ComponentFailed, Run
 from .errors import OutputError, RunFailed, RunFileError, RunInterrupted, RunStopped
 from .locks import FileLock, describe_holder
 from .scenario import Scenario, load_scenario, run_identity
-from .store import RunData, RunFiles, RunWriter
+from .store import RunFiles, RunWriter
 from .store.checkpoint import (
     Checkpoint,
     checkpoint_step,
@@ -34,6 +34,7 @@ from .store.checkpoint import (
     rebuild_part,
 )
 from .store.checkpoint import software_versions as _software
+from .store.reader import peek
 from .store.safety import resource_problem, write_text_atomically
 
 
@@ -92,48 +93,64 @@ def prepare_folder(folder: Path) -> None:
         ) from None
 
 
-def plan_run(files: RunFiles, scenario: Scenario, overwrite: bool) -> RunPlan:
-    """Decide from the files already there: keep, resume, or start afresh."""
+def plan_run(
+    files: RunFiles, scenario: Scenario, overwrite: bool, replace: bool = False
+) -> RunPlan:
+    """Decide from the files already there: keep, resume, or start afresh.
+
+    :param overwrite: start afresh whatever is there.
+    :param replace: files in the way that are not this run (unreadable, or
+        another scenario's) are replaced instead of refused — an experiment
+        owns its folder; this run's checkpoint is still resumed.
+    """
     mine = run_identity(scenario.to_toml())
     if files.final.exists() and not overwrite:
         try:
-            old = RunData(files.final)
+            old_attrs, old_toml, _ = peek(files.final)
         except RunFileError:
+            if replace:
+                return _plan_unfinished(files, scenario, mine, replace)
             raise OutputError(
                 f"{files.final} already exists and is not a readable swarmkit run "
                 f"file; refusing to replace it. Use --overwrite, or another --out "
                 f"folder."
             ) from None
-        if run_identity(old.scenario_toml) != mine:
+        if run_identity(old_toml) != mine and not replace:
             raise OutputError(
                 f"{files.final} holds a different run (its resolved scenario "
                 f"differs from this one). Refusing to overwrite it: use "
                 f"--overwrite, or another --out folder."
             )
-        if old.status == "complete":
+        if old_attrs["status"] == "complete" and run_identity(old_toml) == mine:
             return RunPlan(reuse=True)
     if overwrite:
         return RunPlan()
+    return _plan_unfinished(files, scenario, mine, replace)
+
+
+def _plan_unfinished(files, scenario, mine: str, replace: bool) -> RunPlan:
     if files.checkpoint.exists():
-        return _plan_from_checkpoint(files, scenario, mine)
+        return _plan_from_checkpoint(files, scenario, mine, replace)
     if files.part.exists():
         try:
-            old = RunData(files.part)
+            old_attrs, old_toml, _ = peek(files.part)
         except RunFileError:
             return RunPlan()  # killed before its first checkpoint: nothing kept
-        if run_identity(old.scenario_toml) != mine:
-            raise _different_unfinished(files.part, old)
+        if run_identity(old_toml) != mine and not replace:
+            raise _different_unfinished(files.part, old_attrs)
     return RunPlan()
 
 
-def _plan_from_checkpoint(files: RunFiles, scenario: Scenario, mine: str) -> RunPlan:
+def _plan_from_checkpoint(files, scenario, mine: str, replace: bool) -> RunPlan:
     try:
-        old = RunData(files.checkpoint)
+        old_attrs, old_toml, _ = peek(files.checkpoint)
         checkpoint = read_checkpoint(files.checkpoint)
     except RunFileError as exc:
         return RunPlan(note=f"note: {exc} Starting the run again from step 0.")
-    if run_identity(old.scenario_toml) != mine:
-        raise _different_unfinished(files.checkpoint, old)
+    if run_identity(old_toml) != mine:
+        if replace:
+            return RunPlan()
+        raise _different_unfinished(files.checkpoint, old_attrs)
     now = _software(scenario.registry.pm)
     if checkpoint.software != now:
         return RunPlan(
@@ -144,10 +161,10 @@ def _plan_from_checkpoint(files: RunFiles, scenario: Scenario, mine: str) -> Run
     return RunPlan(checkpoint=checkpoint)
 
 
-def _different_unfinished(path: Path, old: RunData) -> OutputError:
+def _different_unfinished(path: Path, attrs: dict) -> OutputError:
     return OutputError(
         f"{path} holds an unfinished run of a different scenario (status "
-        f"{old.status}, {old.attrs['steps_done']} steps); refusing to discard it. "
+        f"{attrs['status']}, {attrs['steps_done']} steps); refusing to discard it. "
         f"Use --overwrite, or another --out folder."
     )
 
@@ -203,17 +220,20 @@ def execute_at(
     observers=(),
     progress=False,
     notify: Callable[[str], None] | None = None,
+    replace=False,
 ) -> RunResult:
     """Run an already validated scenario into the run file `path`.
 
     :param notify: receives one-line notes for the user (resuming, why a
         run starts again).
+    :param replace: replace files in the way that are not this run (see
+        `plan_run`); experiments use it for the files of their own folder.
     """
     files = RunFiles.of(path)
     prepare_folder(files.final.parent)
     lock = FileLock(files.lock, f"run file {files.final}").acquire()
     try:
-        plan = plan_run(files, scenario, overwrite)
+        plan = plan_run(files, scenario, overwrite, replace)
         if plan.reuse:
             return RunResult(files.final, reused=True)
         say = notify or (lambda text: None)

@@ -214,7 +214,7 @@ def test_cli_experiment_and_report(tmp_path):
     assert res.exit_code == 0, res.output
     assert "4 runs, 4 complete" in res.output and "runs 4/4 done" in res.output
     res = runner.invoke(main, args)  # the same command again
-    assert "4 already complete, kept" in res.output
+    assert "0 completed now, 4 skipped (already complete)" in res.output
     res = runner.invoke(main, ["report", str(tmp_path / "e"), "--no-plots"])
     assert res.exit_code == 0 and "pressure=0.0 vs pressure=1.0" in res.output
     res = runner.invoke(main, ["report", str(tmp_path)])

@@ -377,6 +377,61 @@ def _read_summary(c: _Checked) -> dict:
     return out
 
 
+def peek(path: str | Path) -> tuple[dict, str, Path]:
+    """(root attributes with the effective status, scenario TOML, file read)
+    of a run file, reading nothing else; falls back like `RunData`."""
+    requested = Path(path)
+    tries = candidates(requested)
+    if not tries:
+        check_regular_file(requested)
+    first_error = None
+    for candidate in tries:
+        try:
+            check_regular_file(candidate)
+            with h5py.File(candidate, "r", locking=False) as f:
+                c = _Checked(f, candidate)
+                attrs = read_attrs(dict(f.attrs), candidate)
+                text, _ = _read_scenario(c)
+        except RunFileError as exc:
+            first_error = first_error or exc
+            continue
+        except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
+            first_error = first_error or RunFileError(
+                f"{candidate}: cannot be read as a swarmkit run file ({exc})."
+            )
+            continue
+        if attrs["status"] == "running" and _writer(candidate, attrs) is None:
+            attrs["status"] = "stale"
+        return attrs, text, candidate
+    raise first_error
+
+
+def _writer(path: Path, attrs: dict) -> dict | None:
+    from ..locks import holder
+
+    info = holder(RunFiles.of(path).lock)
+    if info is not None:
+        return info
+    host = attrs.get("host", "")
+    if host and host != socket.gethostname():
+        # another machine: flock may not reach it; trust a fresh heartbeat
+        age = heartbeat_age(attrs.get("heartbeat", ""))
+        if age is not None and age < STALE_AFTER_S:
+            return {"host": host, "pid": attrs.get("pid", "?")}
+    return None
+
+
+def heartbeat_age(beat: str) -> float | None:
+    """Seconds since an ISO time (None if it is not one)."""
+    try:
+        t = dt.datetime.fromisoformat(beat or "")
+    except ValueError:
+        return None
+    if t.tzinfo is None:
+        t = t.replace(tzinfo=dt.UTC)
+    return (dt.datetime.now(dt.UTC) - t).total_seconds()
+
+
 class RunData:
     """Read access to one run file (see `swarmkit.load`), validated on open.
 
@@ -439,30 +494,11 @@ class RunData:
 
     def writer(self) -> dict | None:
         """The live process writing this run (host, pid, ...), or None."""
-        from ..locks import holder
-
-        files = RunFiles.of(self.path)
-        info = holder(files.lock)
-        if info is not None:
-            return info
-        host = self.attrs.get("host", "")
-        if host and host != socket.gethostname():
-            # another machine: flock may not reach it; trust a fresh heartbeat
-            age = self.heartbeat_age()
-            if age is not None and age < STALE_AFTER_S:
-                return {"host": host, "pid": self.attrs.get("pid", "?")}
-        return None
+        return _writer(self.path, self.attrs)
 
     def heartbeat_age(self) -> float | None:
         """Seconds since the writer last flushed (None if unknown)."""
-        beat = self.attrs.get("heartbeat") or ""
-        try:
-            t = dt.datetime.fromisoformat(beat)
-        except ValueError:
-            return None
-        if t.tzinfo is None:
-            t = t.replace(tzinfo=dt.UTC)
-        return (dt.datetime.now(dt.UTC) - t).total_seconds()
+        return heartbeat_age(self.attrs.get("heartbeat", ""))
 
     # -- contents ---------------------------------------------------------------
     @property

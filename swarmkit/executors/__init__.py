@@ -1,0 +1,119 @@
+"""Where the runs of an experiment execute: here, a process pool, or Dask.
+
+Every run is one task: a plain dict (the resolved single-run scenario, the
+run file's path, the experiment folder and the run's index entry) handed
+to `run_task`, a module-level function, so it pickles to any worker. A task
+never raises: a run that fails is returned as `status = "failed"` with its
+error, and the other runs go on. A run whose files hold a checkpoint
+resumes from it, wherever it runs.
+
+`Executor.results(tasks)` yields outcome dicts: `{"path", "status"}` with
+status `running` when a task starts (where the executor knows), then one
+final outcome per task (`complete`, `failed`, `interrupted`) with `error`,
+`wall_s`, `resumed_from` and `attempts`.
+"""
+
+from __future__ import annotations
+
+import time
+import traceback
+from collections.abc import Iterator
+from pathlib import Path
+
+from ..errors import SwarmkitError
+
+SCHEDULER_TIMEOUT_S = 5
+
+
+class ExecutorError(SwarmkitError):
+    """An executor could not be started (e.g. no Dask scheduler answers)."""
+
+
+def run_task(task: dict) -> dict:
+    """Run one task {"scenario": dict, "path": str, ...}; return its outcome."""
+    from ..errors import RunFailed, RunInterrupted
+    from ..runner import execute_at
+    from ..scenario import load_scenario
+
+    start = time.perf_counter()
+    outcome = {
+        "path": task["path"],
+        "status": "failed",
+        "error": "",
+        "wall_s": 0.0,
+        "resumed_from": None,
+    }
+    try:
+        scenario = load_scenario(task["scenario"])
+        result = execute_at(
+            scenario,
+            Path(task["path"]),
+            overwrite=task.get("overwrite", False),
+            replace=True,  # the experiment's own folder: nothing else to keep
+        )
+        outcome["status"] = "complete"
+        outcome["resumed_from"] = result.resumed_from
+    except RunFailed as exc:
+        outcome["error"] = str(exc)
+    except (RunInterrupted, KeyboardInterrupt):
+        outcome["status"] = "interrupted"
+    except SwarmkitError as exc:  # e.g. another process holds the run's lock
+        outcome["error"] = str(exc)
+    except Exception as exc:  # a task must report, never raise
+        outcome["error"] = f"{type(exc).__name__}: {exc}"
+        outcome["traceback"] = traceback.format_exc(limit=5)
+    outcome["wall_s"] = time.perf_counter() - start
+    return outcome
+
+
+class Executor:
+    """Runs tasks; `results(tasks)` yields outcome dicts as runs start and end."""
+
+    name = ""
+    workers = 1
+
+    def results(self, tasks: list[dict]) -> Iterator[dict]:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        """Release workers."""
+
+
+class InProcess(Executor):
+    """One run after the other, in this process (`--jobs 1`)."""
+
+    name = "in-process"
+
+    def results(self, tasks):
+        for task in tasks:
+            yield {"path": task["path"], "status": "running"}
+            outcome = run_task(task)
+            outcome["attempts"] = 1
+            yield outcome
+            if outcome["status"] == "interrupted":  # Ctrl-C: stop the experiment
+                raise KeyboardInterrupt
+
+
+def make_executor(kind: str, jobs: int, scheduler: str | None) -> Executor:
+    """The executor for `--executor KIND --jobs N [--scheduler ADDR]`."""
+    if kind == "dask":
+        from .cluster import Dask
+
+        return Dask(scheduler, jobs)
+    if scheduler:
+        raise ExecutorError("--scheduler needs --executor dask")
+    if jobs <= 1:
+        return InProcess()
+    from .pool import ProcessPool
+
+    return ProcessPool(jobs)
+
+
+__all__ = [
+    "SCHEDULER_TIMEOUT_S",
+    "Executor",
+    "ExecutorError",
+    "InProcess",
+    "make_executor",
+    "run_task",
+]
