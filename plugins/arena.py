@@ -58,6 +58,12 @@ class RectangularArena(World):
         hi = np.array([self.params.width - m, self.params.height - m])
         return lo + rng.random((k, 2)) * (hi - lo)
 
+    def placement_area(self, clearance: float) -> float:
+        """The rectangle less the border band a disc cannot enter."""
+        keep = max(self.params.margin, clearance)
+        w, h = self.params.width - 2 * keep, self.params.height - 2 * keep
+        return max(w, 0.0) * max(h, 0.0)
+
 
 @attrs.frozen
 class CircularArenaParams:
@@ -127,6 +133,12 @@ class CircularArena(World):
         a = rng.uniform(0, 2 * np.pi, k)
         c = p.size / 2
         return np.stack([c + r * np.cos(a), c + r * np.sin(a)], axis=1)
+
+    def placement_area(self, clearance: float) -> float:
+        """The inscribed disc less the band a disc cannot enter."""
+        p = self.params
+        inner = p.radius * np.cos(np.pi / p.segments) - max(p.margin, clearance)
+        return float(np.pi * inner**2) if inner > 0 else 0.0
 
 
 @hookimpl

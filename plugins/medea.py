@@ -290,6 +290,11 @@ class EmbodiedEvolution(Strategy):
         """The id of the genome each robot carries."""
         return self.ids
 
+    @classmethod
+    def memory_estimate(cls, params, n_robots: int) -> int:
+        """The N x N local-list slots (genome id and fitness, 16 bytes each)."""
+        return 16 * n_robots * n_robots
+
     def _evaluation_length(self) -> int:
         p = self.params
         jitter = int(self.rng.integers(0, p.evaluation_jitter + 1))

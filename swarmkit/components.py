@@ -90,6 +90,16 @@ class Component:
 
         default_restore(self, state, self.label())
 
+    @classmethod
+    def memory_estimate(cls, params: Any, n_robots: int) -> int:
+        """Bytes this component will hold for `n_robots` robots (0: small).
+
+        `swarmkit validate` adds these to the world's arrays and refuses a
+        scenario that would not fit in memory; declare what grows fast (a
+        strategy's N x N tables, say).
+        """
+        return 0
+
     def label(self) -> str:
         """How messages name this component: "task 'item-collection'"."""
         return f"{self.kind} '{self.name}'"

@@ -14,7 +14,9 @@ back with tomli-w into every run file, so a run can be repeated from its log.
 from __future__ import annotations
 
 import copy
+import os
 import re
+import stat
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -182,16 +184,23 @@ def run_identity(toml_text: str) -> str:
     return tomli_w.dumps(data)
 
 
+MAX_SCENARIO_BYTES = 16 * 2**20
+
+
 def read_toml(path: str | Path) -> dict:
-    """Parse a TOML file; errors name the file, line and column."""
+    """Parse a TOML file; errors name the file, line and column.
+
+    Only regular files are read: a FIFO or a device is refused at once
+    (opening one could block forever), and so is a file over 16 MiB.
+    """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = _read_regular(path)
     except FileNotFoundError:
         raise ScenarioError(
             str(path), None, "no such scenario file. Check the path."
         ) from None
-    except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
+    except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(str(path), None, f"cannot be read: {exc}") from None
     try:
         return tomllib.loads(text)
@@ -199,6 +208,26 @@ def read_toml(path: str | Path) -> dict:
         raise ScenarioError(
             str(path), None, f"is not valid TOML: {exc}. Fix the syntax there."
         ) from None
+
+
+def _read_regular(path: Path) -> str:
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)  # a FIFO must not block
+    try:
+        st = os.fstat(fd)
+        if stat.S_ISDIR(st.st_mode):
+            raise IsADirectoryError(f"{path} is a folder, not a scenario file")
+        if not stat.S_ISREG(st.st_mode):
+            raise OSError(
+                "it is not a regular file (a FIFO, device or socket); a scenario "
+                "must be a TOML file"
+            )
+        if st.st_size > MAX_SCENARIO_BYTES:
+            raise OSError(f"it is {st.st_size} bytes; scenarios are at most 16 MiB")
+        with os.fdopen(fd, "rb", closefd=False) as f:
+            data = f.read(MAX_SCENARIO_BYTES + 1)
+    finally:
+        os.close(fd)
+    return data.decode("utf-8")
 
 
 def parse_override(text: str, source: str = "--set") -> tuple[str, Any]:
@@ -279,6 +308,14 @@ def _overrides(overrides) -> list[tuple[str, Any]]:
 def _build(data: dict, source: str, registry: Registry | None) -> Scenario:
     if not isinstance(data, dict):
         raise ScenarioError(source, None, "must be a table at the top level")
+    if not data:
+        raise ScenarioError(
+            source,
+            None,
+            "is empty: a scenario needs at least a [scenario] table and usually "
+            "[world], [robot], [task] and [evolution] (see "
+            "scenarios/quickstart.toml).",
+        )
     for key in data:
         if key not in TOP_LEVEL:
             raise ScenarioError(
@@ -323,6 +360,9 @@ def _build(data: dict, source: str, registry: Registry | None) -> Scenario:
         return build_params(Setup, body, "", source, resolve)
 
     setup = build_setup(data)
+    from .feasibility import check_feasible
+
+    check_feasible(setup, source, registry)
     sweep = _check_sweep(data, source, registry)
     schedule = check_schedule(data, source, build_setup, registry)
     return Scenario(source, meta, setup, sweep, registry, schedule)

@@ -109,6 +109,15 @@ class World(Component):
         """`k` uniform candidate positions inside the free region, (k, 2)."""
         raise NotImplementedError
 
+    def placement_area(self, clearance: float) -> float | None:
+        """Area (px²) where the centre of a disc of radius `clearance` can go.
+
+        Called on an instance built from the parameters only (before
+        `setup`) when a scenario is checked: robots and items that cannot
+        fit are refused there. None (the default) skips the check.
+        """
+        return None
+
     # -- set-up -----------------------------------------------------------
     def setup(self, n_robots: int, body) -> None:
         """Size the state arrays for `n_robots` robots of `body`."""

@@ -125,7 +125,7 @@ def test_missing_type_uses_the_default_component(small):
 
 @settings(max_examples=60, deadline=None)
 @given(
-    count=st.integers(1, 500),
+    count=st.integers(1, 90),  # the small arena holds about 95 robots
     pressure=st.floats(0, 1, allow_nan=False),
     sigma=st.floats(0, 10, allow_nan=False),
     steps=st.integers(1, 10**7),
