@@ -34,6 +34,7 @@ from .errors import (
     RunFailed,
     RunFileError,
     RunInterrupted,
+    RunStopped,
     ScenarioError,
     SwarmkitError,
 )
@@ -98,6 +99,7 @@ __all__ = [
     "RunFailed",
     "RunFileError",
     "RunInterrupted",
+    "RunStopped",
     "ScenarioError",
     "Selection",
     "Sensor",

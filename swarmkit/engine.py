@@ -302,9 +302,9 @@ class Run:
             evolve_path(component.params, change.path, change.values[k])
         )
 
-    def _guard(self, role: str, fn, *args):
+    def _guard(self, role: str, fn, *args, **kwargs):
         try:
-            return fn(*args)
+            return fn(*args, **kwargs)
         except (KeyboardInterrupt, ComponentFailed):
             raise
         except Exception as exc:
@@ -336,7 +336,8 @@ class Run:
                 self._setup()
                 interrupt.immediate = False
                 self.status = "running"
-                self.pm.hook.swarmkit_run_start(run=self)
+                self._start_fired = True
+                self._guard("observers", self.pm.hook.swarmkit_run_start, run=self)
                 started = True
                 self._loop()
                 self.status = "complete"
@@ -353,7 +354,8 @@ class Run:
         return self.status
 
     def _end(self, error, started) -> None:
-        if not started:
+        if not started and not getattr(self, "_start_fired", False):
+            # set-up failed: observers still get a start, to record the failure
             self.pm.hook.swarmkit_run_start(run=self)
         try:
             self.pm.hook.swarmkit_run_end(run=self, status=self.status, error=error)

@@ -14,6 +14,7 @@ class FailingParams:
 
     at_step: int = param(50, help="step at which to fail")
     interrupt: bool = param(False, help="raise KeyboardInterrupt instead")
+    memory: bool = param(False, help="raise MemoryError instead")
 
 
 class FailingTask(Task):
@@ -31,6 +32,8 @@ class FailingTask(Task):
         if self.t >= self.params.at_step:
             if self.params.interrupt:
                 raise KeyboardInterrupt
+            if self.params.memory:
+                raise MemoryError("cannot allocate 8.00 GiB")
             raise ValueError("the sensor fell off")
         return np.zeros(self.n)
 

@@ -18,6 +18,7 @@ code.
 
 from __future__ import annotations
 
+import contextlib
 import datetime as dt
 import json
 from typing import Any
@@ -29,7 +30,7 @@ import numpy as np
 from ..errors import RunFileError
 from ..state import ARRAY_KINDS, StatefulState
 from .layout import RunFiles
-from .safety import copy_bytes, ensure_space, replace_atomically
+from .safety import abandon, copy_bytes, ensure_space, replace_atomically
 
 CHECKPOINT_FORMAT = 1
 _BIT_GENERATORS = ("PCG64", "PCG64DXSM", "Philox", "SFC64", "MT19937")
@@ -88,20 +89,25 @@ class _Encoder:
         raise TypeError(f"not a state value: {type(v).__name__}")
 
 
-def write_tree(group: h5py.Group, tree: dict) -> None:
-    """Store one component's state tree in `group`."""
+def write_tree(group: h5py.Group, tree: dict, keep: list | None = None) -> None:
+    """Store one component's state tree in `group`.
+
+    :param keep: a list that receives every object created (the caller
+        keeps them open until the file is flushed; see `_writing`).
+    """
+    keep = [] if keep is None else keep
     enc = _Encoder()
     body = {}
     for name, value in tree.items():
         if isinstance(value, np.ndarray) and _dataset_name(name):
-            _dataset(group, name, np.ascontiguousarray(value))
+            keep.append(_dataset(group, name, np.ascontiguousarray(value)))
             body[name] = {"$ds": name}
         else:
             body[name] = enc.value(value)
     for key, parts in enc.buffers.items():
-        _dataset(group, f".buffer.{key}", np.concatenate(parts))
+        keep.append(_dataset(group, f".buffer.{key}", np.concatenate(parts)))
     text = json.dumps(body, allow_nan=True, separators=(",", ":")).encode()
-    _dataset(group, "tree", np.frombuffer(text, np.uint8))
+    keep.append(_dataset(group, "tree", np.frombuffer(text, np.uint8)))
 
 
 def _dataset_name(name: str) -> bool:
@@ -112,7 +118,7 @@ def _dataset(group, name, data):
     kwargs = {}
     if data.size > 1024:
         kwargs = {"compression": "gzip", "compression_opts": 1, "shuffle": True}
-    group.create_dataset(name, data=data, **kwargs)
+    return group.create_dataset(name, data=data, **kwargs)
 
 
 def tree_bytes(tree: Any) -> int:
@@ -281,8 +287,9 @@ def write_checkpoint(files: RunFiles, part: h5py.File, run, lengths: dict) -> No
     tmp = files.checkpoint_tmp
     try:
         copy_bytes(files.part, tmp)
-        with h5py.File(tmp, "a") as f:
+        with _writing(tmp) as (f, keep):
             group = f.create_group("checkpoint")
+            keep.append(group)
             group.attrs.update(
                 format=CHECKPOINT_FORMAT,
                 step=int(run.step),
@@ -292,14 +299,34 @@ def write_checkpoint(files: RunFiles, part: h5py.File, run, lengths: dict) -> No
             length_group = group.create_group("lengths")
             for key, n in lengths.items():
                 length_group.attrs[key] = int(n)
-            write_tree(group.create_group("engine"), state["engine"])
+            engine = group.create_group("engine")
             components = group.create_group("components")
+            keep += [length_group, engine, components]
+            write_tree(engine, state["engine"], keep)
             for role, tree in state["components"].items():
-                write_tree(components.create_group(role), tree)
+                sub = components.create_group(role)
+                keep.append(sub)
+                write_tree(sub, tree, keep)
         replace_atomically(tmp, files.checkpoint)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+@contextlib.contextmanager
+def _writing(path):
+    """An HDF5 file opened for writing that, if a write fails, is abandoned
+    rather than closed (closing a file after a failed write can crash)."""
+    f = h5py.File(path, "a")
+    keep: list = []  # objects stay open until the flush: closing one writes
+    try:
+        yield f, keep
+        f.flush()  # fails cleanly where a failing close could crash
+    except BaseException:
+        abandon(f)
+        raise
+    keep.clear()
+    f.close()
 
 
 def software_versions(pm) -> str:
@@ -382,10 +409,11 @@ def rebuild_part(files: RunFiles, checkpoint: Checkpoint) -> None:
     tmp = files.part_tmp
     try:
         copy_bytes(files.checkpoint, tmp)
-        with h5py.File(tmp, "a") as f:
+        with _writing(tmp) as (f, keep):
             del f["checkpoint"]
             for key, n in checkpoint.lengths.items():
                 ds = f.get(key)
+                keep.append(ds)
                 if not isinstance(ds, h5py.Dataset) or ds.shape[0] != n:
                     raise RunFileError(
                         f"{files.checkpoint}: {key} does not have the {n} rows the "

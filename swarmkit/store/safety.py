@@ -25,7 +25,7 @@ from ..errors import SwarmkitError
 
 #: room kept free beyond an estimated write: HDF5 rewrites partial chunks and
 #: metadata, and the file must still be closed cleanly after a refusal
-MARGIN_BYTES = 4 * 2**20
+MARGIN_BYTES = 2**20
 
 _RESOURCE_ERRNOS = {
     errno.ENOSPC: "the disk is full",

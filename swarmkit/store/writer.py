@@ -46,6 +46,9 @@ class RunWriter:
         self.flush_seconds = flush_seconds
         self.lock = lock
         self.file: h5py.File | None = None
+        # every object of the file stays open while the file is: HDF5 writes
+        # when an object closes, and after a failed write that can crash
+        self._open: dict[str, object] = {}
         self.broken: BaseException | None = None  # a write failed: file abandoned
         self._buf = {name: {c: [] for c in cols} for name, cols in TABLES.items()}
         self._edges: list[tuple[int, int]] = []
@@ -63,7 +66,7 @@ class RunWriter:
         from .. import __version__
 
         self.files.final.parent.mkdir(parents=True, exist_ok=True)
-        ensure_space(self.files.part, 2**20, "the run file", 2**20)
+        ensure_space(self.files.part, 2**16, "the run file", 2**16)
         f = h5py.File(self.files.part, "w")
         self.file = f
         f.attrs.update(
@@ -195,6 +198,7 @@ class RunWriter:
             raise
         finally:
             self.file = None
+            self._open.clear()
         if status == "complete":
             fsync_path(self.files.part)
             os.replace(self.files.part, self.files.final)
@@ -212,46 +216,52 @@ class RunWriter:
             if self.file is not None and resource_problem(exc) is not None:
                 abandon(self.file)
                 self.file = None
+                self._open.clear()  # abandoned: their ids are kept alive
                 self.broken = exc
             raise
 
-    def _pending_bytes(self) -> int:
+    def _pending_bytes(self, size: int) -> int:
+        """An upper bound of what the next flush adds to a file of `size`."""
         n = sum(
-            np.asarray(c).nbytes if not isinstance(c, np.ndarray) else c.nbytes
+            np.asarray(c).nbytes
             for cols in self._buf.values()
             for chunks in cols.values()
             for c in chunks
         )
         n += 16 * len(self._edges) + sum(g.nbytes + 8 for g in self._genomes)
         n += 8 * sum(len(v) for v in self._samples.values())
-        # every appended dataset may rewrite its last, partial chunk
-        return n + 2 * CHUNK_ROWS * 8 * (len(self._samples) + 16)
+        # every appended dataset may rewrite its last, partial chunk (but not
+        # more than the file holds)
+        datasets = len(self._samples) + 20
+        return n + min(size, datasets * CHUNK_ROWS * 8) + 64 * 1024
 
     def _flush(self, run=None) -> None:
         f = self.file
-        need = self._pending_bytes()
         size = self.files.part.stat().st_size if self.files.part.exists() else 0
+        need = self._pending_bytes(size)
         ensure_space(self.files.part, need, "the run file", size + need)
         for name, cols in self._buf.items():
             for col, chunks in cols.items():
                 if chunks:
-                    _append(f[name][col], np.concatenate(chunks))
+                    _append(self._ds(f"{name}/{col}"), np.concatenate(chunks))
                     chunks.clear()
         if self._edges:
-            _append(f["lineage/edges"], np.array(self._edges, np.int64))
+            _append(self._ds("lineage/edges"), np.array(self._edges, np.int64))
             self._edges.clear()
         if self._genomes:
             lengths = np.array([len(g) for g in self._genomes], np.int64)
-            end = f["genomes/offsets"][-1]
-            _append(f["genomes/values"], np.concatenate(self._genomes))
-            _append(f["genomes/offsets"], end + np.cumsum(lengths))
+            offsets = self._ds("genomes/offsets")
+            end = offsets[-1]
+            _append(self._ds("genomes/values"), np.concatenate(self._genomes))
+            _append(offsets, end + np.cumsum(lengths))
             self._genomes.clear()
         if self._samples.get("step"):
+            samples = self._ds("samples")
             for key, values in self._samples.items():
-                if key not in f["samples"]:
+                if key not in samples:
                     dtype = np.int64 if key == "step" else np.float64
-                    _appendable(f["samples"], key, dtype)
-                _append(f["samples"][key], np.asarray(values))
+                    _appendable(samples, key, dtype)
+                _append(self._ds(f"samples/{key}"), np.asarray(values))
                 values.clear()
         beat = _now()
         f.attrs["heartbeat"] = beat
@@ -262,6 +272,13 @@ class RunWriter:
         if self.lock is not None:
             self.lock.update(heartbeat=beat, step=int(run.step) if run else 0)
         self._last_flush = time.monotonic()
+
+    def _ds(self, key: str):
+        """The open object at `key` (opened once, kept open with the file)."""
+        obj = self._open.get(key)
+        if obj is None:
+            obj = self._open[key] = self.file[key]
+        return obj
 
     def _lengths(self) -> dict[str, int]:
         out = {}

@@ -1,0 +1,375 @@
+"""Runs that survive faults: resume after SIGKILL equals a run never
+interrupted; SIGTERM and SIGHUP stop with a checkpoint; full disks; one
+writer per file; --overwrite never destroys a complete run early; stale runs.
+
+Faults happen in child processes (tests/fault_child.py and the CLI), for
+real: SIGKILL leaves nothing a chance to clean up."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import swarmkit
+from swarmkit.cli import main
+from swarmkit.locks import FileLock
+from swarmkit.store import RunFiles
+
+ROOT = Path(__file__).resolve().parent.parent
+CHILD = [sys.executable, str(Path(__file__).with_name("fault_child.py"))]
+
+
+def short(path, steps, every, sample=50, *extra):
+    return (
+        ROOT / path,
+        steps,
+        [
+            f"scenario.steps={steps}",
+            f"scenario.sample_every={sample}",
+            f"scenario.checkpoint_every={every}",
+            *extra,
+        ],
+    )
+
+
+#: every shipped scenario, shortened, and the example plugin's scenario (a
+#: third-party sensor and selection, found through their entry point)
+SHORT = {
+    "quickstart": short("scenarios/quickstart.toml", 3000, 700),
+    "selection-pressure": short("scenarios/selection-pressure.toml", 4000, 900),
+    "collaborative-foraging": short("scenarios/collaborative-foraging.toml", 2400, 700),
+    "faea-regression": short(
+        "scenarios/faea-regression.toml",
+        45,
+        10,
+        1,
+        "task.samples=50",
+        "schedule.0.every=10",
+    ),  # fmt: skip
+    "faea-swarm-cyclic": short(
+        "scenarios/faea-swarm-cyclic.toml", 3000, 700, 50, "schedule.0.every=2"
+    ),
+    "odneat-collection": short("scenarios/odneat-collection.toml", 1500, 400),
+    "odneat-navigation": short("scenarios/odneat-navigation.toml", 1500, 400),
+    "example-plugin": short(
+        "examples/swarmkit-example-plugin/scenario.toml", 3000, 700
+    ),
+}
+
+
+def env_for(name: str) -> dict:
+    env = dict(os.environ)
+    if name == "example-plugin":  # its components come from the entry point
+        env.pop("SWARMKIT_DISABLE_PLUGIN_AUTOLOAD", None)
+    return env
+
+
+def child(name, out, *extra, timeout=300, env=None):
+    scenario, _, sets = SHORT[name]
+    args = [*CHILD, str(scenario), str(out)]
+    for s in sets:
+        args += ["--set", s]
+    args += [str(x) for x in extra]
+    return subprocess.run(
+        args,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env or env_for(name),
+    )
+
+
+def datasets(path) -> dict:
+    out = {}
+    with h5py.File(path, "r") as f:
+        f.visititems(
+            lambda n, o: (
+                out.__setitem__(n, o[()]) if isinstance(o, h5py.Dataset) else None
+            )
+        )
+    return out
+
+
+def assert_same_datasets(a: dict, b: dict) -> None:
+    assert a.keys() == b.keys()
+    for key in a:
+        x, y = np.asarray(a[key]), np.asarray(b[key])
+        nan = x.dtype.kind == "f"
+        assert x.shape == y.shape and np.array_equal(x, y, equal_nan=nan), key
+
+
+_REFERENCES: dict[str, dict] = {}
+
+
+def reference(name, tmp_path_factory) -> dict:
+    """The datasets of the run never interrupted (computed once)."""
+    if name not in _REFERENCES:
+        out = tmp_path_factory.mktemp(f"ref-{name}") / "run.h5"
+        done = child(name, out)
+        assert done.returncode == 0, done.stderr
+        _REFERENCES[name] = datasets(out)
+    return _REFERENCES[name]
+
+
+@pytest.mark.parametrize("name", list(SHORT))
+@settings(
+    max_examples=2,
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
+@given(kills=st.lists(st.floats(0.05, 0.95), min_size=1, max_size=2))
+def test_resume_after_sigkill_equals_an_uninterrupted_run(
+    name, kills, tmp_path_factory
+):
+    ref = reference(name, tmp_path_factory)
+    _, steps, _ = SHORT[name]
+    out = tmp_path_factory.mktemp(name) / "run.h5"
+    files = RunFiles.of(out)
+    for frac in kills:
+        killed = child(name, out, "--kill-at", int(frac * steps))
+        assert killed.returncode == -signal.SIGKILL, killed.stderr
+        assert not files.final.exists()  # only a complete run gets the name
+    had_checkpoint = files.checkpoint.exists()
+    done = child(name, out)
+    assert done.returncode == 0, done.stderr
+    assert "Traceback" not in done.stderr
+    if had_checkpoint:
+        assert "resuming" in done.stderr and "is gone" in done.stderr
+        run = swarmkit.load(out)
+        assert run.attrs["resumed_from"]
+    assert_same_datasets(ref, datasets(out))
+    assert not files.part.exists() and not files.checkpoint.exists()
+    assert not files.lock.exists()
+
+
+def cli(*args, timeout=300, **kw):
+    return subprocess.Popen(
+        [sys.executable, "-m", "swarmkit.cli", *map(str, args)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        **kw,
+    )
+
+
+QUICK = ROOT / "scenarios" / "quickstart.toml"
+LONG = ["--set", "scenario.checkpoint_every=1000", "--quiet"]
+
+
+def test_sigkill_at_any_moment_then_the_same_command_resumes(tmp_path):
+    """Kills at wall-clock moments (mid-write, mid-checkpoint, anywhere)."""
+    ref = tmp_path / "ref"
+    done = cli("run", QUICK, "--out", ref, *LONG)
+    done.communicate(timeout=300)
+    assert done.returncode == 0
+    expected = datasets(ref / "quickstart-seed1.h5")
+    rng = np.random.default_rng(7)
+    out = tmp_path / "killed"
+    for delay in rng.uniform(1.0, 2.5, 3):
+        proc = cli("run", QUICK, "--out", out, *LONG)
+        time.sleep(delay)
+        proc.kill()
+        proc.communicate(timeout=60)
+    again = cli("run", QUICK, "--out", out, *LONG)
+    _, err = again.communicate(timeout=300)
+    assert again.returncode == 0, err
+    assert "Traceback" not in err
+    assert_same_datasets(expected, datasets(out / "quickstart-seed1.h5"))
+
+
+@pytest.mark.parametrize(
+    "sig", [signal.SIGTERM, signal.SIGHUP], ids=["SIGTERM", "SIGHUP"]
+)
+def test_sigterm_and_sighup_stop_with_a_checkpoint_and_resume(tmp_path, sig):
+    out = tmp_path / "run.h5"
+    stopped = child("quickstart", out, "--term-at", 1000)
+    assert stopped.returncode == 130, stopped.stderr
+    # SIGHUP the same way: through the CLI, at a random moment
+    proc = cli("run", QUICK, "--out", tmp_path / "cli", *LONG)
+    time.sleep(1.5)
+    os.kill(proc.pid, sig)
+    _, err = proc.communicate(timeout=120)
+    if proc.returncode == 0:
+        pytest.skip("the run finished before the signal")  # a very fast machine
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "checkpoint at step" in err
+    part = tmp_path / "cli" / "quickstart-seed1.h5.part"
+    run = swarmkit.load(part)
+    assert run.status == "interrupted"
+    step = run.attrs["steps_done"]
+    again = cli("run", QUICK, "--out", tmp_path / "cli", *LONG)
+    _, err = again.communicate(timeout=300)
+    assert again.returncode == 0 and f"from step {step}" in err, err
+    files = RunFiles.of(out)
+    run = swarmkit.load(files.part)
+    assert run.status == "interrupted" and run.attrs["steps_done"] == 1000
+    assert child("quickstart", out).returncode == 0
+    assert swarmkit.load(out).attrs["resumed_from"] == [1000]
+
+
+def test_a_full_file_size_limit_stops_cleanly_and_resumes(tmp_path):
+    ref = datasets(_complete(tmp_path / "ref.h5"))
+    out = tmp_path / "run.h5"
+    files = RunFiles.of(out)
+    # the file outgrows the limit (with its 1 MiB margin) after checkpoints
+    stopped = child("quickstart", out, "--fsize", 2**20 + 300_000, *LONGER)
+    assert stopped.returncode == 1, stopped.stderr
+    assert "file-size limit" in stopped.stderr and "Traceback" not in stopped.stderr
+    assert "resume from step" in stopped.stderr
+    part = swarmkit.load(files.part)  # whole: the write was refused before
+    assert part.status == "failed" and "file-size limit" in part.attrs["error"]
+    assert swarmkit.load(files.checkpoint).attrs["steps_done"] > 0
+    done = child("quickstart", out, *LONGER)
+    assert done.returncode == 0 and "resuming" in done.stderr, done.stderr
+    assert_same_datasets(ref, datasets(out))
+
+
+def test_a_write_that_fails_inside_hdf5_is_abandoned_not_a_crash(tmp_path):
+    ref = datasets(_complete(tmp_path / "ref.h5"))
+    out = tmp_path / "run.h5"
+    files = RunFiles.of(out)
+    stopped = child(
+        "quickstart", out, "--fsize", 200_000, "--no-space-check", *LONGER
+    )  # the file reaches about 285 kB
+    # HDF5 fails half-way through a write: no segfault, one clear message
+    assert stopped.returncode == 1, stopped.stderr
+    assert "file-size limit" in stopped.stderr and "damaged" in stopped.stderr
+    assert "Traceback" not in stopped.stderr
+    assert swarmkit.load(files.checkpoint).attrs["steps_done"] > 0
+    done = child("quickstart", out, *LONGER)
+    assert done.returncode == 0 and "resuming" in done.stderr, done.stderr
+    assert_same_datasets(ref, datasets(out))
+
+
+LONGER = ["--set", "scenario.steps=20000", "--set", "scenario.checkpoint_every=2000"]
+
+
+def _complete(path):
+    done = child("quickstart", path, *LONGER)
+    assert done.returncode == 0, done.stderr
+    return path
+
+
+def test_a_tiny_filesystem_fills_up_cleanly(tmp_path):
+    mount = tmp_path / "tiny"
+    mount.mkdir()
+    made = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=1400k", "tmpfs", str(mount)],
+        capture_output=True,
+    )
+    if made.returncode != 0:
+        pytest.skip("cannot mount a small tmpfs here")
+    try:
+        out = mount / "run.h5"
+        stopped = child("quickstart", out, *LONGER)  # ~2 x 285 kB + 1 MiB kept free
+        assert stopped.returncode == 1, stopped.stderr
+        assert "disk is full" in stopped.stderr
+        assert "Traceback" not in stopped.stderr
+        files = RunFiles.of(out)
+        assert swarmkit.load(files.part).status == "failed"
+        assert swarmkit.load(files.checkpoint).attrs["steps_done"] > 0
+    finally:
+        subprocess.run(["umount", str(mount)], capture_output=True)
+
+
+def test_memory_running_out_keeps_the_checkpoint(tmp_path, small, monkeypatch):
+    small["scenario"].update(plugins=["failing_plugin"], checkpoint_every=100)
+    small["task"] = {"type": "failing-task", "at_step": 250, "memory": True}
+    with pytest.raises(swarmkit.RunStopped, match="memory ran out") as info:
+        swarmkit.run(small, out=tmp_path)
+    assert info.value.checkpoint_step == 200
+    assert "resume from step 200" in str(info.value)
+
+
+def test_overwrite_never_destroys_a_complete_run_before_the_new_one_is(tmp_path):
+    out = tmp_path / "run.h5"
+    assert child("quickstart", out).returncode == 0
+    before = datasets(out)
+    killed = child(
+        "quickstart", out, "--set", "scenario.seed=9", "--kill-at", 1500
+    )  # a different run, asked to overwrite, killed half-way
+    assert killed.returncode == 1 and "different run" in killed.stderr
+    proc = cli("run", QUICK, "--out", tmp_path / "o", *LONG)
+    proc.communicate(timeout=300)
+    complete = tmp_path / "o" / "quickstart-seed1.h5"
+    kept = datasets(complete)
+    other = cli("run", QUICK, "--out", tmp_path / "o", "--seed", "1", "--overwrite",
+                "--set", "world.items.count=30", *LONG)  # fmt: skip
+    time.sleep(1.5)
+    other.kill()
+    other.communicate(timeout=60)
+    assert swarmkit.load(complete).status == "complete"
+    assert_same_datasets(kept, datasets(complete))
+    assert_same_datasets(before, datasets(out))
+
+
+def test_a_second_writer_is_refused_and_the_first_run_is_untouched(tmp_path):
+    first = cli("run", QUICK, "--out", tmp_path, *LONG)
+    lock = tmp_path / "quickstart-seed1.h5.lock"
+    deadline = time.monotonic() + 60
+    while not lock.exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    second = subprocess.run(
+        [sys.executable, "-m", "swarmkit.cli", "run", str(QUICK), "--out",
+         str(tmp_path), "--quiet"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert second.returncode == 1
+    assert "is being written by pid" in second.stderr
+    assert f"pid {first.pid}" in second.stderr and "Traceback" not in second.stderr
+    _, err = first.communicate(timeout=300)
+    assert first.returncode == 0, err
+    assert swarmkit.load(tmp_path / "quickstart-seed1.h5").status == "complete"
+
+
+def test_a_stale_lock_is_taken_over(tmp_path, small):
+    path = tmp_path / "small-seed1.h5.lock"
+    path.write_text('{"pid": 999999, "host": "gone", "since": "then"}')
+    assert swarmkit.run(small, out=tmp_path).exists()  # nobody holds the flock
+    held = FileLock(tmp_path / "x.lock", "x").acquire()
+    with pytest.raises(swarmkit.SwarmkitError, match="being written by pid"):
+        FileLock(tmp_path / "x.lock", "x").acquire()
+    held.release()
+    assert not (tmp_path / "x.lock").exists()
+
+
+def test_a_killed_run_shows_as_stale_and_says_where_it_resumes(tmp_path):
+    out = tmp_path / "run.h5"
+    assert child("quickstart", out, "--kill-at", 1600).returncode == -9
+    res = CliRunner().invoke(main, ["info", str(out)])
+    assert res.exit_code == 0, res.output
+    assert "stale: the process that wrote it (pid" in res.output
+    assert "last advanced at" in res.output
+    assert "checkpoint           step 1400" in res.output
+    assert swarmkit.load(out).status == "stale"
+
+
+def test_a_run_in_progress_shows_as_running(tmp_path):
+    proc = cli("run", QUICK, "--out", tmp_path, *LONG)
+    part = tmp_path / "quickstart-seed1.h5.part"
+    deadline = time.monotonic() + 60
+    status = None
+    while time.monotonic() < deadline and proc.poll() is None:
+        if part.exists():
+            try:
+                status = swarmkit.load(tmp_path / "quickstart-seed1.h5").status
+                break
+            except swarmkit.RunFileError:
+                pass  # caught mid-flush: retry
+        time.sleep(0.05)
+    proc.communicate(timeout=300)
+    assert status in ("running", None)
+    if status is None:
+        pytest.skip("the run ended before it could be seen running")
