@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import signal
+from pathlib import Path
+
 import attrs
 import numpy as np
 
@@ -15,6 +19,10 @@ class FailingParams:
     at_step: int = param(50, help="step at which to fail")
     interrupt: bool = param(False, help="raise KeyboardInterrupt instead")
     memory: bool = param(False, help="raise MemoryError instead")
+    kill_at: int = param(0, help="SIGKILL this process at this step (0: never)")
+    kill_once: str = param(
+        "", help="with kill_at: only if this file does not exist (it is created)"
+    )
 
 
 class FailingTask(Task):
@@ -29,6 +37,12 @@ class FailingTask(Task):
 
     def step(self, world, active):
         self.t += 1
+        if self.params.kill_at and self.t == self.params.kill_at:
+            marker = Path(self.params.kill_once) if self.params.kill_once else None
+            if marker is None or not marker.exists():
+                if marker is not None:
+                    marker.write_text("killed once")
+                os.kill(os.getpid(), signal.SIGKILL)
         if self.t >= self.params.at_step:
             if self.params.interrupt:
                 raise KeyboardInterrupt
