@@ -91,6 +91,16 @@ class FileLock:
                     f"would destroy its data. Wait for it to finish or stop it, "
                     f"or use another --out folder."
                 ) from None
+            except OSError as exc:  # e.g. ENOLCK: a filesystem without flock
+                os.close(fd)
+                if os.environ.get("SWARMKIT_NO_LOCKS"):
+                    return self
+                raise LockedError(
+                    f"{self.what}: its lock {self.path} cannot be taken "
+                    f"({exc.strerror or exc}): this filesystem does not support "
+                    f"file locks. Write to a local folder, or set "
+                    f"SWARMKIT_NO_LOCKS=1 and make sure only one process writes."
+                ) from None
             # a holder that released may have unlinked the file between our
             # open and our flock: then we locked an orphan; try again
             try:

@@ -148,6 +148,8 @@ def _unusable(run: RunData, task) -> str:
         return f"its data cannot be measured ({type(exc).__name__}: {exc})"
     if not np.isfinite(fitness).all():
         return "its swarm fitness holds NaN or infinite values"
+    if len(fitness) == 0:
+        return "no generation was completed by every robot"
     return ""
 
 

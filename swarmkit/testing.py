@@ -8,7 +8,10 @@
   the `RunData`;
 - `check_sensor`, `check_selection`, `check_variation`: run a component
   through its contract (shapes, ranges, determinism) and raise
-  AssertionError with a reason if it breaks it.
+  AssertionError with a reason if it breaks it;
+- `check_resume(scenario, folder)`: stop a run part-way (as Ctrl-C would),
+  resume it, and assert the file equals an uninterrupted run's — every
+  component's `checkpoint_state()` / `restore_state()` at work.
 
 Example, in a plugin's own test suite::
 
@@ -28,7 +31,8 @@ from pathlib import Path
 import numpy as np
 
 from .engine import Run
-from .plugins import Registry, build_registry, make_manager
+from .interrupts import clear_stop, request_stop
+from .plugins import Registry, build_registry, hookimpl, make_manager
 from .scenario import load_scenario, set_dotted
 from .store import RunData, RunWriter
 
@@ -132,3 +136,75 @@ def check_variation(name: str, params: dict | None = None, plugins: Iterable = (
     assert child.shape == parents.shape, f"variation {name}: shape changed"
     assert np.isfinite(child).all(), f"variation {name}: produced NaN or inf"
     assert np.array_equal(parents, before), f"variation {name}: modified its input"
+
+
+class _StopAt:
+    """Asks the run to stop (like Ctrl-C) at the first sample at or after `step`."""
+
+    def __init__(self, step: int):
+        self.step = step
+
+    @hookimpl
+    def swarmkit_sample(self, run, step, measures):
+        if step >= self.step:
+            request_stop()
+
+
+def check_resume(
+    scenario: dict,
+    folder,
+    registry: Registry | None = None,
+    stops: Iterable[float] = (0.3, 0.7),
+) -> None:
+    """Assert that stopping and resuming a run changes nothing in its file.
+
+    Runs `scenario` once without a stop, then again, stopping at each
+    fraction of its steps in `stops` and resuming from the checkpoint the
+    stop wrote; every dataset of the two files must be equal. Stops fall
+    on samples, so use a `sample_every` well below the run length.
+    """
+    from .errors import RunInterrupted
+    from .runner import execute_at
+
+    data = copy.deepcopy(scenario)
+    steps = int(data.get("scenario", {}).get("steps", 10_000))
+    data.setdefault("scenario", {})["checkpoint_every"] = max(1, steps // 3)
+    sc = load_scenario(data, registry=registry)
+    folder = Path(folder)
+    plain = execute_at(sc, folder / "plain.h5").path
+    stopped = folder / "stopped.h5"
+    for frac in stops:
+        try:
+            execute_at(sc, stopped, observers=[_StopAt(int(frac * steps))])
+        except RunInterrupted:
+            pass
+        finally:
+            clear_stop()
+    result = execute_at(sc, stopped)
+    assert result.path.exists(), "the resumed run did not complete"
+    assert result.resumed_from is not None, "the run did not resume from a checkpoint"
+    a, b = _datasets(plain), _datasets(result.path)
+    assert a.keys() == b.keys(), f"datasets differ: {sorted(set(a) ^ set(b))}"
+    for key in a:
+        x, y = np.asarray(a[key]), np.asarray(b[key])
+        same = x.shape == y.shape and np.array_equal(
+            x, y, equal_nan=x.dtype.kind == "f"
+        )
+        assert same, (
+            f"{key} differs after a stop and resume: some component's state is "
+            f"missing from its checkpoint_state() (plugin guide, 'Run state')"
+        )
+
+
+def _datasets(path) -> dict:
+    import h5py
+
+    out = {}
+    with h5py.File(path, "r") as f:
+
+        def visit(name, obj):  # returns None: a value would stop the visit
+            if isinstance(obj, h5py.Dataset):
+                out[name] = obj[()]
+
+        f.visititems(visit)
+    return out

@@ -116,6 +116,8 @@ def shorten_column(f, draw):
 def bad_edges(f, draw):
     edges = f["lineage/edges"]
     kind = draw(st.sampled_from(["unknown", "cycle", "self"]))
+    if f["lineage/genome"].shape[0] > 10**6 or edges.shape[0] > 10**6:
+        raise ValueError("made huge by another mutation")
     ids = f["lineage/genome"][()]
     if kind == "unknown":
         extra = np.array([[int(ids.max()) + 100, int(ids[0])]])
@@ -203,7 +205,9 @@ def test_crafted_run_files_give_clean_errors_everywhere(pristine, tmp_path, data
     with h5py.File(victim, "a") as f:
         for mutate in mutations:
             # a mutation may not apply to what earlier ones left
-            with contextlib.suppress(KeyError, ValueError, TypeError, OverflowError):
+            with contextlib.suppress(
+                KeyError, ValueError, TypeError, OverflowError, MemoryError
+            ):
                 mutate(f, data.draw)
     if data.draw(st.booleans()):
         raw = victim.read_bytes()

@@ -8,6 +8,7 @@ import inspect
 from pathlib import Path
 
 import attrs
+import numpy as np
 import pytest
 
 import swarmkit
@@ -130,9 +131,42 @@ def test_example_plugin_is_not_loaded_when_autoload_is_off(small):
         load_scenario(small)
 
 
-def test_example_components_pass_the_conformance_kit():
+def test_example_components_pass_the_conformance_kit(tmp_path):
     testing.check_selection("rank", {"pressure": 2.0}, plugins=[example])
     testing.check_sensor("light", plugins=[example])
+    scenario = testing.small_scenario()
+    scenario["evolution"]["selection"] = {"type": "rank"}
+    scenario["sensors"].append({"type": "light", "x": 100, "y": 100})
+    testing.check_resume(scenario, tmp_path, registry=testing.registry(example))
+
+
+class _ForgetfulTask(swarmkit.Task):
+    """Rewards every seventh step it counts, and wrongly calls its count transient."""
+
+    name = "forgetful"
+    transient = frozenset({"count"})
+
+    def setup(self, world):
+        self.n, self.count = world.n, 0
+
+    def step(self, world, active):
+        self.count += 1
+        return np.full(self.n, float(self.count % 7 == 0))
+
+
+class _ForgetfulPlugin:
+    @swarmkit.hookimpl
+    def swarmkit_register_components(self):
+        return [_ForgetfulTask]
+
+
+def test_check_resume_catches_state_a_component_does_not_save(tmp_path):
+    scenario = testing.small_scenario()
+    scenario["task"] = {"type": "forgetful"}
+    with pytest.raises(AssertionError, match="differs after a stop and resume"):
+        testing.check_resume(
+            scenario, tmp_path, registry=testing.registry(_ForgetfulPlugin())
+        )
 
 
 def test_example_rank_selection_probabilities():

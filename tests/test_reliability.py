@@ -109,17 +109,17 @@ def assert_same_datasets(a: dict, b: dict) -> None:
         assert x.shape == y.shape and np.array_equal(x, y, equal_nan=nan), key
 
 
-_REFERENCES: dict[str, dict] = {}
+_REFERENCES: dict[tuple, dict] = {}
 
 
-def reference(name, tmp_path_factory) -> dict:
-    """The datasets of the run never interrupted (computed once)."""
-    if name not in _REFERENCES:
+def reference(name, seed, tmp_path_factory) -> dict:
+    """The datasets of the run never interrupted (computed once per seed)."""
+    if (name, seed) not in _REFERENCES:
         out = tmp_path_factory.mktemp(f"ref-{name}") / "run.h5"
-        done = child(name, out)
+        done = child(name, out, "--set", f"scenario.seed={seed}")
         assert done.returncode == 0, done.stderr
-        _REFERENCES[name] = datasets(out)
-    return _REFERENCES[name]
+        _REFERENCES[name, seed] = datasets(out)
+    return _REFERENCES[name, seed]
 
 
 @pytest.mark.parametrize("name", list(SHORT))
@@ -128,20 +128,24 @@ def reference(name, tmp_path_factory) -> dict:
     deadline=None,
     suppress_health_check=[HealthCheck.function_scoped_fixture],
 )
-@given(kills=st.lists(st.floats(0.05, 0.95), min_size=1, max_size=2))
+@given(
+    kills=st.lists(st.floats(0.05, 0.95), min_size=1, max_size=2),
+    seed=st.sampled_from([1, 2, 3]),
+)
 def test_resume_after_sigkill_equals_an_uninterrupted_run(
-    name, kills, tmp_path_factory
+    name, kills, seed, tmp_path_factory
 ):
-    ref = reference(name, tmp_path_factory)
+    ref = reference(name, seed, tmp_path_factory)
     _, steps, _ = SHORT[name]
     out = tmp_path_factory.mktemp(name) / "run.h5"
     files = RunFiles.of(out)
+    seeded = ["--set", f"scenario.seed={seed}"]
     for frac in kills:
-        killed = child(name, out, "--kill-at", int(frac * steps))
+        killed = child(name, out, "--kill-at", int(frac * steps), *seeded)
         assert killed.returncode == -signal.SIGKILL, killed.stderr
         assert not files.final.exists()  # only a complete run gets the name
     had_checkpoint = files.checkpoint.exists()
-    done = child(name, out)
+    done = child(name, out, *seeded)
     assert done.returncode == 0, done.stderr
     assert "Traceback" not in done.stderr
     if had_checkpoint:

@@ -7,10 +7,10 @@ temporary file and renamed into place, so the previous checkpoint stays
 whole until the new one is. Resuming copies it back to the working file
 (dropping `/checkpoint`) and restores the state into a freshly set-up run.
 
-State trees (`swarmkit.state`) are stored without pickle: each component's
-group has a `tree` dataset (UTF-8 JSON) describing the structure, its
-top-level arrays as named datasets, and the other arrays packed into one
-buffer per dtype (`.buffer.<dtype>`) that the JSON points into. Decoding
+State trees (`swarmkit.state`) are stored without pickle, all in one
+group: a `tree` dataset (UTF-8 JSON) with the engine's and every
+component's tree by role, and the arrays packed into one buffer per dtype
+(`.buffer.<dtype>`) that the JSON points into. Decoding
 accepts only numbers, text, containers and known bit generators, and checks
 every reference, so a crafted checkpoint can fail to load but never runs
 code.
@@ -90,28 +90,18 @@ class _Encoder:
 
 
 def write_tree(group: h5py.Group, tree: dict, keep: list | None = None) -> None:
-    """Store one component's state tree in `group`.
+    """Store a state tree in `group`: its JSON and one buffer per dtype.
 
     :param keep: a list that receives every object created (the caller
         keeps them open until the file is flushed; see `_writing`).
     """
     keep = [] if keep is None else keep
     enc = _Encoder()
-    body = {}
-    for name, value in tree.items():
-        if isinstance(value, np.ndarray) and _dataset_name(name):
-            keep.append(_dataset(group, name, np.ascontiguousarray(value)))
-            body[name] = {"$ds": name}
-        else:
-            body[name] = enc.value(value)
+    body = {str(name): enc.value(value) for name, value in tree.items()}
     for key, parts in enc.buffers.items():
         keep.append(_dataset(group, f".buffer.{key}", np.concatenate(parts)))
     text = json.dumps(body, allow_nan=True, separators=(",", ":")).encode()
     keep.append(_dataset(group, "tree", np.frombuffer(text, np.uint8)))
-
-
-def _dataset_name(name: str) -> bool:
-    return bool(name) and "/" not in name and name != "tree" and name[0] != "."
 
 
 def _dataset(group, name, data):
@@ -171,8 +161,6 @@ class _Decoder:
             self.fail(f"malformed {marker} entry")
         if marker == "$a":
             return self.array(v["$a"])
-        if marker == "$ds":
-            return self.named(v["$ds"])
         if marker == "$s":
             dtype = v["$s"]
             if not isinstance(dtype, str) or not _allowed_dtype(dtype):
@@ -222,18 +210,6 @@ class _Decoder:
             self.fail("an array reference points outside its buffer")
         return buf[offset : offset + size].reshape(shape).copy()
 
-    def named(self, name) -> np.ndarray:
-        if (
-            not isinstance(name, str)
-            or not _dataset_name(name)
-            or name not in self.group
-        ):
-            self.fail(f"missing state dataset {name!r}")
-        ds = self.group[name]
-        if not isinstance(ds, h5py.Dataset) or not _allowed_dtype(ds.dtype.str):
-            self.fail(f"state dataset {name!r} has an unsupported dtype")
-        return ds[()] if ds.ndim == 0 else ds[...]
-
     def generator(self, state) -> np.random.Generator:
         name = state.get("bit_generator") if isinstance(state, dict) else None
         if name not in _BIT_GENERATORS:
@@ -282,7 +258,7 @@ def write_checkpoint(files: RunFiles, part: h5py.File, run, lengths: dict) -> No
     """
     state = run.checkpoint_state()
     size = files.part.stat().st_size
-    need = size + sum(tree_bytes(t) for t in state["components"].values())
+    need = size + tree_bytes(state)
     ensure_space(files.checkpoint_tmp, need, "the checkpoint", need)
     tmp = files.checkpoint_tmp
     try:
@@ -299,14 +275,9 @@ def write_checkpoint(files: RunFiles, part: h5py.File, run, lengths: dict) -> No
             length_group = group.create_group("lengths")
             for key, n in lengths.items():
                 length_group.attrs[key] = int(n)
-            engine = group.create_group("engine")
-            components = group.create_group("components")
-            keep += [length_group, engine, components]
-            write_tree(engine, state["engine"], keep)
-            for role, tree in state["components"].items():
-                sub = components.create_group(role)
-                keep.append(sub)
-                write_tree(sub, tree, keep)
+            tree_group = group.create_group("state")
+            keep += [length_group, tree_group]
+            write_tree(tree_group, state, keep)
         replace_atomically(tmp, files.checkpoint)
     except BaseException:
         tmp.unlink(missing_ok=True)
@@ -357,7 +328,7 @@ def read_checkpoint(path) -> Checkpoint:
             step = attrs_.get("step")
             if not isinstance(step, int | np.integer) or int(step) < 0:
                 raise RunFileError(f"{where}: the checkpoint has no valid step.")
-            for name in ("engine", "components", "lengths"):
+            for name in ("state", "lengths"):
                 if not isinstance(group.get(name), h5py.Group):
                     raise RunFileError(f"{where}: the checkpoint lacks /{name}.")
             lengths = {}
@@ -365,12 +336,16 @@ def read_checkpoint(path) -> Checkpoint:
                 if not isinstance(n, int | np.integer) or n < 0:
                     raise RunFileError(f"{where}: a bad length for {key}.")
                 lengths[key] = int(n)
-            engine = read_tree(group["engine"], f"{where}: /checkpoint/engine")
-            components = {}
-            for role, sub in group["components"].items():
-                if not isinstance(sub, h5py.Group):
+            state = read_tree(group["state"], f"{where}: /checkpoint/state")
+            engine, components = state.get("engine"), state.get("components")
+            if not isinstance(engine, dict) or not isinstance(components, dict):
+                raise RunFileError(
+                    f"{where}: /checkpoint/state lacks the engine or the "
+                    f"components; the checkpoint is damaged."
+                )
+            for role, tree in components.items():
+                if not isinstance(tree, dict):
                     raise RunFileError(f"{where}: a bad component state {role}.")
-                components[role] = read_tree(sub, f"{where}: {role}")
             return Checkpoint(
                 path,
                 int(step),

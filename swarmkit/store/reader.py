@@ -140,6 +140,10 @@ def _attr_str(attrs: dict, key: str, path, default=None) -> str:
             raise RunFileError(f"{path}: attribute '{key}' is not UTF-8.") from None
     if not isinstance(value, str):
         raise RunFileError(f"{path}: attribute '{key}' is not text ({value!r}).")
+    try:
+        value.encode("utf-8")  # h5py hands back undecodable bytes as surrogates
+    except UnicodeEncodeError:
+        raise RunFileError(f"{path}: attribute '{key}' is not UTF-8 text.") from None
     return value
 
 
@@ -344,6 +348,10 @@ def _read_scenario(c: _Checked) -> tuple[str, dict]:
         c.fail("/scenario", "is larger than any scenario (16 MiB).")
     raw = obj[()]
     if isinstance(raw, str):
+        try:
+            raw.encode("utf-8")
+        except UnicodeEncodeError:
+            c.fail("/scenario", "is not UTF-8 text.")
         text = raw
     elif isinstance(raw, bytes):
         if len(raw) > MAX_SCENARIO_BYTES:
