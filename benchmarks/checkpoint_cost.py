@@ -2,12 +2,13 @@
 
 Runs one scenario through `swarmkit.run` (the run file, its flushes and its
 checkpoints included) with `scenario.checkpoint_every = 0` and with the
-interval given, alternating the two `--repeats` times (the machine is
-shared: alternating spreads its noise over both), and prints the median
+interval given, alternating the two `--repeats` times in ABBA order (the
+machine is shared: alternating spreads its noise, and the order's drift,
+over both), and prints the median
 wall and CPU times, the overhead, the checkpoint count and the file size:
 
     python benchmarks/checkpoint_cost.py [--scenario scenarios/selection-pressure.toml]
-        [--every 25000] [--steps N] [--repeats 3]
+        [--every 50000] [--steps N] [--repeats 3]
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ def main() -> None:
     ap.add_argument(
         "--scenario", default=str(ROOT / "scenarios/selection-pressure.toml")
     )
-    ap.add_argument("--every", type=int, default=25_000)
+    ap.add_argument("--every", type=int, default=50_000)
     ap.add_argument("--steps", type=int)
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
@@ -49,8 +50,9 @@ def main() -> None:
     times: dict[int, list[tuple[float, float]]] = {0: [], args.every: []}
     with tempfile.TemporaryDirectory() as tmp:
         one(scenario, 0, 200, Path(tmp) / "warm")  # numba compilation
-        for _ in range(args.repeats):
-            for every in (0, args.every):
+        for r in range(args.repeats):  # ABBA: the order's own drift cancels
+            order = (0, args.every) if r % 2 == 0 else (args.every, 0)
+            for every in order:
                 times[every].append(one(scenario, every, args.steps, Path(tmp) / "o"))
         size = next((Path(tmp) / "o").glob("*.h5")).stat().st_size
     import swarmkit.scenario as sc
@@ -68,7 +70,7 @@ def main() -> None:
         f"\noverhead wall={100 * extra / wall[0]:.1f}% "
         f"cpu={100 * (cpu[args.every] - cpu[0]) / cpu[0]:.1f}% "
         f"per_checkpoint_ms={1000 * extra / max(count, 1):.0f} "
-        f"(medians of {args.repeats}, alternating)"
+        f"(medians of {args.repeats}, ABBA order)"
     )
 
 

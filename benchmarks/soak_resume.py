@@ -23,22 +23,9 @@ import tempfile
 import time
 from pathlib import Path
 
-import h5py
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-
-
-def datasets(path: Path) -> dict:
-    out = {}
-    with h5py.File(path, "r") as f:
-
-        def visit(name, obj):  # returns None: a value would stop the visit
-            if isinstance(obj, h5py.Dataset):
-                out[name] = obj[()]
-
-        f.visititems(visit)
-    return out
 
 
 def same(a: dict, b: dict) -> list[str]:
@@ -81,6 +68,8 @@ def soak(scenario, seed, every, max_delay, sig, rng, tmp) -> tuple[int, list[str
             raise SystemExit(f"a traceback after {kills} kills:\n{err}")
         if proc.returncode == 0:
             break
+    from swarmkit.testing import datasets
+
     a = datasets(next(ref.glob("*.h5")))
     b = datasets(next(out.glob("*.h5")))
     return kills, same(a, b)

@@ -261,8 +261,11 @@ def summary_text(data) -> str:
     lines += [
         f"genomes born    {data.genomes_born}",
         f"wall time       {data.attrs['wall_time_s']:.1f} s",
-        f"run file        {data.path}",
     ]
+    if data.attrs.get("resumed_from"):
+        steps = ", ".join(str(s) for s in data.attrs["resumed_from"])
+        lines.append(f"resumed from    step {steps} (checkpoints)")
+    lines.append(f"run file        {data.path}")
     return "\n".join(lines)
 
 

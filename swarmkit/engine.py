@@ -376,6 +376,8 @@ class Run:
         generations = strategy.generations_completed
         role = "world"
         every = self.checkpoint_every
+        # not after the last step: the run completes there
+        next_checkpoint = (self.step // every + 1) * every if every else self.steps
         t0 = time.perf_counter() - self._wall_before
         try:
             for t in range(self.step, self.steps):
@@ -419,10 +421,11 @@ class Run:
                     self._apply_schedule()
                     next_change = scheduler.next_step
                     generations = strategy.generations_completed
-                if every and self.step % every == 0 and self.step < self.steps:
+                if self.step >= next_checkpoint and self.step < self.steps:
                     role = "observers"
                     self.wall_time = time.perf_counter() - t0
                     self._checkpoint()
+                    next_checkpoint += every
         except (KeyboardInterrupt, ComponentFailed):
             raise
         except Exception as exc:

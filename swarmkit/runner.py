@@ -98,33 +98,35 @@ def plan_run(
 ) -> RunPlan:
     """Decide from the files already there: keep, resume, or start afresh.
 
-    :param overwrite: start afresh whatever is there.
+    :param overwrite: replace a complete run of this scenario (run it again)
+        and anything in the way that is not this run; a checkpoint of this
+        run is still resumed, so the same command resumes after a kill.
     :param replace: files in the way that are not this run (unreadable, or
         another scenario's) are replaced instead of refused — an experiment
-        owns its folder; this run's checkpoint is still resumed.
+        owns its folder.
     """
     mine = run_identity(scenario.to_toml())
-    if files.final.exists() and not overwrite:
+    replace = replace or overwrite
+    if files.final.exists():
         try:
             old_attrs, old_toml, _ = peek(files.final)
         except RunFileError:
-            if replace:
-                return _plan_unfinished(files, scenario, mine, replace)
-            raise OutputError(
-                f"{files.final} already exists and is not a readable swarmkit run "
-                f"file; refusing to replace it. Use --overwrite, or another --out "
-                f"folder."
-            ) from None
-        if run_identity(old_toml) != mine and not replace:
+            if not replace:
+                raise OutputError(
+                    f"{files.final} already exists and is not a readable swarmkit "
+                    f"run file; refusing to replace it. Use --overwrite, or another "
+                    f"--out folder."
+                ) from None
+            old_attrs, old_toml = {}, ""
+        same = run_identity(old_toml) == mine
+        if old_toml and not same and not replace:
             raise OutputError(
                 f"{files.final} holds a different run (its resolved scenario "
                 f"differs from this one). Refusing to overwrite it: use "
                 f"--overwrite, or another --out folder."
             )
-        if old_attrs["status"] == "complete" and run_identity(old_toml) == mine:
-            return RunPlan(reuse=True)
-    if overwrite:
-        return RunPlan()
+        if same and old_attrs.get("status") == "complete":
+            return RunPlan() if overwrite else RunPlan(reuse=True)
     return _plan_unfinished(files, scenario, mine, replace)
 
 

@@ -77,7 +77,7 @@ class ScenarioMeta:
         100, help="interval between logged samples", unit="steps", validator=at_least(1)
     )
     checkpoint_every: int = param(
-        25_000,
+        50_000,
         help="steps between checkpoints of the whole simulation, from which an "
         "interrupted or killed run resumes (0 = none; each costs a copy of the "
         "run file, see docs/reliability.md)",

@@ -7,15 +7,17 @@ NumPy arrays, NumPy or Python scalars, strings, None, generators
 Nothing else is allowed, so a checkpoint holds only numbers and text, and
 reading one never runs code (no pickle; see `swarmkit.store.checkpoint`).
 
-`default_state(component)` is the tree of every attribute the component
-holds, except references (other components, the run, parameters, functions)
-and the names the class lists in `transient`. `restore_into` puts a saved
+`default_state(component)` is the tree of every attribute the component's
+class assigns, except references (other components, the run, parameters,
+functions) and the names the class lists in `transient`. `restore_into` puts a saved
 tree back into the live objects of a freshly set-up run, in place where it
 can, so arrays that two components share stay shared.
 """
 
 from __future__ import annotations
 
+import dis
+import functools
 import types
 from collections.abc import Callable
 from typing import Any
@@ -59,20 +61,73 @@ def transient_names(cls: type) -> frozenset[str]:
     return frozenset(names)
 
 
+@functools.cache
+def assigned_names(cls: type) -> tuple[str, ...]:
+    """Every attribute name the class's own code assigns (`x.name = ...`).
+
+    Read from the bytecode of the methods along the MRO (nested functions
+    included), in first-seen order. The instance's `__dict__` is never
+    touched: on CPython 3.11+ reading it turns the object's fast inline
+    attributes into a plain dict, which slowed every later step of a run by
+    2-3 % (measured on the chapter 5 setup).
+    """
+    names: dict[str, None] = {}
+    for klass in reversed(cls.__mro__):
+        if klass is object:
+            continue
+        for value in klass.__dict__.values():
+            for code in _codes(value):
+                for ins in dis.get_instructions(code):
+                    if ins.opname == "STORE_ATTR":
+                        names.setdefault(ins.argval, None)
+    return tuple(names)
+
+
+def _codes(value):
+    if isinstance(value, staticmethod | classmethod):
+        value = value.__func__
+    if isinstance(value, property):
+        for f in (value.fget, value.fset, value.fdel):
+            if f is not None:
+                yield from _codes(f)
+        return
+    code = getattr(value, "__code__", None)
+    if isinstance(code, types.CodeType):
+        yield from _nested(code)
+
+
+def _nested(code: types.CodeType):
+    yield code
+    for const in code.co_consts:
+        if isinstance(const, types.CodeType):
+            yield from _nested(const)
+
+
 def default_state(obj: Any, label: str) -> dict[str, Any]:
     """The state tree of `obj`: its attributes, references and transients left out.
+
+    The attributes are those its class's code assigns (`assigned_names`);
+    one assigned only from outside the class is not seen.
 
     :param label: how errors name the component ("task 'item-collection'").
     :raises CheckpointError: an attribute holds something a tree cannot.
     """
-    skip = transient_names(type(obj)) | {"params"}
+    cls = type(obj)
+    skip = transient_names(cls) | {"params"}
     out = {}
-    for name, value in vars(obj).items():
-        if name in skip or is_reference(value):
+    for name in assigned_names(cls):
+        if name in skip or _is_property(cls, name):
+            continue
+        value = getattr(obj, name, _MISSING)
+        if value is _MISSING or is_reference(value):
             continue
         check_tree(value, f"{label}: attribute '{name}'")
         out[name] = value
     return out
+
+
+def _is_property(cls: type, name: str) -> bool:
+    return isinstance(getattr(cls, name, None), property)
 
 
 def check_tree(value: Any, where: str, objects: bool = True) -> None:

@@ -9,6 +9,7 @@
 - `check_sensor`, `check_selection`, `check_variation`: run a component
   through its contract (shapes, ranges, determinism) and raise
   AssertionError with a reason if it breaks it;
+- `datasets(path)`: every dataset of a run file, to compare two runs;
 - `check_resume(scenario, folder)`: stop a run part-way (as Ctrl-C would),
   resume it, and assert the file equals an uninterrupted run's — every
   component's `checkpoint_state()` / `restore_state()` at work.
@@ -183,7 +184,7 @@ def check_resume(
     result = execute_at(sc, stopped)
     assert result.path.exists(), "the resumed run did not complete"
     assert result.resumed_from is not None, "the run did not resume from a checkpoint"
-    a, b = _datasets(plain), _datasets(result.path)
+    a, b = datasets(plain), datasets(result.path)
     assert a.keys() == b.keys(), f"datasets differ: {sorted(set(a) ^ set(b))}"
     for key in a:
         x, y = np.asarray(a[key]), np.asarray(b[key])
@@ -196,7 +197,8 @@ def check_resume(
         )
 
 
-def _datasets(path) -> dict:
+def datasets(path) -> dict:
+    """Every dataset of an HDF5 file by path, read into memory."""
     import h5py
 
     out = {}

@@ -14,7 +14,6 @@ import sys
 import time
 from pathlib import Path
 
-import h5py
 import numpy as np
 import pytest
 from click.testing import CliRunner
@@ -25,6 +24,7 @@ import swarmkit
 from swarmkit.cli import main
 from swarmkit.locks import FileLock
 from swarmkit.store import RunFiles
+from swarmkit.testing import datasets
 
 ROOT = Path(__file__).resolve().parent.parent
 CHILD = [sys.executable, str(Path(__file__).with_name("fault_child.py"))]
@@ -88,17 +88,6 @@ def child(name, out, *extra, timeout=300, env=None):
         timeout=timeout,
         env=env or env_for(name),
     )
-
-
-def datasets(path) -> dict:
-    out = {}
-    with h5py.File(path, "r") as f:
-        f.visititems(
-            lambda n, o: (
-                out.__setitem__(n, o[()]) if isinstance(o, h5py.Dataset) else None
-            )
-        )
-    return out
 
 
 def assert_same_datasets(a: dict, b: dict) -> None:
@@ -202,14 +191,17 @@ def test_sigterm_and_sighup_stop_with_a_checkpoint_and_resume(tmp_path, sig):
     assert stopped.returncode == 130, stopped.stderr
     # SIGHUP the same way: through the CLI, at a random moment
     proc = cli("run", QUICK, "--out", tmp_path / "cli", *LONG)
-    time.sleep(1.5)
+    part = tmp_path / "cli" / "quickstart-seed1.h5.part"
+    deadline = time.monotonic() + 60
+    while not part.exists() and time.monotonic() < deadline:
+        time.sleep(0.02)  # stepping has begun: the run handles signals now
+    time.sleep(0.3)
     os.kill(proc.pid, sig)
     _, err = proc.communicate(timeout=120)
     if proc.returncode == 0:
         pytest.skip("the run finished before the signal")  # a very fast machine
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "checkpoint at step" in err
-    part = tmp_path / "cli" / "quickstart-seed1.h5.part"
     run = swarmkit.load(part)
     assert run.status == "interrupted"
     step = run.attrs["steps_done"]
@@ -309,14 +301,21 @@ def test_overwrite_never_destroys_a_complete_run_before_the_new_one_is(tmp_path)
     proc.communicate(timeout=300)
     complete = tmp_path / "o" / "quickstart-seed1.h5"
     kept = datasets(complete)
-    other = cli("run", QUICK, "--out", tmp_path / "o", "--seed", "1", "--overwrite",
-                "--set", "world.items.count=30", *LONG)  # fmt: skip
+    args = ("run", QUICK, "--out", tmp_path / "o", "--seed", "1", "--overwrite",
+            "--set", "world.items.count=30", *LONG)  # fmt: skip
+    other = cli(*args)
     time.sleep(1.5)
     other.kill()
     other.communicate(timeout=60)
     assert swarmkit.load(complete).status == "complete"
     assert_same_datasets(kept, datasets(complete))
     assert_same_datasets(before, datasets(out))
+    had_checkpoint = RunFiles.of(complete).checkpoint.exists()
+    again = cli(*args)  # the same command: resumes, then replaces the old run
+    _, err = again.communicate(timeout=300)
+    assert again.returncode == 0, err
+    assert ("resuming" in err) == had_checkpoint
+    assert swarmkit.load(complete).scenario["world"]["items"]["count"] == 30
 
 
 def test_a_second_writer_is_refused_and_the_first_run_is_untouched(tmp_path):

@@ -58,7 +58,7 @@ class _Encoder:
         self.sizes: dict[str, int] = {}
 
     def array(self, a: np.ndarray) -> dict:
-        a = np.ascontiguousarray(a)
+        a = np.asarray(a, order="C")  # (ascontiguousarray makes 0-d arrays 1-d)
         key = a.dtype.newbyteorder("=").str.lstrip("<>|=")
         offset = self.sizes.get(key, 0)
         self.buffers.setdefault(key, []).append(a.ravel())
@@ -272,12 +272,10 @@ def write_checkpoint(files: RunFiles, part: h5py.File, run, lengths: dict) -> No
                 created=dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
                 software=software_versions(run.pm),
             )
-            length_group = group.create_group("lengths")
-            for key, n in lengths.items():
-                length_group.attrs[key] = int(n)
             tree_group = group.create_group("state")
-            keep += [length_group, tree_group]
-            write_tree(tree_group, state, keep)
+            keep.append(tree_group)
+            rows = {k: int(n) for k, n in lengths.items()}
+            write_tree(tree_group, {**state, "lengths": rows}, keep)
         replace_atomically(tmp, files.checkpoint)
     except BaseException:
         tmp.unlink(missing_ok=True)
@@ -328,15 +326,15 @@ def read_checkpoint(path) -> Checkpoint:
             step = attrs_.get("step")
             if not isinstance(step, int | np.integer) or int(step) < 0:
                 raise RunFileError(f"{where}: the checkpoint has no valid step.")
-            for name in ("state", "lengths"):
-                if not isinstance(group.get(name), h5py.Group):
-                    raise RunFileError(f"{where}: the checkpoint lacks /{name}.")
-            lengths = {}
-            for key, n in group["lengths"].attrs.items():
-                if not isinstance(n, int | np.integer) or n < 0:
-                    raise RunFileError(f"{where}: a bad length for {key}.")
-                lengths[key] = int(n)
+            if not isinstance(group.get("state"), h5py.Group):
+                raise RunFileError(f"{where}: the checkpoint lacks /checkpoint/state.")
             state = read_tree(group["state"], f"{where}: /checkpoint/state")
+            lengths = state.get("lengths")
+            if not isinstance(lengths, dict) or not all(
+                isinstance(n, int) and not isinstance(n, bool) and n >= 0
+                for n in lengths.values()
+            ):
+                raise RunFileError(f"{where}: the checkpoint's lengths are damaged.")
             engine, components = state.get("engine"), state.get("components")
             if not isinstance(engine, dict) or not isinstance(components, dict):
                 raise RunFileError(
