@@ -7,7 +7,8 @@ dataset equals an uninterrupted run's. Repeats for several seeds and prints
 one line per seed and a total:
 
     python benchmarks/soak_resume.py [--scenario scenarios/quickstart.toml]
-        [--seeds 1 2 3] [--checkpoint-every 1000] [--max-delay 3] [--signal KILL]
+        [--steps 100000] [--seeds 1 2 3] [--checkpoint-every 2000]
+        [--max-delay 3] [--signal KILL]
 
 The tests kill shortened runs a few times; this is the long version.
 """
@@ -40,26 +41,30 @@ def same(a: dict, b: dict) -> list[str]:
     return bad
 
 
-def command(scenario, out, seed, every) -> list[str]:
+def command(scenario, out, seed, every, steps) -> list[str]:
     return [sys.executable, "-m", "swarmkit.cli", "run", str(scenario), "--out",
-            str(out), "--seed", str(seed), "--quiet", "--set",
-            f"scenario.checkpoint_every={every}"]  # fmt: skip
+            str(out), "--seed", str(seed), "--steps", str(steps), "--quiet",
+            "--set", f"scenario.checkpoint_every={every}"]  # fmt: skip
 
 
-def soak(scenario, seed, every, max_delay, sig, rng, tmp) -> tuple[int, list[str]]:
-    ref = tmp / f"ref-{seed}"
-    subprocess.run(command(scenario, ref, seed, every), check=True)
-    out = tmp / f"soak-{seed}"
+def soak(scenario, seed, args, sig, rng, tmp) -> tuple[int, list[str]]:
+    ref, out = tmp / f"ref-{seed}", tmp / f"soak-{seed}"
+    every, steps = args.checkpoint_every, args.steps
+    subprocess.run(
+        command(scenario, ref, seed, every, steps),
+        check=True,
+        stdout=subprocess.DEVNULL,
+    )
     kills = 0
     while True:
         proc = subprocess.Popen(
-            command(scenario, out, seed, every),
+            command(scenario, out, seed, every, steps),
             stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,
             text=True,
         )
         try:
-            proc.wait(timeout=rng.uniform(0.5, max_delay))
+            proc.wait(timeout=rng.uniform(0.5, args.max_delay))
         except subprocess.TimeoutExpired:
             proc.send_signal(sig)
             kills += 1
@@ -70,16 +75,23 @@ def soak(scenario, seed, every, max_delay, sig, rng, tmp) -> tuple[int, list[str
             break
     from swarmkit.testing import datasets
 
-    a = datasets(next(ref.glob("*.h5")))
-    b = datasets(next(out.glob("*.h5")))
-    return kills, same(a, b)
+    bad = []  # an experiment scenario gives one file per run: compare each
+    for path in sorted(ref.rglob("*.h5")):
+        rel = path.relative_to(ref)
+        other = out / rel
+        if not other.exists():
+            bad.append(f"{rel} missing")
+            continue
+        bad += [f"{rel}:{k}" for k in same(datasets(path), datasets(other))]
+    return kills, bad
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default=str(ROOT / "scenarios/quickstart.toml"))
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
-    ap.add_argument("--checkpoint-every", type=int, default=1000)
+    ap.add_argument("--steps", type=int, default=100_000)
+    ap.add_argument("--checkpoint-every", type=int, default=2000)
     ap.add_argument("--max-delay", type=float, default=3.0)
     ap.add_argument("--signal", choices=["KILL", "TERM"], default="KILL")
     args = ap.parse_args()
@@ -89,10 +101,7 @@ def main() -> None:
     start = time.monotonic()
     with tempfile.TemporaryDirectory() as tmp:
         for seed in args.seeds:
-            kills, bad = soak(
-                args.scenario, seed, args.checkpoint_every, args.max_delay, sig, rng,
-                Path(tmp),
-            )  # fmt: skip
+            kills, bad = soak(args.scenario, seed, args, sig, rng, Path(tmp))
             total += kills
             failures += bool(bad)
             verdict = "identical" if not bad else f"DIFFERENT: {', '.join(bad)}"

@@ -68,10 +68,10 @@ class Component:
 
         A checkpoint saves it at the end of a step; resuming calls
         `restore_state` on a freshly set-up component. The default is every
-        attribute — arrays, numbers, text, generators (`self.rng`
-        included), lists, tuples and dicts of these — except references
-        (other components, the run, parameters, functions) and the names in
-        `transient`. A component holding other objects overrides both
+        attribute the class's code assigns (`swarmkit.state.assigned_names`)
+        — arrays, numbers, text, generators (`self.rng` included), lists,
+        tuples and dicts of these — except references (other components,
+        the run, parameters, functions) and the names in `transient`. A component holding other objects overrides both
         methods (or gives those objects `checkpoint_state()` and
         `restore_state()`).
         """
