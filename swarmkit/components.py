@@ -71,9 +71,9 @@ class Component:
         attribute the class's code assigns (`swarmkit.state.assigned_names`)
         — arrays, numbers, text, generators (`self.rng` included), lists,
         tuples and dicts of these — except references (other components,
-        the run, parameters, functions) and the names in `transient`. A component holding other objects overrides both
-        methods (or gives those objects `checkpoint_state()` and
-        `restore_state()`).
+        the run, parameters, functions) and the names in `transient`. A
+        component holding other objects overrides both methods (or gives
+        those objects `checkpoint_state()` and `restore_state()`).
         """
         from .state import default_state
 
