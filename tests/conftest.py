@@ -25,3 +25,14 @@ def small():
     from swarmkit import testing
 
     return testing.small_scenario()
+
+
+def default_signals() -> None:
+    """`preexec_fn` for CLI subprocesses: Ctrl-C, SIGTERM and SIGHUP as a
+    terminal would deliver them. A shell running the tests in the background
+    (or under nohup) ignores SIGINT (or SIGHUP), and children inherit that;
+    swarmkit rightly keeps an ignored signal ignored."""
+    import signal
+
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, signal.SIG_DFL)

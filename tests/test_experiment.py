@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import tomli_w
 from click.testing import CliRunner
+from conftest import default_signals
 
 import swarmkit
 from swarmkit import OutputError, ScenarioError, testing
@@ -284,6 +285,7 @@ def test_ctrl_c_stops_an_experiment_and_keeps_what_finished(tmp_path):
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
+        preexec_fn=default_signals,
     )
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:  # wait until some runs are complete

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 import tomli_w
+from conftest import default_signals
 
 import swarmkit
 from swarmkit import testing
@@ -81,7 +82,7 @@ def _sweep(tmp_path, jobs=2, steps=40_000):
         [sys.executable, "-m", "swarmkit.cli", "run", str(path), "--jobs", str(jobs),
          "--out", str(tmp_path / "e")],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        start_new_session=True, env=env(),
+        start_new_session=True, env=env(), preexec_fn=default_signals,
     )  # fmt: skip
     return data, proc
 

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from conftest import default_signals
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -87,6 +88,7 @@ def child(name, out, *extra, timeout=300, env=None):
         text=True,
         timeout=timeout,
         env=env or env_for(name),
+        preexec_fn=default_signals,
     )
 
 
@@ -153,6 +155,7 @@ def cli(*args, timeout=300, **kw):
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
+        preexec_fn=default_signals,
         **kw,
     )
 
