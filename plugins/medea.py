@@ -290,6 +290,11 @@ class EmbodiedEvolution(Strategy):
         """The id of the genome each robot carries."""
         return self.ids
 
+    @property
+    def current_fitness(self) -> np.ndarray:
+        """Task fitness collected so far in the current evaluation."""
+        return self.fitness
+
     @classmethod
     def memory_estimate(cls, params, n_robots: int) -> int:
         """The N x N local-list slots (genome id and fitness, 16 bytes each)."""

@@ -321,6 +321,11 @@ class OdNeat(Strategy):
         """The active genome of each robot."""
         return self.ids
 
+    @property
+    def current_fitness(self) -> np.ndarray:
+        """f, the running mean of the sampled energy (thesis §7.2)."""
+        return self.fitness
+
     # -- the cycle ---------------------------------------------------------------
     def step(self, step, rewards, senders, receivers) -> StrategyEvents:
         p = self.params

@@ -364,6 +364,13 @@ class Strategy(Component):
     #: generations); `[[schedule]]` entries with unit "generations" use it.
     generations_completed: int | None = None
 
+    @property
+    def current_fitness(self) -> np.ndarray | None:
+        """`(N,)` each robot's fitness so far in its current evaluation
+        (what a recording shows), or None if the strategy has no such
+        value."""
+        return None
+
     def setup(self, run: Run) -> StrategyEvents:
         """Create the founders; return their births."""
         raise NotImplementedError

@@ -46,7 +46,14 @@ class Run:
     `strategy`, `path` (the run
     file, or None), `wall_time` (seconds spent stepping, over every
     resumption), `resumed_from` (the step a resumed run started from, or
-    None).
+    None), `output` (the run file's route for observers' own datasets, a
+    `swarmkit.store.output.RunOutput`, set when the run has a run file;
+    None otherwise).
+
+    Services for observers: `call_every(steps, fn)` calls `fn(run, step)`
+    at the end of every `steps`-th step (after the sample and the schedule,
+    before a checkpoint) — the way to record something periodically
+    without a hook that fires every step.
 
     :param resume: a `swarmkit.store.checkpoint.Checkpoint` to resume from:
         the run is set up as usual, then every component's state and the
@@ -74,6 +81,8 @@ class Run:
         self._wall_before = 0.0
         self._resume = resume
         self.resumed_from: int | None = None
+        self.output = None
+        self._periodic: list[list] = []  # [next step, every, fn]
         self.genomes_born = 0
         self.status = "created"
         self.pm = scenario.registry.pm
@@ -106,6 +115,25 @@ class Run:
         built = cls(spec.params, self.rng(role))
         self.components[role] = built
         return built
+
+    def call_every(self, steps: int, fn) -> None:
+        """Call `fn(run, step)` at the end of every `steps`-th step.
+
+        Register it in `swarmkit_run_start` (also when a run resumes: the
+        calls go on at the same steps). The calls fall on multiples of
+        `steps`, counted from step 0.
+        """
+        steps = int(steps)
+        if steps < 1:
+            raise ValueError(f"call_every needs steps >= 1; got {steps}")
+        first = (self.step // steps + 1) * steps
+        self._periodic.append([first, steps, fn])
+
+    def _call_periodic(self) -> None:
+        for entry in self._periodic:
+            if self.step >= entry[0]:
+                entry[2](self, self.step)
+                entry[0] += entry[1]
 
     def new_genome_ids(self, k: int) -> np.ndarray:
         """`k` fresh run-unique genome ids (int64)."""
@@ -160,8 +188,10 @@ class Run:
         self.communication = self.build(setup.communication, "communication")
         self._guard("communication", self.communication.setup, self.world)
         self.strategy = self.build(setup.evolution, "evolution")
-        for i, spec in enumerate(setup.observers):
-            obs = self.build(spec, f"observers[{i}]")
+        specs = [("record", setup.record)]
+        specs += [(f"observers[{i}]", s) for i, s in enumerate(setup.observers)]
+        for role, spec in specs:
+            obs = self.build(spec, role)
             self._observers.append(obs)
             self.pm.register(obs)
         founders = self._guard("evolution", self.strategy.setup, self)
@@ -378,6 +408,8 @@ class Run:
         every = self.checkpoint_every
         # not after the last step: the run completes there
         next_checkpoint = (self.step // every + 1) * every if every else self.steps
+        periodic = self._periodic
+        next_call = min((e[0] for e in periodic), default=float("inf"))
         t0 = time.perf_counter() - self._wall_before
         try:
             for t in range(self.step, self.steps):
@@ -421,6 +453,10 @@ class Run:
                     self._apply_schedule()
                     next_change = scheduler.next_step
                     generations = strategy.generations_completed
+                if self.step >= next_call:
+                    role = "observers"
+                    self._call_periodic()
+                    next_call = min(e[0] for e in periodic)
                 if self.step >= next_checkpoint and self.step < self.steps:
                     role = "observers"
                     self.wall_time = time.perf_counter() - t0

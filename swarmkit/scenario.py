@@ -122,6 +122,12 @@ class Setup:
     evolution: ComponentSpec = component(
         "strategy", "two-phase-medea", help="the on-board evolutionary algorithm"
     )
+    record: ComponentSpec = component(
+        "observer",
+        "recorder",
+        help="what of the swarm's behaviour the run file records, and how often "
+        "(poses, genomes, fitness, per-robot states, items)",
+    )
     observers: tuple[ComponentSpec, ...] = component(
         "observer", help="extra observers of run events", many=True
     )

@@ -607,3 +607,41 @@ class RunData:
         from ..lineage import build_phylogeny
 
         return build_phylogeny(self._lineage, self._eval)
+
+    def recording(self):
+        """The recorded behaviour, a `swarmkit.store.recording.Recording`
+        (frames read on demand); RunFileError if the run has none."""
+        from .recording import Recording
+
+        return Recording(self.path)
+
+    def plugin_data(self, name: str) -> dict:
+        """What an observer wrote through `run.output.group(name)`.
+
+        :return: `{"attrs": {...}, "datasets": {name: array}}`, every
+            dataset read into memory (checked like the rest of the file).
+        """
+        from .output import GROUP, check_name
+
+        try:
+            check_name(name, "a plugin group")
+        except ValueError as exc:
+            raise KeyError(str(exc)) from None
+        key = f"{GROUP}/{name}"
+        try:
+            with h5py.File(self.path, "r", locking=False) as f:
+                group = f.get(key)
+                if not isinstance(group, h5py.Group):
+                    raise KeyError(f"{self.path}: no /{key} group in the run file")
+                c = _Checked(f, self.path)
+                datasets = {}
+                for ds_name, obj in group.items():
+                    if isinstance(obj, h5py.Dataset):
+                        checked = c.checked(f"{key}/{ds_name}", "biuf", obj.ndim)
+                        datasets[ds_name] = checked[()]
+                attrs = {k: _plain(v) for k, v in group.attrs.items()}
+        except (RunFileError, KeyError):
+            raise
+        except (OSError, ValueError, TypeError, RuntimeError) as exc:
+            raise RunFileError(f"{self.path}: /{key} cannot be read ({exc}).") from None
+        return {"attrs": attrs, "datasets": datasets}

@@ -24,6 +24,7 @@ import tomli_w
 from ..plugins import hookimpl
 from . import checkpoint as ckpt
 from .layout import CHUNK_ROWS, FORMAT_VERSION, MEANINGS, TABLES, RunFiles
+from .output import RunOutput
 from .safety import DiskFullError, abandon, ensure_space, fsync_path, resource_problem
 
 
@@ -50,6 +51,8 @@ class RunWriter:
         # when an object closes, and after a failed write that can crash
         self._open: dict[str, object] = {}
         self.broken: BaseException | None = None  # a write failed: file abandoned
+        #: observers' own datasets (`run.output`), written with every flush
+        self.output = RunOutput()
         self._buf = {name: {c: [] for c in cols} for name, cols in TABLES.items()}
         self._edges: list[tuple[int, int]] = []
         self._genomes: list[np.ndarray] = []
@@ -57,8 +60,9 @@ class RunWriter:
         self._last_flush = time.monotonic()
 
     # -- events ---------------------------------------------------------------
-    @hookimpl
+    @hookimpl(tryfirst=True)  # before the observers that write through it
     def swarmkit_run_start(self, run):
+        run.output = self.output
         resumed = getattr(run, "resumed_from", None)
         self._guarded(self._open_resumed if resumed is not None else self._create, run)
 
@@ -169,7 +173,7 @@ class RunWriter:
         self._flush(run)
         ckpt.write_checkpoint(self.files, self.file, run, self._lengths())
 
-    @hookimpl
+    @hookimpl(trylast=True)  # after the observers that write through it
     def swarmkit_run_end(self, run, status, error):
         f = self.file
         if f is None:
@@ -230,6 +234,7 @@ class RunWriter:
         )
         n += 16 * len(self._edges) + sum(g.nbytes + 8 for g in self._genomes)
         n += 8 * sum(len(v) for v in self._samples.values())
+        n += self.output.pending_bytes()
         # every appended dataset may rewrite its last, partial chunk (but not
         # more than the file holds)
         datasets = len(self._samples) + 20
@@ -263,6 +268,7 @@ class RunWriter:
                     _appendable(samples, key, dtype)
                 _append(self._ds(f"samples/{key}"), np.asarray(values))
                 values.clear()
+        self._flush_output()
         beat = _now()
         f.attrs["heartbeat"] = beat
         if run is not None:
@@ -272,6 +278,56 @@ class RunWriter:
         if self.lock is not None:
             self.lock.update(heartbeat=beat, step=int(run.step) if run else 0)
         self._last_flush = time.monotonic()
+
+    def _flush_output(self) -> None:
+        """Write what observers gave `run.output` since the last flush."""
+        for group in self.output.groups.values():
+            if group.path not in self._open:
+                self._open[group.path] = self.file.require_group(group.path)
+            g = self._open[group.path]
+            for key, value in group.attrs.items():
+                if g.attrs.get(key, None) is None or not _equal(g.attrs[key], value):
+                    g.attrs[key] = value
+            for name, (data, meaning, unit) in list(group.fixed.items()):
+                if name not in g:  # a resumed run keeps what it wrote
+                    ds = g.create_dataset(name, data=data, **_compressed(data.nbytes))
+                    _describe(ds, meaning, unit)
+                del group.fixed[name]
+            for name, series in group.series_by_name.items():
+                key = f"{group.path}/{name}"
+                ds = self._open.get(key)
+                if ds is None:
+                    ds = self._series_dataset(g, name, series)
+                    self._open[key] = ds
+                    series.written = ds.shape[0]
+                if series.pending:
+                    _append(ds, np.concatenate(series.pending))
+                    series.written = ds.shape[0]
+                    series.pending.clear()
+
+    @staticmethod
+    def _series_dataset(g, name, series):
+        if name in g:
+            ds = g[name]
+            if ds.dtype != series.dtype or ds.shape[1:] != series.shape:
+                raise ValueError(
+                    f"{series.path} exists with dtype {ds.dtype} and rows of "
+                    f"{ds.shape[1:]}; the observer now writes {series.dtype} rows "
+                    f"of {series.shape}"
+                )
+            return ds
+        ds = g.create_dataset(
+            name,
+            shape=(0, *series.shape),
+            maxshape=(None, *series.shape),
+            dtype=series.dtype,
+            chunks=(series.chunk_rows(), *series.shape),
+            compression="gzip",
+            compression_opts=4,
+            shuffle=True,
+        )
+        _describe(ds, series.meaning, series.unit)
+        return ds
 
     def _ds(self, key: str):
         """The open object at `key` (opened once, kept open with the file)."""
@@ -293,6 +349,24 @@ class RunWriter:
 
         self.file.visititems(visit)
         return out
+
+
+def _equal(a, b) -> bool:
+    try:
+        return bool(np.array_equal(np.asarray(a), np.asarray(b)))
+    except (TypeError, ValueError):
+        return False
+
+
+def _describe(ds, meaning: str, unit: str) -> None:
+    ds.attrs["meaning"] = meaning
+    ds.attrs["unit"] = unit
+
+
+def _compressed(nbytes: int) -> dict:
+    if nbytes < 1024:
+        return {}
+    return {"compression": "gzip", "compression_opts": 4, "shuffle": True}
 
 
 def _toml_value(value) -> str:

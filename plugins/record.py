@@ -1,0 +1,182 @@
+"""Recorded behaviour: what the swarm did, frame by frame, in the run file.
+
+The `[record]` table configures it. Every `every` steps (by default the
+run's length over `frames`, so a run records about 250 frames whatever its
+length) the recorder appends one frame to the run file's `/plugins/record`
+group, through `run.output` like any observer's data:
+
+- `step` (F,) int64: steps completed (frame 0 is the state after set-up);
+- `pose` (F, N, 3) float32: x, y (px) and heading (rad) of every robot;
+- `genome` (F, N) int64: the genome each robot runs;
+- `fitness` (F, N) float32: each robot's fitness so far in its evaluation
+  (the strategy's `current_fitness`; absent if the strategy has none);
+- `state.<name>` (F, N): every named per-robot array the components publish
+  in `world.robot_state` (the LED colour `led`, odNEAT's `energy`, a third
+  party's arrays alike), in its own dtype;
+- `item_pos` (F, M, 2) float32 and `item_active` (F, M) bool.
+
+The static scene is written once, so a reader needs no plugin to draw a
+run: `segments` (S, 4) wall segments, `item_colour` (M,), and the group's
+attributes `world`, `bounds`, `robot_radius`, `rays`, `ray_range`,
+`item_radius`, `item_footprint`, `item_colours`, `every`. One frame reads
+the swarm-wide arrays once: no per-robot Python.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+import attrs
+import numpy as np
+
+from swarmkit import Observer, at_least, hookimpl, param
+
+
+def _every(instance, attribute, value):
+    if value != "auto" and value < 0:
+        from swarmkit.params import InvalidParam
+
+        raise InvalidParam("every", f"must be 'auto' or an integer >= 0; got {value}")
+
+
+@attrs.frozen
+class RecordParams:
+    """Parameters of the `recorder` (the `[record]` table)."""
+
+    every: int | Literal["auto"] = param(
+        "auto",
+        help="steps between recorded frames; 0 records nothing; 'auto': the "
+        "run's steps divided by `frames`",
+        unit="steps",
+        validator=_every,
+    )
+    frames: int = param(
+        250, help="frames to record when every = 'auto'", validator=at_least(1)
+    )
+    poses: bool = param(True, help="record x, y and heading of every robot")
+    genomes: bool = param(True, help="record the genome id each robot runs")
+    fitness: bool = param(True, help="record each robot's current fitness")
+    states: tuple[str, ...] = param(
+        ("*",),
+        help="named per-robot arrays of world.robot_state to record ('*': all)",
+    )
+    items: bool = param(True, help="record item positions and presence")
+
+
+class Recorder(Observer):
+    """Records poses, genomes, fitness, per-robot states and items every K steps."""
+
+    name = "recorder"
+    Params = RecordParams
+    # the run file's handles: declared again by swarmkit_run_start on resume
+    transient = frozenset({"_group", "_series", "_states"})
+
+    def interval(self, steps: int) -> int:
+        """Steps between frames for a run of `steps` (0: no recording)."""
+        p = self.params
+        if p.every == "auto":
+            return max(1, math.ceil(steps / p.frames))
+        return int(p.every)
+
+    @hookimpl
+    def swarmkit_run_start(self, run):
+        every = self.interval(run.steps)
+        if every == 0 or run.output is None:
+            return
+        self._group = run.output.group("record")
+        if run.resumed_from is None:
+            self._scene(run, every)
+        self._declare(run)
+        if run.resumed_from is None:
+            self._frame(run, 0)
+        run.call_every(every, self._frame)
+
+    def _scene(self, run, every: int) -> None:
+        world, g = run.world, self._group
+        g.write(
+            "segments",
+            world.segments(),
+            meaning="wall segments x0, y0, x1, y1",
+            unit="px",
+        )
+        g.write("item_colour", world.item_colour, meaning="colour index of each item")
+        g.attrs.update(
+            world=run.scenario.setup.world.type,
+            bounds=np.asarray(world.bounds(), float),
+            robot_radius=world.radius,
+            rays=world.n_rays,
+            ray_range=world.ray_range,
+            item_radius=world.item_radius,
+            item_footprint=world.item_footprint,
+            item_colours=world.item_colours,
+            every=every,
+            meaning="recorded behaviour: one frame every `every` steps",
+        )
+
+    def _declare(self, run) -> None:
+        p, world, g = self.params, run.world, self._group
+        n, m = world.n, len(world.item_pos)
+        s = {
+            "step": g.series("step", np.int64, meaning="steps completed", unit="steps")
+        }
+        if p.poses:
+            s["pose"] = g.series(
+                "pose",
+                np.float32,
+                (n, 3),
+                meaning="x, y, heading of every robot",
+                unit="px, px, rad",
+            )
+        if p.genomes:
+            s["genome"] = g.series(
+                "genome", np.int64, (n,), meaning="genome each robot runs"
+            )
+        if p.fitness and run.strategy.current_fitness is not None:
+            s["fitness"] = g.series(
+                "fitness",
+                np.float32,
+                (n,),
+                meaning="fitness so far in the current evaluation",
+            )
+        wanted = sorted(world.robot_state) if "*" in p.states else list(p.states)
+        self._states = [k for k in wanted if k in world.robot_state]
+        for key in self._states:
+            arr = np.asarray(world.robot_state[key])
+            s[f"state.{key}"] = g.series(
+                f"state.{key}",
+                arr.dtype,
+                arr.shape,
+                meaning=f"world.robot_state['{key}']",
+            )
+        if p.items and m:
+            s["item_pos"] = g.series(
+                "item_pos", np.float32, (m, 2), meaning="item centres", unit="px"
+            )
+            s["item_active"] = g.series(
+                "item_active", np.bool_, (m,), meaning="the item is present"
+            )
+        self._series = s
+
+    def _frame(self, run, step: int) -> None:
+        world, s = run.world, self._series
+        s["step"].append(np.array([step], np.int64))
+        if "pose" in s:
+            pose = np.empty((world.n, 3), np.float32)
+            pose[:, :2] = world.pos
+            pose[:, 2] = world.heading
+            s["pose"].append(pose)
+        if "genome" in s:
+            s["genome"].append(run.strategy.genome_ids)
+        if "fitness" in s:
+            s["fitness"].append(run.strategy.current_fitness)
+        for key in self._states:
+            s[f"state.{key}"].append(world.robot_state[key])
+        if "item_pos" in s:
+            s["item_pos"].append(world.item_pos)
+            s["item_active"].append(world.item_active)
+
+
+@hookimpl
+def swarmkit_register_components():
+    return [Recorder]
