@@ -1,8 +1,8 @@
 """Recorded behaviour: what the swarm did, frame by frame, in the run file.
 
 The `[record]` table configures it. Every `every` steps (by default the
-run's length over `frames`, so a run records about 250 frames whatever its
-length) the recorder appends one frame to the run file's `/plugins/record`
+run's length over `frames`, at least 10, so a run records about 200 frames
+whatever its length) the recorder appends one frame to the run file's `/plugins/record`
 group, through `run.output` like any observer's data:
 
 - `step` (F,) int64: steps completed (frame 0 is the state after set-up);
@@ -47,12 +47,12 @@ class RecordParams:
     every: int | Literal["auto"] = param(
         "auto",
         help="steps between recorded frames; 0 records nothing; 'auto': the "
-        "run's steps divided by `frames`",
+        "run's steps divided by `frames` (at least 10)",
         unit="steps",
         validator=_every,
     )
     frames: int = param(
-        250, help="frames to record when every = 'auto'", validator=at_least(1)
+        200, help="frames to record when every = 'auto'", validator=at_least(1)
     )
     poses: bool = param(True, help="record x, y and heading of every robot")
     genomes: bool = param(True, help="record the genome id each robot runs")
@@ -62,6 +62,9 @@ class RecordParams:
         help="named per-robot arrays of world.robot_state to record ('*': all)",
     )
     items: bool = param(True, help="record item positions and presence")
+
+
+MIN_AUTO_EVERY = 10
 
 
 class Recorder(Observer):
@@ -75,8 +78,8 @@ class Recorder(Observer):
     def interval(self, steps: int) -> int:
         """Steps between frames for a run of `steps` (0: no recording)."""
         p = self.params
-        if p.every == "auto":
-            return max(1, math.ceil(steps / p.frames))
+        if p.every == "auto":  # at least 10: a frame costs a few arrays' copy
+            return max(MIN_AUTO_EVERY, math.ceil(steps / p.frames))
         return int(p.every)
 
     @hookimpl

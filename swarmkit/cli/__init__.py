@@ -1,0 +1,17 @@
+"""The `swarmkit` command: one module per group of commands, a thin `main`.
+
+- `running`: run, validate;
+- `inspecting`: info, plugins;
+- `analysis`: report, phylogeny, network;
+- `watching`: snapshot, replay.
+
+Domain errors (`SwarmkitError`) become one-paragraph messages and a
+non-zero exit here, and only here; the library raises them.
+"""
+
+from __future__ import annotations
+
+from . import analysis, inspecting, running, watching  # noqa: F401 (commands)
+from .base import main
+
+__all__ = ["main"]

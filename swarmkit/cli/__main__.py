@@ -1,0 +1,5 @@
+"""`python -m swarmkit.cli`."""
+
+from . import main
+
+main()
