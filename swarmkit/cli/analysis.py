@@ -82,8 +82,8 @@ def report(experiment, budget, target_frac, out, no_plots):
 @clean_errors
 def phylogeny(run_file, lineage_of, best, export_to, survivors, plot_to):
     """Summarise, trace, export or draw the phylogeny of RUN_FILE."""
-    from ..store import RunData
     from .. import lineage as lin
+    from ..store import RunData
 
     data = RunData(run_file)
     graph = data.phylogeny()
@@ -188,9 +188,9 @@ def network(run_file, genome_id, out):
     """Draw or export the network of genome GENOME_ID of RUN_FILE."""
     from pathlib import Path
 
+    from .. import lineage as lin
     from ..plugins import build_registry, make_manager
     from ..store import RunData
-    from .. import lineage as lin
 
     data = RunData(run_file)
     try:

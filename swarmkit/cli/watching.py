@@ -127,11 +127,13 @@ def _encode(renderer, frames: list[int], path: Path, fps: int, quiet: bool) -> i
         writer = imageio.get_writer(path, **options)
     except (OSError, ValueError, RuntimeError) as exc:
         raise click.ClickException(f"{path}: cannot write a video ({exc})") from None
-    with writer:
-        with click.progressbar(
+    with (
+        writer,
+        click.progressbar(
             frames, label="rendering", file=sys.stderr, hidden=quiet
-        ) as bar:
-            for i in bar:
-                renderer.draw(i)
-                writer.append_data(renderer.rgb())
+        ) as bar,
+    ):
+        for i in bar:
+            renderer.draw(i)
+            writer.append_data(renderer.rgb())
     return len(frames)
