@@ -67,8 +67,17 @@ class FrameRenderer:
     :param legend: draw a legend or colour bar (snapshots; off for videos).
     """
 
-    def __init__(self, run, colour_by="auto", trails=0, size=800, dpi=100,
-                 legend=True, strip=True, title=None):  # fmt: skip
+    def __init__(
+        self,
+        run,
+        colour_by="auto",
+        trails=0,
+        size=800,
+        dpi=100,
+        legend=True,
+        strip=True,
+        title=None,
+    ):
         self.run = run
         self.rec = run.recording()
         if "pose" not in self.rec.series:
@@ -79,8 +88,9 @@ class FrameRenderer:
         self.trails = max(0, int(trails))
         self.colour_by = self._choose(colour_by)
         self._prepare_colours()
-        self.fig = plt.figure(figsize=(size / dpi, size / dpi * (1.2 if strip else 1)),
-                              dpi=dpi)  # fmt: skip
+        self.fig = plt.figure(
+            figsize=(size / dpi, size / dpi * (1.2 if strip else 1)), dpi=dpi
+        )
         self._layout(strip, legend, title)
         self._trail: list[np.ndarray] = []
 
@@ -154,8 +164,9 @@ class FrameRenderer:
     def _layout(self, strip: bool, legend: bool, title) -> None:
         scene = self.rec.scene
         fig = self.fig
-        self.ax = fig.add_axes([0.02, 0.2 if strip else 0.02, 0.96, 0.76 if strip
-                                else 0.92])  # fmt: skip
+        self.ax = fig.add_axes(
+            [0.02, 0.2 if strip else 0.02, 0.96, 0.76 if strip else 0.92]
+        )
         ax = self.ax
         x0, y0, x1, y1 = scene["bounds"]
         pad = 0.02 * max(x1 - x0, y1 - y0)
@@ -172,24 +183,41 @@ class FrameRenderer:
         r, item_r = scene["robot_radius"], scene["item_radius"]
         n, m = self.rec.n_robots, self.rec.n_items
         self.items = EllipseCollection(
-            np.full(m, 2 * item_r), np.full(m, 2 * item_r), np.zeros(m), units="xy",
-            offsets=np.zeros((m, 2)), offset_transform=ax.transData,
+            np.full(m, 2 * item_r),
+            np.full(m, 2 * item_r),
+            np.zeros(m),
+            units="xy",
+            offsets=np.zeros((m, 2)),
+            offset_transform=ax.transData,
             facecolors=self.palette[scene["item_colour"] % len(self.palette)],
-            edgecolors="none", alpha=0.85,
-        )  # fmt: skip
+            edgecolors="none",
+            alpha=0.85,
+        )
         ax.add_collection(self.items)
         self.trail_lines = LineCollection([], lw=0.8, alpha=0.35)
         ax.add_collection(self.trail_lines)
         self.bodies = EllipseCollection(
-            np.full(n, 2 * r), np.full(n, 2 * r), np.zeros(n), units="xy",
-            offsets=np.zeros((n, 2)), offset_transform=ax.transData,
-            edgecolors="black", linewidths=0.5,
-        )  # fmt: skip
+            np.full(n, 2 * r),
+            np.full(n, 2 * r),
+            np.zeros(n),
+            units="xy",
+            offsets=np.zeros((n, 2)),
+            offset_transform=ax.transData,
+            edgecolors="black",
+            linewidths=0.5,
+        )
         ax.add_collection(self.bodies)
         self.headings = LineCollection([], colors="black", lw=0.9)
         ax.add_collection(self.headings)
-        self.clock = ax.text(x0, y1 + 2.2 * pad, "", va="center", ha="left",
-                             fontsize=9, family="monospace")  # fmt: skip
+        self.clock = ax.text(
+            x0,
+            y1 + 2.2 * pad,
+            "",
+            va="center",
+            ha="left",
+            fontsize=9,
+            family="monospace",
+        )
         self._scale_bar(x0, y0, x1, y1)
         if title:
             ax.set_title(title, fontsize=10)
@@ -205,10 +233,12 @@ class FrameRenderer:
                 length *= k
                 break
         xs, ys = x1 - length, y1 + 0.05 * width  # below the arena, right-aligned
-        self.ax.plot([xs, xs + length], [ys, ys], color="black", lw=2.5,
-                     solid_capstyle="butt")  # fmt: skip
-        self.ax.text(xs - 0.01 * width, ys, f"{length:g} px", ha="right",
-                     va="center", fontsize=8)  # fmt: skip
+        self.ax.plot(
+            [xs, xs + length], [ys, ys], color="black", lw=2.5, solid_capstyle="butt"
+        )
+        self.ax.text(
+            xs - 0.01 * width, ys, f"{length:g} px", ha="right", va="center", fontsize=8
+        )
 
     def _fitness_strip(self):
         run = self.run
@@ -238,9 +268,11 @@ class FrameRenderer:
         if self.norm is not None:
             label = "fitness so far" if key == "fitness" else key
             bar = self.fig.colorbar(
-                matplotlib.cm.ScalarMappable(self.norm, CONTINUOUS), ax=self.ax,
-                fraction=0.04, pad=0.01,
-            )  # fmt: skip
+                matplotlib.cm.ScalarMappable(self.norm, CONTINUOUS),
+                ax=self.ax,
+                fraction=0.04,
+                pad=0.01,
+            )
             bar.set_label(label, fontsize=8)
             return
         if self.categories:
@@ -248,12 +280,23 @@ class FrameRenderer:
             title = "LED colour" if key == "led" else key
         else:
             handles = [
-                Patch(color="white", label="colour = founder lineage"
-                      if key == "lineage" else "colour = genome")
-            ]  # fmt: skip
+                Patch(
+                    color="white",
+                    label="colour = founder lineage"
+                    if key == "lineage"
+                    else "colour = genome",
+                )
+            ]
             title = None
-        self.ax.legend(handles=handles, title=title, fontsize=7, title_fontsize=8,
-                       loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)  # fmt: skip
+        self.ax.legend(
+            handles=handles,
+            title=title,
+            fontsize=7,
+            title_fontsize=8,
+            loc="upper left",
+            bbox_to_anchor=(1.0, 1.0),
+            frameon=False,
+        )
 
     # -- drawing -------------------------------------------------------------------
     def draw(self, i: int) -> dict:
