@@ -259,8 +259,8 @@ class FrameRenderer:
         sf = run.swarm_fitness
         e = run._eval
         ends = np.zeros(len(sf))
-        for g in range(len(sf)):  # a generation ends when its last robot does
-            ends[g] = e["step"][e["generation"] == g].max()
+        inside = e["generation"] < len(sf)  # a generation ends with its last robot
+        np.maximum.at(ends, e["generation"][inside], e["step"][inside])
         return ends, sf, "swarm fitness"
 
     def _legend(self) -> None:
