@@ -140,27 +140,14 @@ def plot_network(graph, path, title: str = "") -> None:
     """
     import networkx as nx
 
+    from .networks import layout
+
     kinds = nx.get_node_attributes(graph, "kind")
-    ff = nx.DiGraph(
-        (a, b) for a, b, d in graph.edges(data=True)
-        if d.get("enabled", True) and not d.get("recurrent", False)
-    )  # fmt: skip
-    ff.add_nodes_from(graph)
-    depth = {n: 0 for n in graph if kinds[n] in ("bias", "input")}
-    if nx.is_directed_acyclic_graph(ff):
-        for n in nx.topological_sort(ff):
-            preds = [depth[p] for p in ff.predecessors(n) if p in depth]
-            if n not in depth:
-                depth[n] = 1 + max(preds, default=0)
-    last = max([d for n, d in depth.items() if kinds[n] == "hidden"], default=0) + 1
+    pos = layout(graph)
+    last = max((x for x, _ in pos.values()), default=1.0)
     columns: dict[float, list] = {}
-    for n in graph:
-        x = last if kinds[n] == "output" else depth.get(n, last / 2)
+    for n, (x, _) in pos.items():
         columns.setdefault(x, []).append(n)
-    pos = {}
-    for x, nodes in columns.items():
-        for i, n in enumerate(sorted(nodes, key=str)):
-            pos[n] = (x, i - (len(nodes) - 1) / 2)
     fig, ax = plt.subplots(
         figsize=(2 + 1.5 * last, 1 + 0.5 * max(map(len, columns.values())))
     )

@@ -41,22 +41,6 @@ def item_palette(colours: int):
     return plt.cm.RdYlGn(np.linspace(0.0, 1.0, colours))
 
 
-def founders_of(run) -> dict[int, int]:
-    """Genome id -> the founder it descends from along first parents."""
-    lin = run._lineage
-    ids = lin["genome"].tolist()
-    parent = dict.fromkeys(ids, -1)
-    edges = lin.get("edges")
-    if edges is not None and len(edges):
-        for p, c in sorted(edges.tolist(), key=lambda e: (e[1], e[0]), reverse=True):
-            parent[c] = p  # the smallest parent id wins: the first parent
-    root: dict[int, int] = {}
-    for g in sorted(ids):  # parents have smaller ids: their roots are known
-        p = parent.get(g, -1)
-        root[g] = g if p < 0 or p not in root else root[p]
-    return root
-
-
 class FrameRenderer:
     """One figure drawing the frames of a run's recording (see the module doc).
 
@@ -122,7 +106,7 @@ class FrameRenderer:
         self.categories: list[tuple[str, np.ndarray]] = []
         key = self.colour_by
         if key == "lineage":
-            self.founder = founders_of(self.run)
+            self.founder = self.run.founders()
         elif key not in ("genome",):
             name = "fitness" if key == "fitness" else f"state.{key}"
             values = self.rec.frames()[name]
@@ -243,25 +227,13 @@ class FrameRenderer:
     def _fitness_strip(self):
         run = self.run
         ax = self.fig.add_axes([0.1, 0.05, 0.86, 0.11])
-        steps, values, label = self._fitness_series(run)
-        ax.plot(steps, values, color="0.3", lw=1)
+        ax.plot(run.swarm_fitness_steps(), run.swarm_fitness, color="0.3", lw=1)
         ax.set_xlim(0, max(run.attrs["steps"], 1))
-        ax.set_ylabel(label, fontsize=7)
+        ax.set_ylabel("swarm fitness", fontsize=7)
         ax.set_xlabel("step", fontsize=7, labelpad=1)
         ax.tick_params(labelsize=7)
         ax.grid(alpha=0.3)
         return ax.axvline(0, color="tab:red", lw=1)
-
-    @staticmethod
-    def _fitness_series(run):
-        if run.fitness_is_sampled:
-            return run.samples()["step"], run.swarm_fitness, "swarm fitness"
-        sf = run.swarm_fitness
-        e = run._eval
-        ends = np.zeros(len(sf))
-        inside = e["generation"] < len(sf)  # a generation ends with its last robot
-        np.maximum.at(ends, e["generation"][inside], e["step"][inside])
-        return ends, sf, "swarm fitness"
 
     def _legend(self) -> None:
         key = self.colour_by

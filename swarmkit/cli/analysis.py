@@ -189,33 +189,14 @@ def network(run_file, genome_id, out):
     from pathlib import Path
 
     from .. import lineage as lin
-    from ..plugins import build_registry, make_manager
+    from ..networks import NoNetwork, genome_graph
     from ..store import RunData
 
     data = RunData(run_file)
     try:
-        values = data.genome(genome_id)
-    except KeyError as exc:
-        raise click.ClickException(exc.args[0]) from None
-    ctype = str(data.scenario.get("controller", {}).get("type", ""))
-    # installed plugins only: a module a run file names is never imported
-    registry = build_registry(make_manager())
-    try:
-        cls = registry.get("controller", ctype).cls
-    except KeyError as exc:
-        named = data.scenario.get("scenario", {}).get("plugins", [])
-        hint = (
-            f" The run names plugin modules {named} in scenario.plugins; swarmkit "
-            f"never imports code a run file names: install that plugin as a "
-            f"package (a swarmkit.plugins entry point) to draw its genomes."
-            if named
-            else ""
-        )
-        raise click.ClickException(f"{run_file}: {exc.args[0]}{hint}") from None
-    try:
-        graph = cls.genome_graph(values)
-    except (NotImplementedError, ValueError) as exc:
-        raise click.ClickException(f"{run_file}: genome {genome_id}: {exc}") from None
+        graph = genome_graph(data, genome_id)
+    except NoNetwork as exc:
+        raise click.ClickException(str(exc)) from None
     path = Path(out or f"{Path(run_file).with_suffix('')}-genome{genome_id}.png")
     if path.suffix.lower() in lin.EXPORT_FORMATS:
         lin.export(graph, path)

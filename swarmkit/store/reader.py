@@ -553,6 +553,36 @@ class RunData:
         n = int(np.argmin(complete)) if not complete.all() else len(complete)
         return rf[:n].sum(axis=1)
 
+    def swarm_fitness_steps(self) -> np.ndarray:
+        """The step at which each value of `swarm_fitness` was complete: the
+        sample steps of a sampled series, else the step at which the last
+        robot ended that generation's evaluation."""
+        if self.fitness_is_sampled:
+            return self._samples["step"]
+        n = len(self._generation_fitness())
+        e = self._eval
+        ends = np.zeros(n, np.int64)
+        inside = e["generation"] < n
+        np.maximum.at(ends, e["generation"][inside], e["step"][inside])
+        return ends
+
+    def founders(self) -> dict[int, int]:
+        """Genome id -> the founder it descends from along first parents
+        (the smallest parent id of a crossover child)."""
+        lin = self._lineage
+        ids = lin["genome"].tolist()
+        parent = dict.fromkeys(ids, -1)
+        edges = lin.get("edges")
+        if edges is not None and len(edges):
+            ordered = sorted(edges.tolist(), key=lambda e: (e[1], e[0]), reverse=True)
+            for p, c in ordered:
+                parent[c] = p  # the smallest parent id is written last and wins
+        root: dict[int, int] = {}
+        for g in sorted(ids):  # parents have smaller ids: their roots are known
+            p = parent.get(g, -1)
+            root[g] = g if p < 0 or p not in root else root[p]
+        return root
+
     @property
     def generations(self) -> int:
         """Number of generations completed by every robot."""
