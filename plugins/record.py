@@ -31,6 +31,7 @@ import attrs
 import numpy as np
 
 from swarmkit import Observer, at_least, hookimpl, param
+from swarmkit.behaviour import capture, scene_of, state_names
 
 
 def _every(instance, attribute, value):
@@ -96,25 +97,16 @@ class Recorder(Observer):
         run.call_every(every, self._frame)
 
     def _scene(self, run, every: int) -> None:
-        world, g = run.world, self._group
-        g.write(
-            "segments",
-            world.segments(),
-            meaning="wall segments x0, y0, x1, y1",
-            unit="px",
-        )
-        g.write("item_colour", world.item_colour, meaning="colour index of each item")
+        scene, g = scene_of(run.world), self._group
+        g.write("segments", scene.pop("segments"), meaning="wall segments x0, y0, "
+                "x1, y1", unit="px")  # fmt: skip
+        g.write("item_colour", scene.pop("item_colour"),
+                meaning="colour index of each item")  # fmt: skip
         g.attrs.update(
             world=run.scenario.setup.world.type,
-            bounds=np.asarray(world.bounds(), float),
-            robot_radius=world.radius,
-            rays=world.n_rays,
-            ray_range=world.ray_range,
-            item_radius=world.item_radius,
-            item_footprint=world.item_footprint,
-            item_colours=world.item_colours,
             every=every,
             meaning="recorded behaviour: one frame every `every` steps",
+            **scene,
         )
 
     def _declare(self, run) -> None:
@@ -142,8 +134,7 @@ class Recorder(Observer):
                 (n,),
                 meaning="fitness so far in the current evaluation",
             )
-        wanted = sorted(world.robot_state) if "*" in p.states else list(p.states)
-        self._states = [k for k in wanted if k in world.robot_state]
+        self._states = state_names(world, p.states)
         for key in self._states:
             arr = np.asarray(world.robot_state[key])
             s[f"state.{key}"] = g.series(
@@ -162,22 +153,12 @@ class Recorder(Observer):
         self._series = s
 
     def _frame(self, run, step: int) -> None:
-        world, s = run.world, self._series
+        p, s = self.params, self._series
         s["step"].append(np.array([step], np.int64))
-        if "pose" in s:
-            pose = np.empty((world.n, 3), np.float32)
-            pose[:, :2] = world.pos
-            pose[:, 2] = world.heading
-            s["pose"].append(pose)
-        if "genome" in s:
-            s["genome"].append(run.strategy.genome_ids)
-        if "fitness" in s:
-            s["fitness"].append(run.strategy.current_fitness)
-        for key in self._states:
-            s[f"state.{key}"].append(world.robot_state[key])
-        if "item_pos" in s:
-            s["item_pos"].append(world.item_pos)
-            s["item_active"].append(world.item_active)
+        frame = capture(run, self._states, poses=p.poses, genomes=p.genomes,
+                        fitness="fitness" in s, items="item_pos" in s)  # fmt: skip
+        for key, values in frame.items():
+            s[key].append(values)
 
 
 @hookimpl
