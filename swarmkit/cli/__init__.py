@@ -3,7 +3,8 @@
 - `running`: run, validate;
 - `inspecting`: info, plugins;
 - `analysis`: report, phylogeny, network;
-- `watching`: snapshot, replay.
+- `watching`: snapshot, replay;
+- `viewing`: view (and the live view of `run --view`).
 
 Domain errors (`SwarmkitError`) become one-paragraph messages and a
 non-zero exit here, and only here; the library raises them.
@@ -11,7 +12,7 @@ non-zero exit here, and only here; the library raises them.
 
 from __future__ import annotations
 
-from . import analysis, inspecting, running, watching  # noqa: F401 (commands)
+from . import analysis, inspecting, running, viewing, watching  # noqa: F401
 from .base import main
 
 __all__ = ["main"]

@@ -59,6 +59,11 @@ from .base import clean_errors, main
     metavar="ADDR",
     help="Dask scheduler, tcp://HOST:PORT (default: a local cluster).",
 )
+@click.option("--view", "live", is_flag=True,
+              help="Watch the run live in the browser (a single run).")  # fmt: skip
+@click.option("--port", type=click.IntRange(0, 65535), default=0,
+              help="Port of --view on 127.0.0.1 (default: a free one).")  # fmt: skip
+@click.option("--no-browser", is_flag=True, help="--view: print the address only.")
 @clean_errors
 def run(
     scenario,
@@ -73,6 +78,9 @@ def run(
     jobs,
     executor,
     scheduler,
+    live,
+    port,
+    no_browser,
 ):
     """Run SCENARIO: one run, or every sweep condition x replicate.
 
@@ -89,6 +97,11 @@ def run(
     narrowed = dict(_parse_axis(a) for a in axes)
     multi = replicates is not None and replicates > 1
     if multi or narrowed or is_experiment(sc, fixed):
+        if live:
+            raise click.ClickException(
+                f"{scenario}: --view shows one run, and this is an experiment; "
+                f"watch its runs afterwards with: swarmkit view FOLDER"
+            )
         _run_experiment(
             sc,
             out,
@@ -107,13 +120,20 @@ def run(
             "note: a single run executes here; --executor applies to experiments.",
             err=True,
         )
-    result = execute(
-        sc,
-        out=out,
-        overwrite=overwrite,
-        progress=not quiet,
-        notify=lambda text: click.echo(text, err=True),
-    )
+    feed = _live_view(port, not no_browser) if live else None
+    try:
+        result = execute(
+            sc,
+            out=out,
+            overwrite=overwrite,
+            observers=[feed] if feed else [],
+            progress=not quiet,
+            notify=lambda text: click.echo(text, err=True),
+        )
+    except BaseException:
+        if feed is not None:
+            feed.stopped("interrupted")
+        raise
     data = RunData(result.path)
     if result.reused:
         click.echo(
@@ -121,6 +141,24 @@ def run(
             f"complete); kept it. Use --overwrite to run it again."
         )
     click.echo(summary_text(data))
+    if feed is not None:
+        from .viewing import wait_for_ctrl_c
+
+        feed.finished(result.path)
+        click.echo(
+            "the run is complete; the viewer shows its file until Ctrl-C", err=True
+        )
+        wait_for_ctrl_c()
+
+
+def _live_view(port: int, browser: bool):
+    from ..viewer.live import LiveFeed
+    from ..viewer.server import Viewer
+    from .viewing import start_server
+
+    feed = LiveFeed()
+    start_server(Viewer(None, live=feed), port, browser)
+    return feed
 
 
 def _parse_axis(text: str) -> tuple[str, list]:

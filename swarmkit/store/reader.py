@@ -645,6 +645,17 @@ class RunData:
 
         return Recording(self.path)
 
+    def show(self, max_mb: float = 5.0, height: int = 760):
+        """The browser viewer of this run, inline in a notebook.
+
+        Returns an object that Jupyter displays (the self-contained export
+        in an iframe, frames decimated to `max_mb`); `.save(path)` writes
+        it as an HTML file.
+        """
+        from ..viewer.export import InlineViewer, export_html
+
+        return InlineViewer(export_html(self.path, max_mb), height)
+
     def plugin_data(self, name: str) -> dict:
         """What an observer wrote through `run.output.group(name)`.
 

@@ -136,6 +136,16 @@ class Recording:
             raise RunFileError(f"{self.path}: frames cannot be read ({exc}).") from None
         return out
 
+    def read(self, name: str) -> np.ndarray:
+        """Every frame of one series (e.g. `fitness`, `state.led`)."""
+        if name not in self.series:
+            raise KeyError(f"{self.path}: no recorded series {name!r}")
+        try:
+            with h5py.File(self.path, "r", locking=False) as f:
+                return f[f"{GROUP}/{name}"][()]
+        except (OSError, KeyError, ValueError, RuntimeError) as exc:
+            raise RunFileError(f"{self.path}: {name} cannot be read ({exc}).") from None
+
     def frame(self, i: int) -> dict[str, np.ndarray]:
         """Frame `i` (negative counts from the end) as a dict of arrays."""
         if not -self.n_frames <= i < self.n_frames:
