@@ -77,8 +77,8 @@ def export_html(path, max_mb: float = DEFAULT_MAX_MB) -> str:
     if fixed + 2 * per_frame > cap:
         raise SwarmkitError(
             f"{view.path}: even two frames do not fit in {max_mb:g} MB "
-            f"(about {fixed / 1e6:.1f} MB of scene and fitness, {per_frame / 1e6:.2f} "
-            f"MB a frame); raise --max-size."
+            f"(the page, scene and fitness take {fixed / 1e6:.3g} MB, a frame "
+            f"{per_frame / 1e6:.3g} MB); raise --max-size."
         )
     last = rec.frame(-1)
     final = last["genome"].tolist() if "genome" in last else []

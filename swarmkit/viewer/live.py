@@ -18,6 +18,9 @@ from ..behaviour import capture, scene_of, state_names
 from ..plugins import hookimpl
 from .payload import plain
 
+#: steps between looks at the clock (a frame is shared at most `rate` a second)
+TICK_STEPS = 5
+
 
 class LiveFeed:
     """Shares a run's newest frame with the viewer's server thread."""
@@ -62,7 +65,8 @@ class LiveFeed:
             self._meta = meta
             self.status = "running"
         self._share(run, run.step)
-        run.call_every(1, self._tick)
+        # a look at the clock every few steps: every step cost ~5 % at N = 8
+        run.call_every(TICK_STEPS, self._tick)
 
     def _tick(self, run, step: int) -> None:
         now = time.monotonic()

@@ -463,7 +463,7 @@
       else if (name.startsWith("state.") && name !== "state.led") opts.push({ key: name.slice(6), kind: "continuous", lo: Infinity, hi: -Infinity, label: name.slice(6) });
     }
     V.meta = { ...meta, steps: [], chunk: 1, colour_options: opts, fitness: null };
-    V.live.fitness = { steps: [], values: [], label: "mean fitness so far (live)" };
+    V.live.fitness = { steps: [], values: [], label: "mean fitness (live)" };
     fillColourPicker();
     $("run-title").textContent = meta.title;
   }
@@ -491,7 +491,7 @@
     drawLegend();
   }
   async function openRun(source, key) {
-    V.source = source; V.runKey = key; V.chunks = new Map(); V.selected = null; V.details = null;
+    V.source = source; V.runKey = null; V.chunks = new Map(); V.selected = null; V.details = null;
     V.meta = await source.meta();
     const m = V.meta;
     $("run-title").textContent = m.title;
@@ -501,6 +501,7 @@
     fillColourPicker();
     V.frame = 0;
     await show(0);
+    V.runKey = key; // after the first frame of this run is drawn
   }
   function wire() {
     $("play").addEventListener("click", () => setPlaying(!V.playing));
