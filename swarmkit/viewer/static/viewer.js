@@ -183,6 +183,7 @@
     f.pose.forEach(([x, y, a], k) => {
       const px = t.x(x), py = t.y(y);
       ctx.fillStyle = colours[k]; ctx.beginPath(); ctx.arc(px, py, r, 0, 2 * Math.PI); ctx.fill();
+      ctx.strokeStyle = "#222"; ctx.lineWidth = Math.max(0.6, 0.6 * d); ctx.stroke(); // robots, not items
       ctx.strokeStyle = luminance(colours[k]) > 0.5 ? "#000" : "#fff"; ctx.lineWidth = Math.max(1, 0.9 * d);
       ctx.beginPath(); ctx.moveTo(px, py); ctx.lineTo(px + r * Math.cos(a), py + r * Math.sin(a)); ctx.stroke();
     });
