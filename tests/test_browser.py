@@ -250,6 +250,13 @@ def test_the_run_picker_switches_runs(browser, tmp_path):
          "--quiet"], capture_output=True, text=True, preexec_fn=default_signals,
     )  # fmt: skip
     assert res.returncode == 0, res.stderr
+    # an index from someone else: its labels are shown as text, never as HTML
+    index = folder / "index.csv"
+    rows = index.read_text().splitlines()
+    cond = rows[0].split(",").index("condition")
+    cells = rows[2].split(",")
+    cells[cond] = "<img src=x onerror=window.pwned=1>"
+    index.write_text("\n".join([*rows[:2], ",".join(cells), *rows[3:]]) + "\n")
     viewer = Viewer(folder)
     server = ViewerServer(viewer)
     server.start()
@@ -260,6 +267,8 @@ def test_the_run_picker_switches_runs(browser, tmp_path):
             len(picker.options) == 2
             and browser.find_element("id", "run-picker").is_displayed()
         )
+        assert picker.options[1].text.startswith("<img src=x")
+        assert browser.execute_script("return window.pwned") is None
         picker.select_by_value("1")
         wait_for(browser, "return window.swarmkitViewer.state().run === '1'")
         second = Path(viewer._runs[1]["file"])

@@ -103,6 +103,12 @@ def test_the_server_answers_the_page_and_refuses_the_rest(server, recorded):
     assert frames["step"] == [40, 60, 80]
     for bad in ("/static/../../etc/passwd", "/static/index.py", "/nothing"):
         assert get(server, bad)[0] == 404
+    rebound = urllib.request.Request(
+        server.url + "api/runs", headers={"Host": "evil.example:80"}
+    )
+    with pytest.raises(urllib.error.HTTPError) as refused:
+        urllib.request.urlopen(rebound, timeout=10)
+    assert refused.value.code == 403
     status, _, body = get(server, "/api/meta?run=7")
     assert status == 400 and "no run" in json.loads(body)["error"]
     status, _, body = get(server, "/api/robot?run=0&genome=x")

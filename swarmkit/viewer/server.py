@@ -14,7 +14,8 @@ listens on 127.0.0.1 only. Routes (all GET):
 
 Errors come back as JSON `{"error": "..."}` with status 400/404, and the
 page shows them; nothing a request asks for can read outside the files on
-offer.
+offer, and a request whose Host is not 127.0.0.1 or localhost (DNS
+rebinding) is refused.
 """
 
 from __future__ import annotations
@@ -117,6 +118,10 @@ class Handler(BaseHTTPRequestHandler):
         url = urlparse(self.path)
         query = parse_qs(url.query)
         viewer: Viewer = self.server.viewer
+        port = self.server.server_address[1]
+        if self.headers.get("Host") not in (f"127.0.0.1:{port}", f"localhost:{port}"):
+            # a page elsewhere that rebinds its name to 127.0.0.1 gets nothing
+            return self._error(HTTPStatus.FORBIDDEN, "unexpected Host header")
         try:
             if url.path in ("/", "/index.html"):
                 return self._text(static_text("index.html"), ".html")

@@ -31,6 +31,10 @@
     if (colours <= 1) return "#8c8c8c";
     return ramp(RDYLGN, (((k % colours) + colours) % colours) / (colours - 1));
   }
+  // every text from a run file goes through esc() before it meets innerHTML:
+  // a run file (or an experiment's index) may come from anyone
+  const ESC = { "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;", "'": "&#39;" };
+  function esc(v) { return String(v).replace(/[&<>"']/g, (c) => ESC[c]); }
   function mod(a, n) { return ((a % n) + n) % n; }
   function luminance(css) {
     const m = css.startsWith("#") ? hex(css) : css.match(/\d+/g).map(Number);
@@ -258,6 +262,7 @@
     ctx.moveTo(X(step), box.t); ctx.lineTo(X(step), box.b); ctx.stroke();
     V.cursorStep = step;
   }
+  function fmtValue(v) { return typeof v === "number" && !Number.isInteger(v) ? fmt(v) : v; }
   function fmt(v) { return Math.abs(v) >= 1000 || Math.abs(v) < 0.01 && v !== 0 ? v.toExponential(2) : (+v.toFixed(3)).toString(); }
 
   // ---- legend -------------------------------------------------------------------
@@ -268,11 +273,11 @@
       el.innerHTML = "LED colour:" + Array.from({ length: o.categories }, (_, k) =>
         `<span class="swatch" style="background:${itemColour(k, V.meta.scene.item_colours)}"></span>${k}`).join("");
     } else if (o.kind === "categorical") {
-      let html = `${o.label}:`;
+      let html = `${esc(o.label)}:`;
       for (let v = o.lo; v <= o.hi; v++) html += `<span class="swatch" style="background:${TAB20[mod(v - o.lo, 20)]}"></span>${v}`;
       el.innerHTML = html;
     } else if (o.kind === "continuous") {
-      el.innerHTML = `${o.label}: ${fmt(o.lo)}<span class="bar" style="background:linear-gradient(to right,${VIRIDIS.join(",")})"></span>${fmt(o.hi)}`;
+      el.innerHTML = `${esc(o.label)}: ${fmt(o.lo)}<span class="bar" style="background:linear-gradient(to right,${VIRIDIS.join(",")})"></span>${fmt(o.hi)}`;
     } else el.textContent = o.kind === "lineage" ? "colour: the founder each robot's genome descends from" : "colour: the genome each robot runs";
   }
 
@@ -327,12 +332,12 @@
     const g = f.genome ? f.genome[k] : null;
     const rows = [["robot", k], ["genome", g === null ? "not recorded" : g]];
     if (f.fitness) rows.push(["fitness so far", f.fitness[k] === null ? "–" : fmt(f.fitness[k])]);
-    for (const key of Object.keys(f)) if (key.startsWith("state.")) rows.push([key.slice(6), f[key][k]]);
+    for (const key of Object.keys(f)) if (key.startsWith("state.")) rows.push([key.slice(6), fmtValue(f[key][k])]);
     const [x, y, a] = f.pose[k];
     rows.push(["x, y (px)", `${x.toFixed(1)}, ${y.toFixed(1)}`], ["heading (rad)", a.toFixed(2)]);
-    let html = "<table>" + rows.map(([a, b]) => `<tr><td>${a}</td><td data-key="${a}">${b}</td></tr>`).join("") + "</table>";
+    let html = "<table>" + rows.map(([a, b]) => `<tr><td>${esc(a)}</td><td data-key="${esc(a)}">${esc(b)}</td></tr>`).join("") + "</table>";
     html += `<div id="ancestry"></div>`;
-    if (V.meta.network_note && V.mode !== "live") html += `<p class="note">network: ${V.meta.network_note}</p>`;
+    if (V.meta.network_note && V.mode !== "live") html += `<p class="note">network: ${esc(V.meta.network_note)}</p>`;
     info.innerHTML = html;
     const note = V.meta.network_note;
     $("draw-network").hidden = g === null || V.mode === "live" || Boolean(note);
@@ -484,7 +489,7 @@
   // ---- start-up -----------------------------------------------------------------
   function fillColourPicker() {
     const sel = $("colour-by"), opts = V.meta.colour_options;
-    sel.innerHTML = opts.map((o) => `<option value="${o.key}">${o.key}</option>`).join("");
+    sel.innerHTML = opts.map((o) => `<option value="${esc(o.key)}">${esc(o.key)}</option>`).join("");
     if (V.colourBy === "auto" || !opts.some((o) => o.key === V.colourBy)) {
       V.colourBy = opts.some((o) => o.key === "led") ? "led" : (opts[0] || { key: "none" }).key;
     }
@@ -550,7 +555,7 @@
         await livePoll();
       } else {
         const picker = $("run-picker");
-        picker.innerHTML = info.runs.map((r) => `<option value="${r.key}">${r.label}</option>`).join("");
+        picker.innerHTML = info.runs.map((r) => `<option value="${esc(r.key)}">${esc(r.label)}</option>`).join("");
         $("run-picker-label").hidden = info.runs.length < 2;
         await openRun(new HttpSource(info.runs[0].key), info.runs[0].key);
       }
