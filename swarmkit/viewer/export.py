@@ -94,6 +94,7 @@ def export_html(path, max_mb: float = DEFAULT_MAX_MB) -> str:
         phylogeny = _phylogeny(view, shown) if "genome" in frames else {}
         meta["steps"] = frames["step"]
         meta["decimated"] = stride if stride > 1 else None
+        meta["recorded_frames"] = rec.n_frames
         meta["chunk"] = max(1, len(frames["step"]))
         run = {"meta": meta, "frames": frames, "phylogeny": phylogeny,
                "networks": nets, "network_note": note}  # fmt: skip

@@ -501,8 +501,10 @@
     V.meta = await source.meta();
     const m = V.meta;
     $("run-title").textContent = m.title;
-    const decimated = m.decimated ? `, every ${m.decimated}th recorded frame` : "";
-    $("run-info").textContent = `${m.file} · ${m.n_robots} robots · ${m.steps.length} frames every ${m.scene.every} steps${decimated} · seed ${m.seed} · ${m.status}`;
+    const frames = m.decimated
+      ? `${m.steps.length} frames every ${m.scene.every * m.decimated} steps (1 in ${m.decimated} of the ${m.recorded_frames} recorded, to fit the export's size cap)`
+      : `${m.steps.length} frames every ${m.scene.every} steps`;
+    $("run-info").textContent = `${m.file} · ${m.n_robots} robots · ${frames} · seed ${m.seed} · ${m.status}`;
     $("robot-hint").hidden = false; $("robot-info").hidden = true; $("draw-network").hidden = true; $("network-box").hidden = true;
     fillColourPicker();
     V.frame = 0;
