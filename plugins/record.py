@@ -12,7 +12,8 @@ group, through `run.output` like any observer's data:
   (the strategy's `current_fitness`; absent if the strategy has none);
 - `state.<name>` (F, N): every named per-robot array the components publish
   in `world.robot_state` (the LED colour `led`, odNEAT's `energy`, a third
-  party's arrays alike), in its own dtype;
+  party's arrays alike), floats as float32, integers and booleans in their
+  own dtype;
 - `item_pos` (F, M, 2) float32 and `item_active` (F, M) bool.
 
 The static scene is written once, so a reader needs no plugin to draw a
@@ -137,9 +138,12 @@ class Recorder(Observer):
         self._states = state_names(world, p.states)
         for key in self._states:
             arr = np.asarray(world.robot_state[key])
+            # floats as float32, like poses: seven digits are plenty to see
+            # a run by, and float64 doubled odNEAT's recordings
+            dtype = np.float32 if arr.dtype.kind == "f" else arr.dtype
             s[f"state.{key}"] = g.series(
                 f"state.{key}",
-                arr.dtype,
+                dtype,
                 arr.shape,
                 meaning=f"world.robot_state['{key}']",
             )

@@ -169,3 +169,28 @@ def test_call_every_falls_on_multiples_and_refuses_zero(small):
     run.status = "running"
     run._loop()
     assert calls == list(range(30, 401, 30))
+
+
+def test_periodic_flushes_write_whole_chunks_and_waste_no_space(tmp_path, monkeypatch):
+    """A flush at every sample must not rewrite the recording's partial
+    chunk each time (every rewrite left the old copy as dead space)."""
+    import h5py
+
+    from swarmkit.store import writer
+
+    monkeypatch.setattr(writer.RunWriter.__init__, "__defaults__", (0.0,))
+    data = testing.small_scenario(scenario__steps=4000, scenario__sample_every=20)
+    data["record"] = {"every": 20}
+    sizes, stored = {}, 0
+    for every in (20, 0):
+        data["record"]["every"] = every
+        path = swarmkit.run(data, out=tmp_path / str(every))
+        sizes[every] = path.stat().st_size
+        if every:
+            with h5py.File(path) as f:
+                group = f["plugins/record"]
+                assert len(group["step"]) == 201  # every frame reached the file
+                stored = sum(d.id.get_storage_size() for d in group.values())
+    # the growth is the recording's own data plus a few KB of metadata per
+    # dataset, not 200 rewritten copies of it
+    assert sizes[20] - sizes[0] < stored + 8 * 4096

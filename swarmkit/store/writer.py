@@ -163,7 +163,7 @@ class RunWriter:
         for key, value in measures.items():
             self._samples.setdefault(key, []).append(value)
         if time.monotonic() - self._last_flush >= self.flush_seconds:
-            self._guarded(self._flush, run)
+            self._guarded(lambda r: self._flush(r, whole_chunks=True), run)
 
     @hookimpl
     def swarmkit_checkpoint(self, run, step):
@@ -240,7 +240,9 @@ class RunWriter:
         datasets = len(self._samples) + 20
         return n + min(size, datasets * CHUNK_ROWS * 8) + 64 * 1024
 
-    def _flush(self, run=None) -> None:
+    def _flush(self, run=None, whole_chunks: bool = False) -> None:
+        """Write everything buffered; `whole_chunks`: observers' series only
+        in whole chunks (periodic flushes: see `_flush_output`)."""
         f = self.file
         size = self.files.part.stat().st_size if self.files.part.exists() else 0
         need = self._pending_bytes(size)
@@ -268,7 +270,7 @@ class RunWriter:
                     _appendable(samples, key, dtype)
                 _append(self._ds(f"samples/{key}"), np.asarray(values))
                 values.clear()
-        self._flush_output()
+        self._flush_output(whole_chunks)
         beat = _now()
         f.attrs["heartbeat"] = beat
         if run is not None:
@@ -279,8 +281,14 @@ class RunWriter:
             self.lock.update(heartbeat=beat, step=int(run.step) if run else 0)
         self._last_flush = time.monotonic()
 
-    def _flush_output(self) -> None:
-        """Write what observers gave `run.output` since the last flush."""
+    def _flush_output(self, whole_chunks: bool = False) -> None:
+        """Write what observers gave `run.output` since the last flush.
+
+        With `whole_chunks`, a series writes only rows that fill its chunks
+        and keeps the rest for later: rewriting a compressed, partly filled
+        chunk at every periodic flush leaves the old copy as dead space in
+        the file. Checkpoints and the end of a run write everything.
+        """
         for group in self.output.groups.values():
             if group.path not in self._open:
                 self._open[group.path] = self.file.require_group(group.path)
@@ -301,9 +309,16 @@ class RunWriter:
                     self._open[key] = ds
                     series.written = ds.shape[0]
                 if series.pending:
-                    _append(ds, np.concatenate(series.pending))
-                    series.written = ds.shape[0]
+                    rows = np.concatenate(series.pending)
                     series.pending.clear()
+                    if whole_chunks:
+                        keep = (series.written + len(rows)) % ds.chunks[0]
+                        if keep:
+                            series.pending.append(rows[len(rows) - keep :])
+                            rows = rows[: len(rows) - keep]
+                    if len(rows):
+                        _append(ds, rows)
+                        series.written = ds.shape[0]
 
     @staticmethod
     def _series_dataset(g, name, series):
