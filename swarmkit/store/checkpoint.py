@@ -250,20 +250,32 @@ def read_tree(group: h5py.Group, where: str) -> dict:
 # -- the checkpoint file --------------------------------------------------------
 
 
-def write_checkpoint(files: RunFiles, part: h5py.File, run, lengths: dict) -> None:
+def write_checkpoint(
+    files: RunFiles, part: h5py.File, run, lengths: dict, pending: dict | None = None
+) -> None:
     """Copy the flushed working file and add the run's state; replace atomically.
 
     :param part: the open working file, flushed.
     :param lengths: dataset path -> rows written (checked when resuming).
+    :param pending: dataset path -> rows not yet in the working file, which
+        the copy gets (appended series the writer writes in whole chunks).
     """
+    pending = pending or {}
     state = run.checkpoint_state()
     size = files.part.stat().st_size
-    need = size + tree_bytes(state)
+    need = size + tree_bytes(state) + sum(a.nbytes for a in pending.values())
     ensure_space(files.checkpoint_tmp, need, "the checkpoint", need)
     tmp = files.checkpoint_tmp
     try:
         copy_bytes(files.part, tmp)
         with _writing(tmp) as (f, keep):
+            lengths = dict(lengths)
+            for key, rows in pending.items():
+                ds = f[key]
+                n = ds.shape[0]
+                ds.resize(n + len(rows), axis=0)
+                ds[n:] = rows
+                lengths[key] = n + len(rows)
             group = f.create_group("checkpoint")
             keep.append(group)
             group.attrs.update(

@@ -170,8 +170,20 @@ class RunWriter:
         self._guarded(self._checkpoint, run)
 
     def _checkpoint(self, run) -> None:
-        self._flush(run)
-        ckpt.write_checkpoint(self.files, self.file, run, self._lengths())
+        # observers' partial chunks go into the checkpoint's copy only, so
+        # the working file never holds a partial chunk it will rewrite
+        self._flush(run, whole_chunks=True)
+        ckpt.write_checkpoint(
+            self.files, self.file, run, self._lengths(), self._pending_rows()
+        )
+
+    def _pending_rows(self) -> dict[str, np.ndarray]:
+        out = {}
+        for group in self.output.groups.values():
+            for name, series in group.series_by_name.items():
+                if series.pending:
+                    out[f"{group.path}/{name}"] = np.concatenate(series.pending)
+        return out
 
     @hookimpl(trylast=True)  # after the observers that write through it
     def swarmkit_run_end(self, run, status, error):
