@@ -206,3 +206,30 @@ def test_the_live_feed_leaves_the_run_file_unchanged(tmp_path):
         atol=0.001,
     )
     assert "frame" not in feed.poll(first["seq"])  # nothing newer
+
+
+def test_the_view_command_serves_until_ctrl_c_and_refuses_a_busy_port(recorded):
+    import re
+    import signal
+    import subprocess
+    import sys
+
+    from conftest import default_signals
+
+    cmd = [sys.executable, "-m", "swarmkit.cli", "view", str(recorded), "--no-browser"]
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=default_signals)  # fmt: skip
+    try:
+        line = proc.stderr.readline()
+        url = re.search(r"http://127\.0\.0\.1:(\d+)/", line)
+        assert url, line
+        with urllib.request.urlopen(url.group(0) + "api/runs", timeout=10) as r:
+            assert json.loads(r.read())["runs"][0]["label"] == recorded.name
+        busy = subprocess.run([*cmd, "--port", url.group(1)], capture_output=True,
+                              text=True, preexec_fn=default_signals)  # fmt: skip
+        assert busy.returncode == 1 and "Traceback" not in busy.stderr
+        assert f"cannot listen on 127.0.0.1:{url.group(1)}" in busy.stderr
+    finally:
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=20)
+    assert proc.returncode == 0 and "viewer stopped" in err
