@@ -98,10 +98,14 @@ def run_seed(seed: int, position: Sequence[int], replicate: int) -> int:
     return int(seq.generate_state(1, np.uint64)[0] >> np.uint64(1))
 
 
-def is_experiment(scenario: Scenario, fixed: Sequence[str] = ()) -> bool:
-    """True if the scenario has open sweep axes or several replicates."""
+def is_experiment(
+    scenario: Scenario, fixed: Sequence[str] = (), replicates: int | None = None
+) -> bool:
+    """True if the scenario has open sweep axes or several replicates
+    (`replicates`, when given, replaces the scenario's)."""
     open_axes = [k for k in scenario.sweep if k not in fixed]
-    return bool(open_axes) or scenario.meta.replicates > 1
+    n = scenario.meta.replicates if replicates is None else replicates
+    return bool(open_axes) or n > 1
 
 
 def plan(
@@ -189,10 +193,14 @@ def check_folder(folder: Path, scenario: Scenario, overwrite: bool) -> None:
     if overwrite or not folder.exists():
         return
     if not marker.exists():
-        if any(folder.rglob("*.h5")):
+        # single runs of the scenario (its default folder is the same) sit at
+        # the top level and never collide with the condition folders
+        stray = [p for p in folder.rglob("*.h5") if p.parent != folder]
+        if stray:
             raise OutputError(
                 f"{folder} already holds run files that are not part of an "
-                f"experiment; use another --out folder, or --overwrite."
+                f"experiment (such as {stray[0]}); use another --out folder, "
+                f"or --overwrite."
             )
         return
     from .scenario import load_scenario

@@ -256,6 +256,30 @@ def test_single_run_when_every_axis_is_fixed(tmp_path):
     )
     assert res.exit_code == 0, res.output
     assert Path(tmp_path / "small-seed3.h5").exists()
+    # the README's order: the single run, then the experiment, same folder
+    res = CliRunner().invoke(
+        main, ["run", str(path), "--quiet", "--out", str(tmp_path), "--replicates", "2"]
+    )
+    assert res.exit_code == 0, res.output
+    assert len(read_index(tmp_path)) == 6 and (tmp_path / "small-seed3.h5").exists()
+    # --replicates 1 with every axis fixed is a single run again
+    data = scenario()
+    data["scenario"]["replicates"] = 3
+    path.write_text(tomli_w.dumps(data))
+    res = CliRunner().invoke(
+        main, ["run", str(path), "--quiet", "--out", str(tmp_path / "one"),
+               "--set", f"{AXIS}=0.5", "--replicates", "1"],
+    )  # fmt: skip
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "one" / "small-seed1.h5").exists()
+    assert not (tmp_path / "one" / "index.csv").exists()
+
+
+def test_a_folder_with_run_files_in_subfolders_is_refused(tmp_path):
+    (tmp_path / "elsewhere").mkdir()
+    swarmkit.run(testing.small_scenario(scenario__steps=50), out=tmp_path / "elsewhere")
+    with pytest.raises(OutputError, match="not part of an experiment"):
+        run_experiment(load_scenario(scenario()), out=tmp_path, replicates=1)
 
 
 def test_ctrl_c_stops_an_experiment_and_keeps_what_finished(tmp_path):

@@ -95,8 +95,7 @@ def run(
     sc = prepare_scenario(scenario, seed=seed, steps=steps, overrides=list(overrides))
     fixed = [o.split("=", 1)[0].strip() for o in overrides]
     narrowed = dict(_parse_axis(a) for a in axes)
-    multi = replicates is not None and replicates > 1
-    if multi or narrowed or is_experiment(sc, fixed):
+    if narrowed or is_experiment(sc, fixed, replicates):
         if live:
             raise click.ClickException(
                 f"{scenario}: --view shows one run, and this is an experiment; "
