@@ -26,9 +26,11 @@ ROOT = Path(__file__).resolve().parent.parent
 def one(
     scenario: Path, every: int, steps: int | None, out: Path
 ) -> tuple[float, float]:
+    from _common import one_condition
+
     import swarmkit
 
-    overrides = {"scenario.checkpoint_every": every}
+    overrides = one_condition(scenario) | {"scenario.checkpoint_every": every}
     cpu0 = resource.getrusage(resource.RUSAGE_SELF).ru_utime
     start = time.perf_counter()
     swarmkit.run(scenario, out=out, steps=steps, overrides=overrides, overwrite=True)

@@ -31,12 +31,15 @@ SCENARIOS = [
 
 
 def one(name: str, record: bool, steps, out: Path) -> tuple[float, float, int]:
+    from _common import one_condition
+
     import swarmkit
 
-    overrides = {} if record else {"record.every": 0}
+    scenario = ROOT / "scenarios" / f"{name}.toml"
+    overrides = one_condition(scenario) | ({} if record else {"record.every": 0})
     start, cpu = time.perf_counter(), time.process_time()
     path = swarmkit.run(
-        ROOT / "scenarios" / f"{name}.toml",
+        scenario,
         out=out,
         steps=steps,
         overrides=overrides,

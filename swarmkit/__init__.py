@@ -29,6 +29,7 @@ from .components import (
     Variation,
 )
 from .errors import (
+    ExperimentFailed,
     OutputError,
     PluginError,
     RunFailed,
@@ -58,12 +59,66 @@ def run(scenario, *, seed=None, out=None, overrides=None, steps=None, **options)
     :param steps: run length override (default: `scenario.steps`).
     :param options: `overwrite=True` to replace a different run in the way,
         `observers=[...]` extra observer objects for this run.
+
+    A scenario whose `[sweep]` has axes that `overrides` leaves open is an
+    experiment: `run` refuses it (ScenarioError) and `run_experiment` runs
+    it. The scenario's `replicates` are for `run_experiment` too.
     """
     from .runner import run_scenario
 
     return run_scenario(
         scenario, seed=seed, out=out, overrides=overrides, steps=steps, **options
     )
+
+
+def run_experiment(
+    scenario,
+    *,
+    out=None,
+    seed=None,
+    steps=None,
+    replicates=None,
+    axes=None,
+    overrides=None,
+    jobs=1,
+    executor="local",
+    scheduler=None,
+    overwrite=False,
+    progress=None,
+):
+    """Run an experiment (every sweep condition x replicate) like `swarmkit
+    run`; return its `swarmkit.report.Experiment` (as `load_experiment`).
+
+    :param scenario: a path to a TOML file, or a dict with the same layout.
+    :param out: the experiment folder (default: `runs/<scenario name>`).
+    :param seed: root seed; each run's seed derives from it and its position.
+    :param steps: run length override.
+    :param replicates: runs per condition (default: `scenario.replicates`).
+    :param axes: sweep key -> the values to run (like `--axis`).
+    :param overrides: dotted key -> value, or "key=value" strings (like
+        `--set`); an overridden sweep key is fixed to that value.
+    :param jobs: runs at a time; `executor` "local" (processes) or "dask"
+        (`scheduler` "tcp://host:port", or a local cluster).
+    :param progress: optional callable receiving a dict (done, running,
+        failed, total, eta_s) as runs finish.
+
+    Running it again keeps complete runs and redoes the others. Runs that
+    fail do not stop the rest; if any failed, `ExperimentFailed` is raised
+    after all have run, with the experiment and the errors attached.
+    """
+    from .experiment import run_experiment as _run
+    from .runner import override_keys, prepare_scenario
+
+    sc = prepare_scenario(scenario, seed=seed, steps=steps, overrides=overrides)
+    result = _run(
+        sc, out=out, fixed=override_keys(overrides), axes=axes,
+        replicates=replicates, executor=executor, jobs=jobs,
+        scheduler=scheduler, overwrite=overwrite, progress=progress,
+    )  # fmt: skip
+    experiment = load_experiment(result.folder)
+    if result.failed:
+        raise ExperimentFailed(experiment, result.errors, result.total)
+    return experiment
 
 
 def load(path):
@@ -94,6 +149,7 @@ __all__ = [
     "Marker",
     "NoParams",
     "Observer",
+    "ExperimentFailed",
     "OutputError",
     "PluginError",
     "RunFailed",
@@ -118,4 +174,5 @@ __all__ = [
     "load_experiment",
     "param",
     "run",
+    "run_experiment",
 ]

@@ -114,3 +114,21 @@ def closest(name: str, known: Iterable[str]) -> str:
     """Return ' Did you mean X?' for the closest known name, or ''."""
     match = difflib.get_close_matches(name, list(known), n=1, cutoff=0.6)
     return f" Did you mean '{match[0]}'?" if match else ""
+
+
+class ExperimentFailed(SwarmkitError):
+    """Some runs of an experiment failed; the others completed.
+
+    `experiment` is the loaded experiment (complete runs), `errors` a tuple
+    of (run file, error) pairs.
+    """
+
+    def __init__(self, experiment, errors, total: int):
+        self.experiment = experiment
+        self.errors = tuple(errors)
+        lines = "; ".join(f"{file}: {error}" for file, error in self.errors[:3])
+        more = f" (and {len(self.errors) - 3} more)" if len(self.errors) > 3 else ""
+        super().__init__(
+            f"{len(self.errors)} of {total} runs of {experiment.folder} failed; "
+            f"the others completed: {lines}{more}."
+        )

@@ -23,7 +23,14 @@ from pathlib import Path
 import attrs
 
 from .engine import ComponentFailed, Run
-from .errors import OutputError, RunFailed, RunFileError, RunInterrupted, RunStopped
+from .errors import (
+    OutputError,
+    RunFailed,
+    RunFileError,
+    RunInterrupted,
+    RunStopped,
+    ScenarioError,
+)
 from .locks import FileLock, describe_holder
 from .scenario import Scenario, load_scenario, run_identity
 from .store import RunFiles, RunWriter
@@ -71,6 +78,29 @@ def prepare_scenario(scenario, *, seed=None, steps=None, overrides=None) -> Scen
         merged = dict(parse_override(o) for o in overrides or [])
         merged.update(extra)
     return load_scenario(scenario, merged)
+
+
+def override_keys(overrides) -> list[str]:
+    """The dotted keys of `overrides` (a dict, or "key=value" strings)."""
+    if isinstance(overrides, dict):
+        return list(overrides)
+    return [o.split("=", 1)[0].strip() for o in overrides or []]
+
+
+def refuse_open_axes(scenario: Scenario, fixed) -> None:
+    """A single run of a scenario whose sweep has open axes is refused: it
+    would silently run one condition of an experiment."""
+    open_axes = [k for k in scenario.sweep if k not in fixed]
+    if open_axes:
+        example = open_axes[0]
+        raise ScenarioError(
+            scenario.source,
+            "sweep",
+            f"open axes {', '.join(open_axes)}: this scenario is an experiment. "
+            f"Run it with swarmkit.run_experiment(...), or run one condition by "
+            f"giving every axis a value, e.g. overrides={{'{example}': "
+            f"{scenario.sweep[example][0]!r}}}.",
+        )
 
 
 def run_path(scenario: Scenario, out=None) -> Path:
@@ -184,8 +214,10 @@ def run_scenario(
     notify=None,
 ) -> Path:
     """Run one scenario into its run file; see `swarmkit.run`."""
+    sc = prepare_scenario(scenario, seed=seed, steps=steps, overrides=overrides)
+    refuse_open_axes(sc, override_keys(overrides))
     return execute(
-        prepare_scenario(scenario, seed=seed, steps=steps, overrides=overrides),
+        sc,
         out=out,
         overwrite=overwrite,
         observers=observers,

@@ -324,3 +324,28 @@ def test_ctrl_c_stops_an_experiment_and_keeps_what_finished(tmp_path):
     assert "complete" in statuses and len(statuses) == 12
     again = run_experiment(load_scenario(data), out=tmp_path / "e", replicates=4)
     assert again.complete == 12 and again.skipped == statuses.count("complete")
+
+
+def test_run_experiment_from_python_and_run_refusing_a_sweep(tmp_path):
+    with pytest.raises(ScenarioError, match=r"sweep: open axes .*run_experiment"):
+        swarmkit.run(scenario(), out=tmp_path / "single")
+    assert not (tmp_path / "single").exists()
+    exp = swarmkit.run_experiment(
+        scenario(), out=tmp_path / "exp", replicates=2, axes={AXIS: [0.0, 1.0]},
+        overrides={"robot.count": 6}, steps=200,
+    )  # fmt: skip
+    assert exp.conditions == ["pressure=0.0", "pressure=1.0"]
+    runs = [r for rs in exp.runs.values() for r in rs]
+    assert len(runs) == 4 and {r.n_robots for r in runs} == {6}
+    assert {r.attrs["steps"] for r in runs} == {200}
+    # the same call again keeps the complete runs
+    again = swarmkit.run_experiment(
+        scenario(), out=tmp_path / "exp", replicates=2, axes={AXIS: [0.0, 1.0]},
+        overrides={"robot.count": 6}, steps=200,
+    )  # fmt: skip
+    assert [r.path for rs in again.runs.values() for r in rs] == [r.path for r in runs]
+    # one axis fixed by an override: a single condition, still an experiment
+    one = swarmkit.run_experiment(
+        scenario(), out=tmp_path / "one", replicates=2, overrides={AXIS: 0.5}
+    )
+    assert len(one.conditions) == 1

@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 
 import swarmkit
+from swarmkit import ScenarioError
 from swarmkit.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -25,7 +26,11 @@ def test_scenario_validates_and_smoke_runs(path, tmp_path):
         for value in values:
             load_scenario(path, {key: value})
     steps = min(300, sc.meta.steps // 8)  # 30 generations of faea-regression
-    run = swarmkit.load(swarmkit.run(path, out=tmp_path, steps=steps))
+    if sc.sweep:  # a single run of an experiment needs every axis fixed
+        with pytest.raises(ScenarioError, match="run_experiment"):
+            swarmkit.run(path, out=tmp_path, steps=steps)
+    first = {key: values[0] for key, values in sc.sweep.items()}
+    run = swarmkit.load(swarmkit.run(path, out=tmp_path, steps=steps, overrides=first))
     assert run.status == "complete" and run.attrs["steps_done"] == steps
 
 
