@@ -172,10 +172,11 @@ def export(graph: nx.DiGraph, path) -> None:
         nx.write_gexf(graph, path)
     else:
         data = nx.node_link_data(graph, edges="edges")
-        for node in data["nodes"]:  # JSON has no NaN
-            if isinstance(node.get("fitness"), float) and math.isnan(node["fitness"]):
-                node["fitness"] = None
-        path.write_text(json.dumps(data))
+        for item in [*data["nodes"], *data["edges"]]:  # JSON has no NaN: null
+            for key, value in item.items():
+                if isinstance(value, float) and not math.isfinite(value):
+                    item[key] = None
+        path.write_text(json.dumps(data, allow_nan=False))
 
 
 def plot_tree(graph: nx.DiGraph, path, title: str = "") -> None:

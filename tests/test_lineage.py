@@ -72,6 +72,7 @@ def test_surviving_lineages_over_time():
 def test_export_round_trips(tmp_path, suffix):
     g = tree()
     g.nodes[6]["fitness"] = math.nan
+    g.nodes[6]["parent_fitness"] = math.nan  # founders' have none: NaN too
     path = tmp_path / f"tree{suffix}"
     lin.export(g, path)
     if suffix == ".graphml":
@@ -79,7 +80,12 @@ def test_export_round_trips(tmp_path, suffix):
     elif suffix == ".gexf":
         back = nx.read_gexf(path, node_type=int)
     else:
-        back = nx.node_link_graph(json.loads(path.read_text()), edges="edges")
+        def strict(name):
+            raise ValueError(f"{name} is not JSON")
+
+        raw = json.loads(path.read_text(), parse_constant=strict)
+        assert raw["nodes"][[n["id"] for n in raw["nodes"]].index(6)]["fitness"] is None
+        back = nx.node_link_graph(raw, edges="edges")
     assert sorted(back.edges) == sorted(g.edges)
     assert back.nodes[4]["robot"] == 0 and back.nodes[4]["birth_step"] == 30
     assert float(back.nodes[4]["fitness"]) == 4.0
