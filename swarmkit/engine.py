@@ -17,6 +17,7 @@ import numpy as np
 from .components import StrategyEvents
 from .interrupts import InterruptState, deferred_signals
 from .params import ComponentSpec
+from .plugins import register_observer
 from .scenario import Scenario
 from .schedule import Scheduler, evolve_path
 from .state import CheckpointError, check_tree, expand
@@ -145,7 +146,7 @@ class Run:
     def _setup(self) -> None:
         setup = self.scenario.setup
         for obs in self._observers:  # first, so they see a failing set-up too
-            self.pm.register(obs)
+            register_observer(self.pm, obs)
         self.world = self._guard("world", self.build, setup.world, "world")
         self._guard("world", self.world.setup, self.n_robots, self.body)
         self.sensors = []
@@ -193,7 +194,7 @@ class Run:
         for role, spec in specs:
             obs = self.build(spec, role)
             self._observers.append(obs)
-            self.pm.register(obs)
+            register_observer(self.pm, obs)
         founders = self._guard("evolution", self.strategy.setup, self)
         self._guard("task", self.task.attach, self)
         self._scheduler = self._guard("schedule", self._check_schedule)

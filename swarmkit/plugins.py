@@ -31,6 +31,37 @@ ENTRY_POINT_GROUP = "swarmkit.plugins"
 hookimpl = pluggy.HookimplMarker("swarmkit")
 
 
+class PluginWarning(UserWarning):
+    """Something in a plugin that swarmkit can run but probably not as meant."""
+
+
+def register_observer(pm: pluggy.PluginManager, observer) -> None:
+    """Register `observer`'s hooks, warning about methods that look like
+    hooks but would never be called (no `@hookimpl`, or no such hook)."""
+    import warnings
+
+    hooks = {name for name in dir(pm.hook) if name.startswith("swarmkit_")}
+    cls = type(observer)
+    for name in dir(cls):
+        if not name.startswith("swarmkit_"):
+            continue
+        fn = getattr(cls, name)
+        if not callable(fn) or hasattr(fn, "swarmkit_impl"):
+            continue
+        why = (
+            "is not marked @swarmkit.hookimpl"
+            if name in hooks
+            else "is not a swarmkit hook (see swarmkit.hookspecs)"
+        )
+        warnings.warn(
+            f"observer {cls.__module__}.{cls.__qualname__}: method {name} {why}, "
+            f"so swarmkit never calls it.",
+            PluginWarning,
+            stacklevel=3,
+        )
+    pm.register(observer)
+
+
 @attrs.frozen
 class Registered:
     """One registered component class and the plugin that provided it."""

@@ -80,6 +80,7 @@ def test_export_round_trips(tmp_path, suffix):
     elif suffix == ".gexf":
         back = nx.read_gexf(path, node_type=int)
     else:
+
         def strict(name):
             raise ValueError(f"{name} is not JSON")
 

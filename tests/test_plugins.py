@@ -197,3 +197,27 @@ def test_everything_a_run_needs_pickles(registry, small):
         )
         if params is not None:
             assert pickle.loads(pickle.dumps(params)) == params
+
+
+def test_an_observer_method_without_hookimpl_is_named_in_a_warning(tmp_path):
+    from swarmkit.plugins import PluginWarning
+
+    class Forgetful:
+        def swarmkit_run_start(self, run):  # no @hookimpl: never called
+            raise AssertionError("called")
+
+        def swarmkit_on_birth(self, run):  # not a hook at all
+            pass
+
+        @swarmkit.hookimpl
+        def swarmkit_run_end(self, run, status, error):
+            self.ended = status
+
+    obs = Forgetful()
+    with pytest.warns(PluginWarning) as caught:
+        swarmkit.run(testing.small_scenario(scenario__steps=20), out=tmp_path,
+                     observers=[obs])  # fmt: skip
+    text = " ".join(str(w.message) for w in caught)
+    assert "Forgetful: method swarmkit_run_start is not marked" in text
+    assert "swarmkit_on_birth is not a swarmkit hook" in text
+    assert obs.ended == "complete"
