@@ -171,7 +171,13 @@ def _use_everything(path) -> None:
     except RunFileError:
         return
     try:
-        for name in ("swarm_fitness", "robot_fitness", "generations", "final_genomes"):
+        for name in (
+            "swarm_fitness",
+            "robot_fitness",
+            "generations",
+            "final_genome_ids",
+            "final_genomes",
+        ):
             getattr(run, name)
         run.samples()
         run.schedule()

@@ -7,6 +7,7 @@ import json
 import math
 
 import networkx as nx
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
@@ -103,12 +104,17 @@ def run_file(tmp_path_factory):
 def test_final_population_is_stored(run_file):
     run = swarmkit.load(run_file)
     g = run.phylogeny()
-    final = run.final_genomes
+    final = run.final_genome_ids
     assert len(final) == run.n_robots and all(int(x) in g for x in final)
     # each robot's final genome is the last one it created
     for robot, gid in enumerate(final.tolist()):
         born = [n for n, d in g.nodes(data=True) if d["robot"] == robot]
         assert gid == max(born, key=lambda n: g.nodes[n]["birth_step"])
+    # final_genomes are the genomes themselves, the same as genome(id)
+    genomes = run.final_genomes
+    assert len(genomes) == run.n_robots
+    for gid, values in zip(final.tolist(), genomes, strict=True):
+        assert np.array_equal(values, run.genome(gid)) and values.dtype.kind == "f"
 
 
 def test_phylogeny_command(run_file, tmp_path):
@@ -142,7 +148,7 @@ def test_phylogeny_command(run_file, tmp_path):
     )
     assert res.exit_code == 0, res.output
     back = nx.read_graphml(path, node_type=int)
-    final = swarmkit.load(run_file).final_genomes
+    final = swarmkit.load(run_file).final_genome_ids
     assert set(final.tolist()) <= set(back)
     assert (tmp_path / "tree.png").stat().st_size > 1000
     res = runner.invoke(main, ["phylogeny", str(run_file), "--export", "x.txt"])

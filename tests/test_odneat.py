@@ -262,7 +262,7 @@ def test_network_command_draws_and_exports_a_genome(tmp_path):
     run = testing.run_small(
         odneat_scenario(evolution__preset="odNNavTune"), tmp_path / "r.h5"
     )
-    gid = int(run.final_genomes[0])
+    gid = int(run.final_genome_ids[0])
     invoke = CliRunner().invoke
     out = invoke(
         main, ["network", str(run.path), str(gid), "-o", str(tmp_path / "g.graphml")]

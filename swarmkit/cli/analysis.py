@@ -87,7 +87,7 @@ def phylogeny(run_file, lineage_of, best, export_to, survivors, plot_to):
 
     data = RunData(run_file)
     graph = data.phylogeny()
-    final = [int(g) for g in data.final_genomes if int(g) in graph]
+    final = [int(g) for g in data.final_genome_ids if int(g) in graph]
     if lineage_of is None and not best and not export_to and not plot_to:
         click.echo(_phylogeny_summary(data, graph, final))
         return

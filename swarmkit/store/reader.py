@@ -617,8 +617,36 @@ class RunData:
                 f"{self.path}: genome {genome_id} cannot be read ({exc})."
             ) from None
 
+    def genomes(self, genome_ids) -> list[np.ndarray]:
+        """The genomes with these ids (one file read for all of them)."""
+        ids = [int(g) for g in np.asarray(genome_ids).ravel()]
+        column = self._lineage["genome"].tolist()
+        row = {g: i for i, g in reversed(list(enumerate(column)))}  # first wins
+        spans = []
+        for g in ids:
+            i = row.get(g)
+            if i is None:
+                raise KeyError(f"{self.path}: no genome with id {g}")
+            if i + 1 >= len(self._offsets):
+                raise KeyError(f"{self.path}: genome {g} was not flushed")
+            spans.append((int(self._offsets[i]), int(self._offsets[i + 1])))
+        try:
+            with h5py.File(self.path, "r", locking=False) as f:
+                values = f["genomes/values"]
+                return [values[a:b] for a, b in spans]
+        except (OSError, KeyError, ValueError, RuntimeError) as exc:
+            raise RunFileError(
+                f"{self.path}: genomes cannot be read ({exc})."
+            ) from None
+
     @property
-    def final_genomes(self) -> np.ndarray:
+    def final_genomes(self) -> list[np.ndarray]:
+        """The genomes (value arrays) the robots carried when the run ended,
+        in the order of `final_genome_ids`."""
+        return self.genomes(self.final_genome_ids)
+
+    @property
+    def final_genome_ids(self) -> np.ndarray:
         """Ids of the genomes the robots carried when the run ended.
 
         Files without /lineage/final (older, or runs that did not end
