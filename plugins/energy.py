@@ -62,6 +62,9 @@ class EnergyCollection(Task):
     """Δe = -cost each step, +gain per item consumed (eq. 7.3)."""
 
     name = "energy-collection"
+    measure_meanings = {
+        "items_collected": ("items collected since the previous sample", "items"),
+    }
     Params = CollectionParams
 
     def setup(self, world) -> None:

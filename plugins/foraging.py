@@ -33,6 +33,9 @@ class ItemCollection(Task):
     """Fitness = items collected; one item per robot per footprint contact."""
 
     name = "item-collection"
+    measure_meanings = {
+        "items_collected": ("items collected since the previous sample", "items"),
+    }
     Params = ItemCollectionParams
     live_params = frozenset({"colour_rewards"})
 
@@ -142,6 +145,18 @@ class CollaborativeCollection(Task):
     """
 
     name = "collaborative-collection"
+    measure_meanings = {
+        "items_collected": ("items collected since the previous sample", "items"),
+        "possible_ratio": (
+            "mean share of items with two or more robots on them, per step",
+            "",
+        ),
+        "efficiency": (
+            "mean of collected items / items where collection was possible, per step",
+            "",
+        ),
+        "reward_per_robot": ("mean reward of a rewarded robot in the window", ""),
+    }
     Params = CollaborativeParams
 
     def setup(self, world) -> None:

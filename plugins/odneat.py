@@ -253,6 +253,18 @@ class OdNeat(Strategy):
     """odNEAT with virtual energy, local populations, species, tabu lists."""
 
     name = "odneat"
+    measure_meanings = {
+        "swarm_fitness": ("mean fitness over robots (thesis eq. 7.4)", ""),
+        "marker_conflicts": (
+            "innovation markers naming different connections (collisions)",
+            "markers",
+        ),
+        "mean_energy": ("mean energy over robots", "energy"),
+        "species_per_robot": ("mean number of species in a robot's population", ""),
+        "population_per_robot": ("mean population size of a robot", "genomes"),
+        "controller_size": ("mean number of genes of the running genomes", "genes"),
+        "hidden_neurons": ("mean hidden neurons of the running genomes", "neurons"),
+    }
     Params = OdNeatParams
     # store and robots are saved by checkpoint_state; distances are a cache
     transient = frozenset({"store", "robots", "_distances"})

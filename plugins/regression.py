@@ -99,6 +99,13 @@ class Regression(Task):
     """Fitness 2 - mean |error| against the current of two random networks."""
 
     name = "regression"
+    measure_meanings = {
+        "target": ("the target function being learnt (1 or 2)", ""),
+        "best_error_1": ("smallest mean absolute error on target 1", ""),
+        "best_error_2": ("smallest mean absolute error on target 2", ""),
+        "mean_error_1": ("population's mean absolute error on target 1", ""),
+        "mean_error_2": ("population's mean absolute error on target 2", ""),
+    }
     Params = RegressionParams
     controller_io = (1, 1)
     live_params = frozenset({"target"})

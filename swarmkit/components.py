@@ -58,6 +58,10 @@ class Component:
     #: and no step changes (static structures, caches whose contents never
     #: change a result).
     transient: ClassVar[frozenset[str]] = frozenset()
+    #: What the measures this component samples mean: name -> (meaning,
+    #: unit), written as the `meaning` and `unit` attributes of
+    #: /samples/<name> (a measure without an entry gets a generic meaning).
+    measure_meanings: ClassVar[dict[str, tuple[str, str]]] = {}
 
     def __init__(self, params: Any, rng: np.random.Generator):
         self.params = params

@@ -154,3 +154,32 @@ def test_disc_communication_spreads_genomes(tmp_path, small):
     for t in range(1, 50):
         run.strategy.step(t, np.zeros(8), senders, receivers)
     assert all(len(run.strategy.lists.as_dict(r)) == 7 for r in range(8))
+
+
+def test_every_dataset_says_what_it_means(tmp_path):
+    """docs/hdf5-format.md promises `meaning` and `unit` on every dataset."""
+    import h5py
+
+    from swarmkit import testing as kit
+
+    for data in (kit.small_scenario(), _odneat_small()):
+        path = swarmkit.run(data, out=tmp_path / data["scenario"]["name"])
+        missing = []
+        with h5py.File(path) as f:
+
+            def visit(name, obj):  # returns None: a value would stop the visit
+                if isinstance(obj, h5py.Dataset) and not (
+                    "meaning" in obj.attrs and "unit" in obj.attrs
+                ):
+                    missing.append(name)
+
+            f.visititems(visit)
+            assert f["samples/items_collected" if "items_collected" in f["samples"]
+                     else "samples/active_robots"].attrs["meaning"]  # fmt: skip
+        assert missing == [], f"{path.name}: no meaning/unit on {missing}"
+
+
+def _odneat_small() -> dict:
+    from test_odneat import odneat_scenario
+
+    return odneat_scenario(scenario__steps=200)

@@ -57,12 +57,16 @@ class RunWriter:
         self._edges: list[tuple[int, int]] = []
         self._genomes: list[np.ndarray] = []
         self._samples: dict[str, list[float]] = {}
+        self._meanings = dict(ENGINE_MEASURES)
         self._last_flush = time.monotonic()
 
     # -- events ---------------------------------------------------------------
     @hookimpl(tryfirst=True)  # before the observers that write through it
     def swarmkit_run_start(self, run):
         run.output = self.output
+        self._meanings = dict(ENGINE_MEASURES)
+        for component in getattr(run, "components", {}).values():
+            self._meanings.update(getattr(component, "measure_meanings", {}))
         resumed = getattr(run, "resumed_from", None)
         self._guarded(self._open_resumed if resumed is not None else self._create, run)
 
@@ -90,7 +94,7 @@ class RunWriter:
         )
         self._identify(f)
         f.create_dataset("scenario", data=run.scenario.to_toml())
-        f["scenario"].attrs["meaning"] = "resolved scenario (TOML), defaults filled in"
+        _describe(f["scenario"], "resolved scenario (TOML), defaults filled in", "")
         for name, cols in TABLES.items():
             group = f.create_group(name)
             for col, dtype in cols.items():
@@ -102,6 +106,7 @@ class RunWriter:
         _append(g["offsets"], np.zeros(1, np.int64))
         s = f.create_group("samples")
         _appendable(s, "step", np.int64)
+        _describe(s["step"], *ENGINE_MEASURES["step"])
         s.attrs["sample_every"] = run.sample_every
         f.create_group("summary")
         for key, (meaning, unit) in MEANINGS.items():
@@ -201,9 +206,7 @@ class RunWriter:
                     ds = f["lineage"].create_dataset(
                         "final", data=np.asarray(final, np.int64)
                     )
-                    ds.attrs["meaning"] = (
-                        "genome carried by each robot when the run ended"
-                    )
+                    _describe(ds, "genome carried by each robot when the run ended", "")
             f.attrs.update(status=status, error=error or "", finished=_now())
             f.close()
         except Exception as exc:
@@ -280,6 +283,10 @@ class RunWriter:
                 if key not in samples:
                     dtype = np.int64 if key == "step" else np.float64
                     _appendable(samples, key, dtype)
+                    meaning, unit = self._meanings.get(
+                        key, (f"sampled measure '{key}'", "")
+                    )
+                    _describe(samples[key], meaning, unit)
                 _append(self._ds(f"samples/{key}"), np.asarray(values))
                 values.clear()
         self._flush_output(whole_chunks)
@@ -383,6 +390,13 @@ def _equal(a, b) -> bool:
         return bool(np.array_equal(np.asarray(a), np.asarray(b)))
     except (TypeError, ValueError):
         return False
+
+
+#: the measures the engine samples itself
+ENGINE_MEASURES = {
+    "step": ("steps completed at the sample", "steps"),
+    "active_robots": ("robots active (evaluating a genome) at the sample", ""),
+}
 
 
 def _describe(ds, meaning: str, unit: str) -> None:
