@@ -32,6 +32,9 @@ def _default(field) -> str:
     if value is None:
         return "unset"  # the component fills it (e.g. from a preset)
     if isinstance(value, attrs.Factory):
+        types = field.metadata.get("default_types") or ()
+        if types:  # an array of components that defaults to these types
+            return "`[" + ", ".join(f'{{ type = "{t}" }}' for t in types) + "]`"
         return "`[]`"
     if isinstance(value, ComponentSpec):
         return f"`{value.type}`"

@@ -142,8 +142,14 @@ def test_validate_and_plugins():
     out = cli("validate", ROOT / "scenarios" / "selection-pressure.toml").output
     assert "valid" in out and "50 robots" in out and "sweep" in out
     listing = cli("plugins").output
-    for kind in ("world:", "sensor:", "strategy:", "selection:", "variation:"):
+    for kind in ("world (", "sensor (", "strategy (", "selection (", "variation ("):
         assert kind in listing
+    assert "sensor (scenario table: [[sensors]])" in listing
+    assert "strategy (scenario table: [evolution])" in listing
+    # the scenario's table names select a kind too
+    by_table = cli("plugins", "--kind", "evolution").output
+    assert by_table == cli("plugins", "--kind", "strategy").output
+    assert "two-phase-medea" in by_table and "tournament  [plugin" not in by_table
     assert "tournament  [plugin selection, swarmkit" in listing
     assert "pressure: number = 1.0" in listing and "sigma: number = 0.5" in listing
     assert "max_speed: number = 4.0 [px/step]" in listing

@@ -167,7 +167,7 @@ def test_every_dataset_says_what_it_means(tmp_path):
         missing = []
         with h5py.File(path) as f:
 
-            def visit(name, obj):  # returns None: a value would stop the visit
+            def visit(name, obj, missing=missing):  # None: the visit goes on
                 if isinstance(obj, h5py.Dataset) and not (
                     "meaning" in obj.attrs and "unit" in obj.attrs
                 ):

@@ -24,14 +24,23 @@ def plugins(kind, markdown):
 
         click.echo(scenario_reference(registry), nl=False)
         return
-    if kind and kind not in KINDS:
-        raise click.ClickException(f"unknown kind {kind!r}; known: {', '.join(KINDS)}")
+    tables = _tables_by_kind()
+    if kind:
+        # a scenario table name works too: sensors, actuators, evolution, ...
+        aliases = {t.strip("[]"): k for k, names in tables.items() for t in names}
+        kind = kind if kind in KINDS else aliases.get(kind.strip("[]"), kind)
+        if kind not in KINDS:
+            known = sorted({*KINDS, *aliases})
+            raise click.ClickException(
+                f"unknown kind {kind!r}; known: {', '.join(known)}"
+            )
     current = None
     for k, name, entry in registry.items():
         if kind and k != kind:
             continue
         if k != current:
-            click.echo(f"\n{k}: {KINDS[k]}")
+            where = ", ".join(tables.get(k, ())) or "inside another component"
+            click.echo(f"\n{k} (scenario table: {where}): {KINDS[k]}")
             current = k
         source = entry.plugin + (
             f", {entry.distribution}" if entry.distribution else ""
@@ -44,6 +53,20 @@ def plugins(kind, markdown):
                 f"      {f.name}: {describe_type(f.type)} = {default}{unit}  "
                 f"{f.metadata.get('help', '')}"
             )
+
+
+def _tables_by_kind() -> dict[str, list[str]]:
+    """Kind -> the scenario tables that choose a component of it."""
+    from ..params import fields_of
+    from ..scenario import Setup
+
+    out: dict[str, list[str]] = {}
+    for f in fields_of(Setup):
+        kind = f.metadata.get("component")
+        if kind:
+            name = f"[[{f.name}]]" if f.metadata.get("many") else f"[{f.name}]"
+            out.setdefault(kind, []).append(name)
+    return out
 
 
 def _show(value) -> str:
