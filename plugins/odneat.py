@@ -78,6 +78,7 @@ class NeatNetwork(Controller):
     """
 
     name = "neat-network"
+    genome_family = "neat"
     Params = NeatNetworkParams
 
     def setup(self, n_robots, n_inputs, n_outputs) -> None:
@@ -253,6 +254,7 @@ class OdNeat(Strategy):
     """odNEAT with virtual energy, local populations, species, tabu lists."""
 
     name = "odneat"
+    genome_families = frozenset({"neat"})
     measure_meanings = {
         "swarm_fitness": ("mean fitness over robots (thesis eq. 7.4)", ""),
         "marker_conflicts": (

@@ -174,6 +174,11 @@ class Controller(Component):
 
     kind = "controller"
     genome_size: int = 0
+    #: What its genomes are: "vector" (fixed-length float arrays,
+    #: `random_genomes` returns `(n, genome_size)`; what mEDEA and FAEA
+    #: vary) or "neat" (NEAT genomes, odNEAT). A strategy lists the
+    #: families it accepts in `Strategy.genome_families`.
+    genome_family: ClassVar[str] = "vector"
 
     def setup(self, n_robots: int, n_inputs: int, n_outputs: int) -> None:
         """Size the phenotype for the swarm; set `genome_size`."""
@@ -362,6 +367,9 @@ class Strategy(Component):
     """
 
     kind = "strategy"
+    #: The controller genome families this strategy can evolve (see
+    #: `Controller.genome_family`); `validate` refuses other controllers.
+    genome_families: ClassVar[frozenset[str]] = frozenset({"vector"})
     active: np.ndarray
     genome_ids: np.ndarray
     #: Generations every robot has completed (None: the strategy has no

@@ -7,7 +7,9 @@ of a run failing at step 0 (or a machine swapping to death):
 - memory: the world's arrays per robot, plus what each component declares
   through `Component.memory_estimate`, against this machine's memory;
 - space: robot bodies (and items) against the world's placement area
-  (`World.placement_area`): random placement fills about half of an area.
+  (`World.placement_area`): random placement fills about half of an area;
+- genomes: the controller's genome family (`Controller.genome_family`)
+  against what the strategy accepts (`Strategy.genome_families`).
 
 Errors name the file and the key (`robot.count`, `robot.radius`).
 """
@@ -78,8 +80,38 @@ def _specs(setup):
 
 def check_feasible(setup, source: str, registry) -> None:
     """Raise ScenarioError if the assembled scenario cannot run here."""
+    _check_genomes(setup, source, registry)
     _check_memory(setup, source, registry)
     _check_space(setup, source, registry)
+
+
+#: what each genome family is, for messages
+FAMILIES = {
+    "vector": "fixed-length weight vectors",
+    "neat": "NEAT genomes (nodes and links that grow)",
+}
+
+
+def _check_genomes(setup, source, registry) -> None:
+    controller = registry.get("controller", setup.controller.type).cls
+    strategy = registry.get("strategy", setup.evolution.type).cls
+    family = controller.genome_family
+    accepted = strategy.genome_families
+    if family in accepted:
+        return
+    fits = sorted(
+        name for name in registry.names("controller")
+        if registry.get("controller", name).cls.genome_family in accepted
+    )  # fmt: skip
+    needs = " or ".join(FAMILIES.get(f, repr(f)) for f in sorted(accepted))
+    raise ScenarioError(
+        source,
+        "controller.type",
+        f"controller '{controller.name}' makes {FAMILIES.get(family, repr(family))}; "
+        f"strategy '{strategy.name}' ([evolution]) needs {needs}. Choose a "
+        f"controller that makes them ({', '.join(fits) or 'none installed'}), or "
+        f"another strategy.",
+    )
 
 
 def _check_memory(setup, source, registry) -> None:

@@ -182,6 +182,8 @@ def make_manager(
                 f"plugin module '{module}' (scenario.plugins) could not be "
                 f"imported: {exc}."
             ) from None
+        if pm.is_registered(plugin):
+            continue  # an installed plugin, already loaded from its entry point
         pm.register(plugin, name=module)
     try:
         pm.check_pending()

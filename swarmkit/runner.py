@@ -103,6 +103,23 @@ def refuse_open_axes(scenario: Scenario, fixed) -> None:
         )
 
 
+def check_assembly(scenario: Scenario) -> None:
+    """Set up every component of `scenario` without stepping, so components
+    that do not fit together fail here, naming the table that raised, and
+    not at step 0 of a run (what `swarmkit validate` does)."""
+    run = Run(scenario)
+    try:
+        run._setup()
+    except ComponentFailed as exc:
+        original = exc.original
+        raise ScenarioError(
+            scenario.source,
+            exc.role,
+            f"the components cannot be set up together: {exc.component} raised "
+            f"{type(original).__name__}: {original}",
+        ) from None
+
+
 def run_path(scenario: Scenario, out=None) -> Path:
     """Where the run file of `scenario` goes (always inside `out`)."""
     folder = Path(out) if out is not None else Path("runs") / scenario.meta.name

@@ -230,3 +230,26 @@ def test_ctrl_c_closes_the_file_as_interrupted(tmp_path):
     assert run.status == "interrupted"
     assert run.attrs["steps_done"] >= running.attrs["steps_done"]
     assert run.genomes_born >= 8
+
+
+def test_validate_refuses_assemblies_that_cannot_run():
+    quick = ROOT / "scenarios" / "quickstart.toml"
+    res = cli("validate", quick, "--set", "controller.type=neat-network", ok=False)
+    assert res.exit_code == 1 and "Traceback" not in res.output
+    assert "controller.type: controller 'neat-network' makes NEAT genomes" in res.output
+    assert "strategy 'two-phase-medea'" in res.output
+    assert "recurrent-perceptron" in res.output  # what would fit
+    res = cli("validate", quick, "--set", "evolution.type=odneat", ok=False)
+    assert "strategy 'odneat' ([evolution]) needs NEAT genomes" in res.output
+    # the same check at the start of a run: a message, not a traceback
+    res = cli("run", quick, "--steps", "10", "--set", "controller.type=neat-network",
+              ok=False)  # fmt: skip
+    assert res.exit_code == 1 and "makes NEAT genomes" in res.output
+    # a set-up that fails: the table and the component's own message
+    res = cli("validate", quick, "--set", "task.colour_rewards=[1.0, 2.0]", ok=False)
+    assert res.exit_code == 1 and "task: the components cannot be set up" in res.output
+    assert "colour_rewards has 2 values but the world has 1" in res.output
+    # an installed plugin's module named in scenario.plugins is simply loaded once
+    named = cli("validate", quick, "--set",
+                'scenario.plugins=["swarmkit_plugins.foraging"]')  # fmt: skip
+    assert "valid" in named.output

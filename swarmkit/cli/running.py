@@ -284,10 +284,13 @@ def summary_text(data) -> str:
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE")
 @clean_errors
 def validate(scenario, overrides):
-    """Check SCENARIO (and overrides) without running it."""
+    """Check SCENARIO (and overrides) without running it: every value, and
+    the assembly (every component set up together, no step taken)."""
+    from ..runner import check_assembly
     from ..scenario import load_scenario
 
     sc = load_scenario(scenario, list(overrides))
+    check_assembly(sc)
     n = sc.setup.robot.params.count
     sweep = f", sweep over {', '.join(sc.sweep)}" if sc.sweep else ""
     click.echo(
