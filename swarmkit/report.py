@@ -100,6 +100,13 @@ class Experiment:
             return np.zeros((0, g))
         return np.stack([r.swarm_fitness[:g] for r in runs])
 
+    def measures_frame(self, budget: float = 0.9, target_frac: float = 0.75):
+        """Every run's measures as a tidy pandas DataFrame: condition, one
+        column per sweep factor, replicate, seed, file, measure, value."""
+        from .frames import measures_frame
+
+        return measures_frame(self, run_measures(self, budget, target_frac)[0])
+
     def task_class(self):
         """The class of the experiment's task (None if it is not registered)."""
         if hasattr(self, "_task"):
@@ -174,6 +181,19 @@ def load_experiment(folder) -> Experiment:
     return Experiment(folder)
 
 
+def run_measures(exp, budget: float = 0.9, target_frac: float = 0.75):
+    """Per condition, measure name -> one value per run (the four online
+    measures and the task's own); and the target. See `Experiment.measures`."""
+    per_condition, target = exp.measures(budget, target_frac)
+    task = exp.task_class()
+    if task is not None:  # the task's own measures, through its contract
+        for c in per_condition:
+            rows = [task.run_measures(run) for run in exp.runs[c]]
+            for key in dict.fromkeys(k for row in rows for k in row):
+                per_condition[c][key] = np.array([row.get(key, np.nan) for row in rows])
+    return per_condition, target
+
+
 def write_report(
     folder, *, budget: float = 0.9, target_frac: float = 0.75, out=None, plots=None
 ) -> tuple[str, Path]:
@@ -185,14 +205,11 @@ def write_report(
     not False, `swarm_fitness.png/.pdf` and `measures.png/.pdf`.
     """
     exp = load_experiment(folder)
-    per_condition, target = exp.measures(budget, target_frac)
+    per_condition, target = run_measures(exp, budget, target_frac)
     task = exp.task_class()
     by_condition: dict[str, dict[str, float]] = {}
-    if task is not None:  # the task's own measures, through its contract
+    if task is not None:
         for c in per_condition:
-            rows = [task.run_measures(run) for run in exp.runs[c]]
-            for key in dict.fromkeys(k for row in rows for k in row):
-                per_condition[c][key] = np.array([row.get(key, np.nan) for row in rows])
             by_condition[c] = task.condition_measures(exp.runs[c])
     out = Path(out) if out is not None else exp.folder / "report"
     out.mkdir(parents=True, exist_ok=True)

@@ -601,6 +601,20 @@ class RunData:
         """Every sampled measure by name, with 'step'."""
         return dict(self._samples)
 
+    def samples_frame(self):
+        """The sampled measures as a tidy pandas DataFrame (step, measure,
+        value); needs the pandas extra."""
+        from ..frames import samples_frame
+
+        return samples_frame(self)
+
+    def evaluations_frame(self):
+        """One row per evaluation (robot, generation, genome, fitness, step)
+        as a pandas DataFrame; needs the pandas extra."""
+        from ..frames import evaluations_frame
+
+        return evaluations_frame(self)
+
     def genome(self, genome_id: int) -> np.ndarray:
         """The genome with run-unique id `genome_id`, as a NumPy array."""
         rows = np.flatnonzero(self._lineage["genome"] == genome_id)
