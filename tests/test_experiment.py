@@ -214,6 +214,15 @@ def test_cli_experiment_and_report(tmp_path):
     res = runner.invoke(main, args)
     assert res.exit_code == 0, res.output
     assert "4 runs, 4 complete" in res.output and "runs 4/4 done" in res.output
+    # the main measure per condition, from the files just written
+    from swarmkit import metrics
+
+    exp = swarmkit.load_experiment(tmp_path / "e")
+    measures, _ = exp.measures()
+    for label in ("pressure=0.0", "pressure=1.0"):
+        med = metrics.quartiles(measures[label]["f_c"])[1]
+        row = next(ln for ln in res.output.splitlines() if ln.strip().startswith(label))
+        assert row.split()[1:3] == ["2", f"{med:.4g}"]
     res = runner.invoke(main, args)  # the same command again
     assert "0 completed now, 4 skipped (already complete)" in res.output
     res = runner.invoke(main, ["report", str(tmp_path / "e"), "--no-plots"])

@@ -214,6 +214,9 @@ def _run_experiment(
     if tty and not quiet:
         click.echo("", err=True)
     click.echo(experiment_text(result))
+    table = condition_table(result.folder)
+    if table:
+        click.echo(table)
     if result.failed:
         lines = [f"  {file}: {error}" for file, error in result.errors]
         others = result.total - result.failed
@@ -247,6 +250,34 @@ def experiment_text(result) -> str:
             f"{result.folder}",
         ]
     )
+
+
+def condition_table(folder) -> str:
+    """The main measure per condition: f_c (mean swarm fitness over the last
+    10 % of generations), median and interquartile range over the runs."""
+    import numpy as np
+
+    from .. import metrics
+    from ..errors import SwarmkitError
+    from ..report import load_experiment
+
+    try:
+        exp = load_experiment(folder)
+        per_condition, _ = exp.measures()
+    except SwarmkitError:
+        return ""  # nothing complete to summarise
+    width = max(len("condition"), *(len(c) for c in per_condition))
+    lines = [
+        "f_c (mean swarm fitness over the last 10 % of generations) per condition:",
+        f"  {'condition':<{width}}  runs   median  [q1, q3]",
+    ]
+    for c, measures in per_condition.items():
+        values = measures["f_c"]
+        q1, med, q3 = metrics.quartiles(values[np.isfinite(values)])
+        lines.append(
+            f"  {c:<{width}}  {len(values):>4}  {med:>7.4g}  [{q1:.4g}, {q3:.4g}]"
+        )
+    return "\n".join(lines)
 
 
 def summary_text(data) -> str:
