@@ -118,3 +118,62 @@ def pairwise_mann_whitney(
         res = mannwhitneyu(x, y, alternative="two-sided")
         out.append((a, b, float(res.statistic), float(res.pvalue)))
     return out
+
+
+# -- corrections for multiple comparisons and effect sizes --------------------
+
+#: the corrections `swarmkit report --correction` offers
+CORRECTIONS = ("holm", "bh", "none")
+
+
+def adjust_pvalues(pvalues, method: str = "holm") -> np.ndarray:
+    """p-values adjusted for multiple comparisons within one family.
+
+    `holm`: Holm–Bonferroni step-down (controls the family-wise error);
+    `bh`: Benjamini–Hochberg step-up (controls the false discovery rate);
+    `none`: unchanged. NaN p-values stay NaN and do not count.
+    """
+    p = np.asarray(pvalues, float)
+    out = np.full(p.shape, np.nan)
+    ok = np.flatnonzero(np.isfinite(p))
+    m = len(ok)
+    if method == "none" or m == 0:
+        out[ok] = p[ok]
+        return out
+    order = ok[np.argsort(p[ok], kind="stable")]
+    ranked = p[order]
+    if method == "holm":
+        steps = np.maximum.accumulate((m - np.arange(m)) * ranked)
+    elif method == "bh":
+        scaled = ranked * m / np.arange(1, m + 1)
+        steps = np.minimum.accumulate(scaled[::-1])[::-1]
+    else:
+        raise ValueError(f"unknown correction {method!r}; use one of {CORRECTIONS}")
+    out[order] = np.minimum(steps, 1.0)
+    return out
+
+
+def a12(x, y) -> float:
+    """Vargha–Delaney A: the probability that a value of `x` is larger than
+    one of `y`, ties counting half (0.5: no effect; NaN if either is empty)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    if len(x) == 0 or len(y) == 0:
+        return math.nan
+    greater = (x[:, None] > y[None, :]).sum()
+    ties = (x[:, None] == y[None, :]).sum()
+    return float((greater + 0.5 * ties) / (len(x) * len(y)))
+
+
+def a12_magnitude(a: float) -> str:
+    """Vargha and Delaney's (2000) labels: |A - 0.5| below 0.06 negligible,
+    0.14 small, 0.21 medium, else large."""
+    if not math.isfinite(a):
+        return ""
+    d = abs(a - 0.5)
+    if d < 0.06:
+        return "negligible"
+    if d < 0.14:
+        return "small"
+    if d < 0.21:
+        return "medium"
+    return "large"

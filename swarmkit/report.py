@@ -195,15 +195,30 @@ def run_measures(exp, budget: float = 0.9, target_frac: float = 0.75):
 
 
 def write_report(
-    folder, *, budget: float = 0.9, target_frac: float = 0.75, out=None, plots=None
+    folder,
+    *,
+    budget: float = 0.9,
+    target_frac: float = 0.75,
+    out=None,
+    plots=None,
+    correction: str = "holm",
+    full: bool = False,
 ) -> tuple[str, Path]:
     """Compute the report of an experiment; return (text, report folder).
 
     Writes `measures.csv` (one row per run), `summary.csv` (median and
     quartiles per condition and measure), `mann_whitney.csv` (every pair of
-    conditions per measure) and, if matplotlib is installed and `plots` is
-    not False, `swarm_fitness.png/.pdf` and `measures.png/.pdf`.
+    conditions per measure: U, p, p adjusted by `correction` — "holm",
+    "bh" or "none" — within each measure, Vargha–Delaney A12 and its label)
+    and, if matplotlib is installed and `plots` is not False,
+    `swarm_fitness.png/.pdf` and `measures.png/.pdf`. The text lists the
+    significant comparisons only unless `full`.
     """
+    if correction not in metrics.CORRECTIONS:
+        raise SwarmkitError(
+            f"unknown correction {correction!r}; use one of "
+            f"{', '.join(metrics.CORRECTIONS)}"
+        )
     exp = load_experiment(folder)
     per_condition, target = run_measures(exp, budget, target_frac)
     task = exp.task_class()
@@ -232,9 +247,9 @@ def write_report(
     summary = _summary(per_condition)
     _write_rows(out / "summary.csv", summary)
     lines += ["", _format_summary(summary)]
-    tests = _tests(per_condition)
+    tests = _tests(per_condition, correction)
     _write_rows(out / "mann_whitney.csv", tests)
-    lines += ["", _format_tests(tests)]
+    lines += ["", _format_tests(tests, full)]
     if any(by_condition.values()):
         rows = [{"condition": c, **m} for c, m in by_condition.items()]
         _write_rows(out / "conditions.csv", rows)
@@ -301,11 +316,16 @@ def _summary(per_condition) -> list[dict]:
     return rows
 
 
-def _tests(per_condition) -> list[dict]:
+def _tests(per_condition, correction: str = "holm") -> list[dict]:
+    """Every pair of conditions per measure: Mann–Whitney U, p, p adjusted
+    within the measure's family of comparisons, Vargha–Delaney A12."""
     rows = []
     for k in next(iter(per_condition.values())):
         samples = {c: m[k][np.isfinite(m[k])] for c, m in per_condition.items()}
-        for a, b, u, p in metrics.pairwise_mann_whitney(samples):
+        pairs = metrics.pairwise_mann_whitney(samples)
+        adjusted = metrics.adjust_pvalues([p for *_, p in pairs], correction)
+        for (a, b, u, p), q in zip(pairs, adjusted, strict=True):
+            effect = metrics.a12(samples[a], samples[b])
             rows.append(
                 {
                     "measure": k,
@@ -313,7 +333,11 @@ def _tests(per_condition) -> list[dict]:
                     "b": b,
                     "U": u,
                     "p": p,
-                    "significant": bool(p < metrics.SIGNIFICANCE),
+                    "p_adjusted": q,
+                    "correction": correction,
+                    "A12": effect,
+                    "effect": metrics.a12_magnitude(effect),
+                    "significant": bool(q < metrics.SIGNIFICANCE),
                 }
             )
     return rows
@@ -339,29 +363,45 @@ def _format_summary(rows) -> str:
         group = measures[start : start + 4]
         if out:
             out.append("")
+        col = max(24, *(len(k) + 2 for k in group))  # no name is cut
         out.append(
-            f"{'condition':<{width}} runs"
-            + "".join(f"  {k[:19] + ' median [IQR]':>32}" for k in group)
+            f"{'condition':<{width}} runs" + "".join(f"  {k:>{col}}" for k in group)
+        )
+        out.append(
+            f"{'':<{width}}     " + "".join(f"  {'median [IQR]':>{col}}" for _ in group)
         )
         for c in conditions:
             line = f"{c:<{width}} {cells[(c, group[0])]['runs']:>4}"
             for k in group:
                 cell = cells[(c, k)]
                 text = f"{cell['median']:.4g} [{cell['q1']:.4g}, {cell['q3']:.4g}]"
-                line += f"  {text:>32}"
+                line += f"  {text:>{col}}"
             out.append(line)
     return "\n".join(out)
 
 
-def _format_tests(rows) -> str:
+def _format_tests(rows, full: bool = False) -> str:
     if not rows:
         return "Mann-Whitney U: a single condition, nothing to compare."
-    out = [f"Mann-Whitney U, two-sided (* p < {metrics.SIGNIFICANCE})"]
-    for k in dict.fromkeys(r["measure"] for r in rows):
-        for r in (r for r in rows if r["measure"] == k):
-            mark = "*" if r["significant"] else " "
-            out.append(
-                f"  {k:<4} {r['a']} vs {r['b']}: U = {r['U']:g}, "
-                f"p = {r['p']:.3g} {mark}"
-            )
+    correction = rows[0]["correction"]
+    named = {"holm": "Holm", "bh": "Benjamini-Hochberg", "none": "no"}[correction]
+    shown = rows if full else [r for r in rows if r["significant"]]
+    n_sig = sum(r["significant"] for r in rows)
+    out = [
+        f"Mann-Whitney U, two-sided, {named} correction within each measure; "
+        f"A12: Vargha-Delaney effect size (P(a > b))",
+        f"{n_sig} of {len(rows)} comparisons significant (* adjusted p < "
+        f"{metrics.SIGNIFICANCE})"
+        + ("" if full or not n_sig else "; those are listed below")
+        + ("" if full else " (every comparison: mann_whitney.csv, or --full)"),
+    ]
+    width = max((len(f"{r['a']} vs {r['b']}") for r in shown), default=0)
+    for r in shown:
+        mark = "*" if r["significant"] else " "
+        pair = f"{r['a']} vs {r['b']}"
+        out.append(
+            f"  {r['measure']:<6} {pair:<{width}}  U = {r['U']:<7g} p = {r['p']:<9.3g}"
+            f" adj = {r['p_adjusted']:<9.3g} A12 = {r['A12']:.2f} {r['effect']:<10} "
+            f"{mark}"
+        )
     return "\n".join(out)

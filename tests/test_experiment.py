@@ -3,6 +3,7 @@ executors (in-process, process pool, a real Dask LocalCluster), report."""
 
 from __future__ import annotations
 
+import re
 import time
 from pathlib import Path
 
@@ -225,8 +226,15 @@ def test_cli_experiment_and_report(tmp_path):
         assert row.split()[1:3] == ["2", f"{med:.4g}"]
     res = runner.invoke(main, args)  # the same command again
     assert "0 completed now, 4 skipped (already complete)" in res.output
-    res = runner.invoke(main, ["report", str(tmp_path / "e"), "--no-plots"])
+    res = runner.invoke(main, ["report", str(tmp_path / "e"), "--no-plots", "--full"])
     assert res.exit_code == 0 and "pressure=0.0 vs pressure=1.0" in res.output
+    assert "Holm correction" in res.output and "A12 = " in res.output
+    header = (tmp_path / "e" / "report" / "mann_whitney.csv").read_text().split("\n")[0]
+    assert header.split(",")[4:9] == ["p", "p_adjusted", "correction", "A12", "effect"]
+    short = runner.invoke(main, ["report", str(tmp_path / "e"), "--no-plots"]).output
+    listed = [ln for ln in short.splitlines() if " vs " in ln]
+    n_sig = int(re.search(r"(\d+) of 4 comparisons significant", short).group(1))
+    assert len(listed) == n_sig and all(ln.rstrip().endswith("*") for ln in listed)
     res = runner.invoke(main, ["report", str(tmp_path)])
     assert res.exit_code == 1 and "not an experiment folder" in res.output
     res = runner.invoke(

@@ -319,9 +319,9 @@ def test_a_marker_experiment_reports_on_the_sampled_swarm_fitness(tmp_path):
     data["sweep"] = {"evolution.marker.type": ["gene-clocks", "timestamps"]}
     result = run_experiment(load_scenario(data), out=tmp_path / "exp")
     assert result.failed == 0
-    text, folder = write_report(tmp_path / "exp", target_frac=0.8)
+    text, folder = write_report(tmp_path / "exp", target_frac=0.8, full=True)
     assert "samples 12 (swarm fitness sampled by the strategy)" in text
-    assert "f_c  type=gene-clocks vs type=timestamps" in text
+    assert "f_c    type=gene-clocks vs type=timestamps" in text
     assert (folder / "samples.png").exists() and (folder / "swarm_fitness.png").exists()
 
 

@@ -31,8 +31,16 @@ from .base import clean_errors, main
     help="Where to write CSV and figures (default: EXPERIMENT/report).",
 )
 @click.option("--no-plots", is_flag=True, help="Skip the figures.")
+@click.option(
+    "--correction", type=click.Choice(["holm", "bh", "none"]), default="holm",
+    show_default=True,
+    help="Multiple-comparison correction within each measure: Holm, "
+    "Benjamini-Hochberg or none.",
+)  # fmt: skip
+@click.option("--full", is_flag=True, help="List every comparison, not only "
+              "the significant ones.")  # fmt: skip
 @clean_errors
-def report(experiment, budget, target_frac, out, no_plots):
+def report(experiment, budget, target_frac, out, no_plots, correction, full):
     """Online measures, statistics and figures of an EXPERIMENT folder."""
     from ..report import write_report
 
@@ -42,6 +50,8 @@ def report(experiment, budget, target_frac, out, no_plots):
         target_frac=target_frac,
         out=out,
         plots=False if no_plots else None,
+        correction=correction,
+        full=full,
     )
     click.echo(text)
 
