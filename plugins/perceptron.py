@@ -49,6 +49,44 @@ class RecurrentPerceptron(Controller):
         self._out = np.zeros((n_robots, n_outputs))
         self._prev = np.zeros((n_robots, n_outputs))
 
+    @classmethod
+    def genome_graph(cls, values, *, inputs=None, outputs=None, params=None):
+        """Inputs (the sensors' columns), the bias and the previous outputs
+        (recurrent) linked to every output; gene i * n_outputs + j is the
+        weight from input i to output j (see the module doc)."""
+        import networkx as nx
+
+        if inputs is None or outputs is None:
+            raise ValueError(
+                "this run file does not record the controller's inputs and "
+                "outputs (written by an older swarmkit), so its genome cannot be "
+                "laid out"
+            )
+        p = params if params is not None else PerceptronParams()
+        n_out = len(outputs)
+        sources = [("input", label) for label in inputs]
+        if p.bias:
+            sources.append(("bias", "bias"))
+        if p.recurrent:
+            sources += [("recurrent", f"previous {label}") for label in outputs]
+        values = np.asarray(values, float)
+        if len(values) != len(sources) * n_out:
+            raise ValueError(
+                f"{len(values)} weights do not match {len(sources)} inputs x "
+                f"{n_out} outputs"
+            )
+        g = nx.DiGraph()
+        for i, (kind, label) in enumerate(sources):
+            g.add_node(f"in{i}", kind="input" if kind == "recurrent" else kind,
+                       label=label)  # fmt: skip
+        for j, label in enumerate(outputs):
+            g.add_node(f"out{j}", kind="output", label=label)
+        for i, (kind, _) in enumerate(sources):
+            for j in range(n_out):
+                g.add_edge(f"in{i}", f"out{j}", weight=float(values[i * n_out + j]),
+                           enabled=True, recurrent=kind == "recurrent")  # fmt: skip
+        return g
+
     def random_genomes(self, n: int) -> np.ndarray:
         shape = (n, self.genome_size)
         if self.params.init == "grid":

@@ -145,6 +145,10 @@ class Sensor(Component):
     def setup(self, world: World) -> None:
         """Prepare for `world`; set `width`."""
 
+    def labels(self) -> list[str]:
+        """A short name per column, for network drawings (after `setup`)."""
+        return [f"{self.name} {k}" for k in range(self.width)]
+
     def read(self, world: World, out: np.ndarray) -> None:
         """Write the `(N, width)` readings for the current step into `out`."""
         raise NotImplementedError
@@ -158,6 +162,10 @@ class Actuator(Component):
 
     def setup(self, world: World) -> None:
         """Prepare for `world`; set `width`."""
+
+    def labels(self) -> list[str]:
+        """A short name per output column, for network drawings."""
+        return [f"{self.name} {k}" for k in range(self.width)]
 
     def apply(self, outputs: np.ndarray, world: World) -> None:
         """Write commands for this step (e.g. `world.command_speed`)."""
@@ -197,12 +205,17 @@ class Controller(Component):
         raise NotImplementedError
 
     @classmethod
-    def genome_graph(cls, values: np.ndarray):
+    def genome_graph(cls, values: np.ndarray, *, inputs=None, outputs=None,
+                     params=None):  # fmt: skip
         """A stored genome (its run-file values) as a `networkx.DiGraph`.
 
         Nodes carry `kind` (bias, input, output, hidden) and `label`; edges
-        `weight`, `enabled`, `recurrent`. `swarmkit network` draws or exports
-        it. Optional; the default says the family cannot be drawn.
+        `weight`, `enabled`, `recurrent`. `swarmkit network` and the viewer
+        draw it. `inputs` and `outputs` are the run's sensor and actuator
+        column labels (None for older run files), `params` the controller's
+        parameters (None if they cannot be rebuilt); an implementation may
+        take only `values`. Optional; the default says the family cannot be
+        drawn.
         """
         raise NotImplementedError(
             f"controller '{cls.name}' does not describe its genomes as networks"

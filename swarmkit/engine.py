@@ -273,6 +273,19 @@ class Run:
         if self.checkpoint_every:
             self.pm.hook.swarmkit_checkpoint(run=self, step=self.step)
 
+    def io_labels(self) -> tuple[list[str], list[str]]:
+        """A label per controller input and output (the sensors' and
+        actuators' `labels()`, or generic ones when the task drives the
+        controller itself); for drawing networks."""
+        n_in, n_out = self._controller_io()
+        if self.task.controller_io is not None:
+            return [f"input {k}" for k in range(n_in)], [
+                f"output {k}" for k in range(n_out)
+            ]
+        inputs = [label for s in self.sensors for label in s.labels()]
+        outputs = [label for a in self.actuators for label in a.labels()]
+        return inputs, outputs
+
     def _controller_io(self) -> tuple[int, int]:
         io = self.task.controller_io
         inputs = sum(s.width for s in self.sensors)

@@ -49,9 +49,28 @@ def genome_graph(run, genome_id: int, registry=None) -> nx.DiGraph:
         )
         raise NoNetwork(f"{run.path}: {exc.args[0]}{hint}") from None
     try:
-        return cls.genome_graph(values)
+        return cls.genome_graph(values, **_context(cls, run))
     except (NotImplementedError, ValueError) as exc:
         raise NoNetwork(f"{run.path}: genome {genome_id}: {exc}") from None
+
+
+def _context(cls, run) -> dict:
+    """What a controller's `genome_graph` may take besides the values: the
+    run's input/output labels and the controller's parameters."""
+    import inspect
+
+    accepted = inspect.signature(cls.genome_graph).parameters
+    context = {}
+    if "inputs" in accepted or "outputs" in accepted:
+        context["inputs"], context["outputs"] = run.io_labels()
+    if "params" in accepted:
+        table = dict(run.scenario.get("controller", {}))
+        table.pop("type", None)
+        try:
+            context["params"] = cls.Params(**table)
+        except (TypeError, ValueError):
+            context["params"] = None  # nested or odd values: the defaults
+    return {k: v for k, v in context.items() if k in accepted}
 
 
 def layout(graph: nx.DiGraph) -> dict:
@@ -77,7 +96,7 @@ def layout(graph: nx.DiGraph) -> dict:
         columns.setdefault(x, []).append(n)
     pos = {}
     for x, nodes in columns.items():
-        for i, n in enumerate(sorted(nodes, key=str)):
+        for i, n in enumerate(nodes):  # the graph's order: sensors as wired
             pos[n] = (float(x), i - (len(nodes) - 1) / 2)
     return pos
 

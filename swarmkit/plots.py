@@ -149,7 +149,7 @@ def plot_network(graph, path, title: str = "") -> None:
     for n, (x, _) in pos.items():
         columns.setdefault(x, []).append(n)
     fig, ax = plt.subplots(
-        figsize=(2 + 1.5 * last, 1 + 0.5 * max(map(len, columns.values())))
+        figsize=(4.5 + 1.5 * last, 1 + 0.5 * max(map(len, columns.values())))
     )
     colours = {
         "bias": "#999999",
@@ -172,7 +172,28 @@ def plot_network(graph, path, title: str = "") -> None:
         graph, pos, ax=ax, node_size=300,
         node_color=[colours.get(kinds[n], "#cccccc") for n in graph],
     )  # fmt: skip
-    ax.set_title(title, fontsize=9)
+    labels = nx.get_node_attributes(graph, "label")
+    for n, (x, y) in pos.items():
+        kind = kinds.get(n)
+        if kind in ("bias", "input"):
+            ax.text(x - 0.08, y, str(labels.get(n, n)), ha="right", va="center",
+                    fontsize=6)  # fmt: skip
+        elif kind == "output":
+            ax.text(x + 0.08, y, str(labels.get(n, n)), ha="left", va="center",
+                    fontsize=6)  # fmt: skip
+    from matplotlib.lines import Line2D
+
+    handles = [
+        Line2D([], [], marker="o", ls="", color=c, label=k) for k, c in colours.items()
+    ] + [
+        Line2D([], [], color="#4c72b0", label="positive weight"),
+        Line2D([], [], color="#c44e52", label="negative weight"),
+        Line2D([], [], color="0.4", ls=":", label="disabled"),
+    ]
+    ax.legend(handles=handles, fontsize=6, loc="upper center",
+              bbox_to_anchor=(0.5, 0.0), ncol=4, frameon=False)  # fmt: skip
+    ax.margins(x=0.35)
+    ax.set_title(title + "\n(width: |weight|; curved: recurrent)", fontsize=9)
     ax.axis("off")
     fig.tight_layout()
     fig.savefig(path, dpi=150)

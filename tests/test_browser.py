@@ -188,11 +188,10 @@ def test_clicking_a_robot_shows_its_genome_and_ancestry(browser, served, recorde
     parents = sorted(graph.predecessors(int(genomes[k])))
     assert s["details"]["parents"] == parents
     assert browser.find_element("id", "parents").text == ", ".join(map(str, parents))
-    assert (
-        "does not describe its genomes as networks"
-        in browser.find_element("id", "robot-info").text
-    )  # the perceptron: no network button, and why
-    assert not browser.find_element("id", "draw-network").is_displayed()
+    browser.find_element("id", "draw-network").click()  # the perceptron's network
+    wait_for(browser, "return window.swarmkitViewer.state().network")
+    net = state(browser)["network"]
+    assert net["available"] and (net["nodes"], net["edges"]) == (21, 38)
     path = shot(browser, "viewer-robot-selected.png")
     assert path.stat().st_size > 10_000
     assert console_errors(browser) == []

@@ -278,9 +278,19 @@ def test_network_command_draws_and_exports_a_genome(tmp_path):
     assert out.exit_code == 0 and (tmp_path / "g.png").stat().st_size > 1000
     out = invoke(main, ["network", str(run.path), "99999999"])
     assert out.exit_code == 1 and "no genome with id 99999999" in out.output
+    # the default perceptron draws too: every input (sensor columns, bias,
+    # previous outputs) linked to every output, labelled from the sensors
     plain = testing.run_small(testing.small_scenario(), tmp_path / "p.h5")
-    out = invoke(main, ["network", str(plain.path), "0"])
-    assert out.exit_code == 1 and "does not describe its genomes" in out.output
+    out = invoke(
+        main, ["network", str(plain.path), "0", "-o", str(tmp_path / "p.graphml")]
+    )
+    assert out.exit_code == 0, out.output
+    assert "0 hidden neurons, 38 enabled links (38 genes)" in out.output
+    g = nx.read_graphml(tmp_path / "p.graphml")
+    labels = nx.get_node_attributes(g, "label")
+    assert "obstacle-rays 0" in labels.values() and "bias" in labels.values()
+    weights = [d["weight"] for *_, d in g.edges(data=True)]
+    assert sorted(weights) == sorted(plain.genome(0).tolist())
     assert "Traceback" not in out.output
 
 

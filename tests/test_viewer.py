@@ -73,7 +73,9 @@ def test_meta_describes_the_scene_and_colour_options(recorded):
         values.max()
     )
     assert meta["fitness"]["values"] == pytest.approx(data.swarm_fitness.tolist())
-    assert "does not describe its genomes as networks" in meta["network_note"]
+    assert meta["network_note"] == ""  # the perceptron describes its genomes
+    net = RunView(recorded).network(0)
+    assert net["available"] and len(net["edges"]) == 38 and len(net["nodes"]) == 21
 
 
 def test_robot_details_follow_the_phylogeny(recorded):

@@ -631,6 +631,28 @@ class RunData:
                 f"{self.path}: genome {genome_id} cannot be read ({exc})."
             ) from None
 
+    def io_labels(self) -> tuple[list[str] | None, list[str] | None]:
+        """The controller's input and output labels (sensor and actuator
+        columns), or None for files written before they were recorded."""
+        import json
+
+        out = []
+        try:
+            with h5py.File(self.path, "r", locking=False) as f:
+                attrs = f["genomes"].attrs
+                for key in ("input_labels", "output_labels"):
+                    raw = attrs.get(key)
+                    if isinstance(raw, bytes):
+                        raw = raw.decode("utf-8", "replace")
+                    labels = json.loads(raw) if isinstance(raw, str) else None
+                    ok = isinstance(labels, list) and all(
+                        isinstance(x, str) and len(x) < 200 for x in labels
+                    )
+                    out.append(labels if ok and len(labels) < 100_000 else None)
+        except (OSError, KeyError, ValueError, RuntimeError):
+            return None, None
+        return out[0], out[1]
+
     def genomes(self, genome_ids) -> list[np.ndarray]:
         """The genomes with these ids (one file read for all of them)."""
         ids = [int(g) for g in np.asarray(genome_ids).ravel()]

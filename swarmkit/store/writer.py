@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import datetime as dt
+import json
 import os
 import socket
 import time
@@ -101,6 +102,12 @@ class RunWriter:
                 _appendable(group, col, dtype)
         _appendable(f["lineage"], "edges", np.int64, width=2)
         g = f.create_group("genomes")
+        try:  # labels for network drawings (a failed set-up may have none)
+            inputs, outputs = run.io_labels()
+            g.attrs["input_labels"] = json.dumps(inputs)
+            g.attrs["output_labels"] = json.dumps(outputs)
+        except Exception:  # noqa: BLE001 - labels are a nicety, never a failure
+            pass
         _appendable(g, "values", np.float64)
         _appendable(g, "offsets", np.int64)
         _append(g["offsets"], np.zeros(1, np.int64))

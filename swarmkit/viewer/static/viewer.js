@@ -381,8 +381,11 @@
     ctx.clearRect(0, 0, w, h);
     const xs = net.nodes.map((n) => n.x), ys = net.nodes.map((n) => n.y);
     const xmax = Math.max(1, ...xs), ymin = Math.min(0, ...ys), ymax = Math.max(0, ...ys);
-    const mx = 70 * d, my = 16 * d;
-    const X = (x) => mx + (w - 2 * mx) * x / xmax;
+    ctx.font = `${9 * d}px system-ui, sans-serif`;
+    const widest = (kinds) => Math.max(0, ...net.nodes.filter((n) => kinds.includes(n.kind))
+      .map((n) => ctx.measureText(n.label).width));
+    const left = widest(["input", "bias"]) + 14 * d, right = widest(["output"]) + 14 * d, my = 16 * d;
+    const X = (x) => left + (w - left - right) * x / xmax;
     const Y = (y) => (ymax > ymin ? my + (h - 2 * my) * (y - ymin) / (ymax - ymin) : h / 2);
     const at = new Map(net.nodes.map((n) => [n.id, [X(n.x), Y(n.y)]]));
     const wmax = Math.max(1e-9, ...net.edges.map((e) => Math.abs(e.weight)));
