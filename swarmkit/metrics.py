@@ -177,3 +177,24 @@ def a12_magnitude(a: float) -> str:
     if d < 0.21:
         return "medium"
     return "large"
+
+
+def median_ci(values, level: float = 0.95, resamples: int = 2000, seed: int = 0):
+    """Bootstrap (percentile) confidence interval of the median, (low, high);
+    NaN for fewer than two values. Seeded: the same data, the same interval."""
+    from scipy import stats
+
+    values = np.asarray(values, float)
+    values = values[np.isfinite(values)]
+    if len(values) < 2 or np.unique(values).size == 1:
+        v = (
+            float(values[0])
+            if len(values) and np.unique(values).size == 1
+            else math.nan
+        )
+        return (v, v) if len(values) >= 2 else (math.nan, math.nan)
+    res = stats.bootstrap(
+        (values,), np.median, confidence_level=level, n_resamples=resamples,
+        method="percentile", random_state=np.random.default_rng(seed),
+    )  # fmt: skip
+    return float(res.confidence_interval.low), float(res.confidence_interval.high)

@@ -250,6 +250,10 @@ def write_report(
     tests = _tests(per_condition, correction)
     _write_rows(out / "mann_whitney.csv", tests)
     lines += ["", _format_tests(tests, full)]
+    if len(exp.axes) >= 2:  # a factorial sweep: each factor, the others pooled
+        factors = _factor_tests(exp, per_condition, correction)
+        _write_rows(out / "factors.csv", factors)
+        lines += ["", _format_factors(factors)]
     if any(by_condition.values()):
         rows = [{"condition": c, **m} for c, m in by_condition.items()]
         _write_rows(out / "conditions.csv", rows)
@@ -302,12 +306,15 @@ def _summary(per_condition) -> list[dict]:
     for c, m in per_condition.items():
         for k in m:
             q1, med, q3 = metrics.quartiles(m[k][np.isfinite(m[k])])
+            lo, hi = metrics.median_ci(m[k])
             rows.append(
                 {
                     "condition": c,
                     "measure": k,
                     "runs": len(m[k]),
                     "median": med,
+                    "median_ci95_low": lo,
+                    "median_ci95_high": hi,
                     "q1": q1,
                     "q3": q3,
                     "iqr": q3 - q1,
@@ -341,6 +348,53 @@ def _tests(per_condition, correction: str = "holm") -> list[dict]:
                 }
             )
     return rows
+
+
+def _factor_tests(exp, per_condition, correction: str) -> list[dict]:
+    """For each sweep factor, its levels compared pairwise with the runs of
+    every other factor's levels pooled (a main-effect view of a factorial
+    sweep; the full condition-by-condition table is mann_whitney.csv)."""
+    rows = []
+    for axis in exp.axes:
+        levels: dict[str, list[str]] = {}
+        for c in per_condition:
+            levels.setdefault(str(exp.values[c].get(axis, "")), []).append(c)
+        if len(levels) < 2:
+            continue
+        for k in next(iter(per_condition.values())):
+            pooled = {
+                lv: np.concatenate([per_condition[c][k] for c in cs])
+                for lv, cs in levels.items()
+            }
+            pooled = {lv: v[np.isfinite(v)] for lv, v in pooled.items()}
+            pairs = metrics.pairwise_mann_whitney(pooled)
+            adjusted = metrics.adjust_pvalues([p for *_, p in pairs], correction)
+            for (a, b, u, p), q in zip(pairs, adjusted, strict=True):
+                effect = metrics.a12(pooled[a], pooled[b])
+                rows.append({
+                    "factor": axis, "measure": k, "a": a, "b": b,
+                    "runs_a": len(pooled[a]), "runs_b": len(pooled[b]),
+                    "median_a": metrics.quartiles(pooled[a])[1],
+                    "median_b": metrics.quartiles(pooled[b])[1],
+                    "U": u, "p": p, "p_adjusted": q, "A12": effect,
+                    "effect": metrics.a12_magnitude(effect),
+                    "significant": bool(q < metrics.SIGNIFICANCE),
+                })  # fmt: skip
+    return rows
+
+
+def _format_factors(rows) -> str:
+    if not rows:
+        return ""
+    out = ["per factor (its levels compared, the other factors pooled; factors.csv):"]
+    for r in rows:
+        mark = "*" if r["significant"] else " "
+        out.append(
+            f"  {r['factor']}  {r['measure']:<6} {r['a']} vs {r['b']}: median "
+            f"{r['median_a']:.4g} vs {r['median_b']:.4g}, adj p = "
+            f"{r['p_adjusted']:.3g}, A12 = {r['A12']:.2f} {mark}"
+        )
+    return "\n".join(out)
 
 
 def _write_rows(path: Path, rows: list[dict]) -> None:

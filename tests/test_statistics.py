@@ -59,3 +59,52 @@ def test_a12_labels():
     assert metrics.a12_magnitude(0.6) == "small"
     assert metrics.a12_magnitude(0.3) == "medium"
     assert metrics.a12_magnitude(0.05) == "large"
+
+
+def test_the_median_confidence_interval_covers_the_median_and_is_seeded():
+    rng = np.random.default_rng(5)
+    values = rng.normal(10, 2, 40)
+    lo, hi = metrics.median_ci(values)
+    assert lo < np.median(values) < hi and hi - lo < 3
+    assert metrics.median_ci(values) == (lo, hi)  # the same data, the same CI
+    assert np.isnan(metrics.median_ci([1.0])).all()
+    assert metrics.median_ci([2.0, 2.0, 2.0]) == (2.0, 2.0)
+
+
+def test_a_factorial_sweep_reports_each_factor_with_the_others_pooled(tmp_path):
+    import csv
+
+    import swarmkit
+    from swarmkit import testing
+    from swarmkit.report import write_report
+
+    data = testing.small_scenario(scenario__steps=300)
+    data["sweep"] = {"evolution.selection.pressure": [0.0, 1.0], "robot.count": [6, 8]}
+    exp = swarmkit.run_experiment(data, out=tmp_path / "fx", replicates=2)
+    text, out = write_report(exp.folder, plots=False)
+    assert "per factor (its levels compared, the other factors pooled" in text
+    with (out / "factors.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert {r["factor"] for r in rows} == {
+        "evolution.selection.pressure",
+        "robot.count",
+    }
+    per_condition, _ = exp.measures()
+    # robot.count = 6 pools both pressures' runs of that count
+    row = next(
+        r for r in rows if r["factor"] == "robot.count" and r["measure"] == "f_c"
+    )
+    pooled = np.concatenate(
+        [per_condition[c]["f_c"] for c in exp.conditions if c.endswith("count=6")]
+    )
+    assert int(row["runs_a"]) == 4 and float(row["median_a"]) == pytest.approx(
+        np.median(pooled)
+    )
+    with (out / "summary.csv").open() as f:
+        summary = list(csv.DictReader(f))
+    assert all(
+        float(r["median_ci95_low"])
+        <= float(r["median"])
+        <= float(r["median_ci95_high"])
+        for r in summary
+    )
