@@ -486,7 +486,10 @@ def _run(folder, runs, status, todo, ex, progress) -> ExperimentResult:
         if progress is not None:
             finished = sum(counts.values())
             remaining = len(todo) - finished
-            eta = np.mean(walls) * remaining / max(1, ex.workers) if walls else math.inf
+            # each worker's first run also compiles (or loads) the numba
+            # kernels: once every worker has finished one, they are left out
+            steady = walls[ex.workers :] or walls
+            eta = float(np.median(steady)) * remaining / max(1, ex.workers)
             progress(
                 {
                     "done": skipped + counts["complete"],

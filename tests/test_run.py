@@ -183,3 +183,29 @@ def _odneat_small() -> dict:
     from test_odneat import odneat_scenario
 
     return odneat_scenario(scenario__steps=200)
+
+
+def test_the_progress_rate_counts_from_the_first_sample(tmp_path, monkeypatch):
+    """The steps before the first sample include compiling the kernels: the
+    rate and ETA must not count them (a 10 s run once read ETA 29:16)."""
+    import io
+    import re
+
+    from swarmkit_plugins.progress import Progress
+
+    stream = io.StringIO()
+    monkeypatch.setattr(Progress, "stream", stream)
+    data = testing.small_scenario(scenario__steps=2000, scenario__sample_every=100)
+    data["observers"] = [{"type": "progress"}]
+    swarmkit.run(data, out=tmp_path)
+    lines = stream.getvalue().splitlines()
+    assert len(lines) == 11 and "starting (compiling kernels)" in lines[0]
+    assert lines[-1].startswith("[####################] 100% 2000/2000 steps")
+    for line in lines[1:]:
+        rate, minutes, seconds = re.search(
+            r"([\d,]+) steps/s  ETA (\d+):(\d\d)", line
+        ).groups()
+        step = int(re.search(r"(\d+)/2000 steps", line).group(1))
+        eta = int(minutes) * 60 + int(seconds)
+        expected = (2000 - step) / float(rate.replace(",", ""))
+        assert abs(eta - expected) <= 1 + 0.01 * expected  # the rate is rounded
