@@ -195,14 +195,24 @@ def plot_tree(graph: nx.DiGraph, path, title: str = "") -> None:
     segments = [
         ((x[index[a]], y[index[a]]), (x[index[b]], y[index[b]])) for a, b in graph.edges
     ]
+    from matplotlib.ticker import MaxNLocator
+
     fig, ax = plt.subplots(figsize=(9, 5))
-    ax.add_collection(LineCollection(segments, colors="0.6", linewidths=0.4))
+    ax.add_collection(
+        LineCollection(segments, colors="0.6", linewidths=0.4, label="parent → child")
+    )
     known = ~np.isnan(f)
-    ax.scatter(x[~known], y[~known], s=6, c="0.8", label="not evaluated")
-    dots = ax.scatter(x[known], y[known], s=8, c=f[known], cmap="viridis")
-    fig.colorbar(dots, ax=ax, label="fitness")
-    ax.set_xlabel("birth step")
-    ax.set_ylabel("robot")
+    if (~known).any():
+        ax.scatter(x[~known], y[~known], s=6, c="0.8",
+                   label="not evaluated (still running at the end)")  # fmt: skip
+    dots = ax.scatter(x[known], y[known], s=8, c=f[known], cmap="viridis",
+                      label="genome (colour: its fitness)")  # fmt: skip
+    fig.colorbar(dots, ax=ax, label="fitness of the genome's evaluation")
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.set_xlabel("birth step (steps)")
+    ax.set_ylabel("robot that created the genome")
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=3,
+              frameon=False)  # fmt: skip
     ax.set_title(title, fontsize=9)
     fig.savefig(path, dpi=150, bbox_inches="tight")
     plt.close(fig)

@@ -153,3 +153,25 @@ def test_phylogeny_command(run_file, tmp_path):
     assert (tmp_path / "tree.png").stat().st_size > 1000
     res = runner.invoke(main, ["phylogeny", str(run_file), "--export", "x.txt"])
     assert res.exit_code == 1 and "unknown export format" in res.output
+
+
+def test_a_tree_too_large_to_draw_is_pruned_to_the_survivors(
+    run_file, tmp_path, monkeypatch
+):
+    pytest.importorskip("matplotlib")
+    from click.testing import CliRunner
+
+    from swarmkit.cli import analysis, main
+
+    run = swarmkit.load(run_file)
+    total = run.phylogeny().number_of_nodes()
+    kept = lin.prune_to(
+        run.phylogeny(), run.final_genome_ids.tolist()
+    ).number_of_nodes()
+    monkeypatch.setattr(analysis, "MAX_DRAWN_GENOMES", total - 1)
+    res = CliRunner().invoke(main, ["phylogeny", str(run_file), "--plot",
+                                    str(tmp_path / "t.png")])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    assert f"{total} genomes are too many to draw" in res.output
+    assert f"ancestry of the final population ({kept} genomes)" in res.output
+    assert (tmp_path / "t.png").stat().st_size > 1000

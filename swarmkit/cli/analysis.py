@@ -56,6 +56,10 @@ def report(experiment, budget, target_frac, out, no_plots, correction, full):
     click.echo(text)
 
 
+#: above this many genomes, --plot draws the final population's ancestry
+MAX_DRAWN_GENOMES = 3000
+
+
 @main.command()
 @click.argument("run_file", type=click.Path(dir_okay=False))
 @click.option(
@@ -118,12 +122,25 @@ def phylogeny(run_file, lineage_of, best, export_to, survivors, plot_to):
             f"{part.number_of_edges()} edges)"
         )
     if plot_to:
+        pruned = survivors
+        if not survivors and part.number_of_nodes() > MAX_DRAWN_GENOMES:
+            part, pruned = lin.prune_to(graph, final), True
+            click.echo(
+                f"note: {graph.number_of_nodes()} genomes are too many to draw "
+                f"legibly (more than {MAX_DRAWN_GENOMES}); drawing the ancestry of "
+                f"the final population ({part.number_of_nodes()} genomes)"
+            )
         try:
             lin.plot_tree(
                 part,
                 plot_to,
                 title=f"{data.path.name}"
-                + (" (ancestry of the final population)" if survivors else ""),
+                + (
+                    f" — ancestry of the final population ({part.number_of_nodes()} "
+                    f"of {graph.number_of_nodes()} genomes)"
+                    if pruned
+                    else f" — {graph.number_of_nodes()} genomes"
+                ),
             )
         except ImportError:
             raise click.ClickException(
