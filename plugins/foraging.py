@@ -156,6 +156,13 @@ class CollaborativeCollection(Task):
             "",
         ),
         "reward_per_robot": ("mean reward of a rewarded robot in the window", ""),
+        **{
+            f"collected_colour_{k}": (
+                f"items of colour {k} collected in the window",
+                "items",
+            )
+            for k in range(64)
+        },  # fmt: skip
     }
     Params = CollaborativeParams
 

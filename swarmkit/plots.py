@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import matplotlib
@@ -40,30 +41,45 @@ def plot_experiment(exp, per_condition, target, budget, out: Path) -> list[Path]
 
 
 def _samples_figure(exp):
+    """Every sampled measure over the run: median and IQR per condition, one
+    panel per measure that has values, titled by its meaning."""
     runs = [r for c in exp.conditions for r in exp.runs[c]]
-    keys = sorted(set.intersection(*(set(r.samples()) for r in runs)) - {"step"})
-    cols = 3
-    rows = max(1, -(-len(keys) // cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(11, 2.6 * rows), squeeze=False)
     length = min(len(r.samples()["step"]) for r in runs)
     steps = runs[0].samples()["step"][:length]
+    keys = sorted(set.intersection(*(set(r.samples()) for r in runs)) - {"step"})
+    keys = [  # a measure without a single value (e.g. no reward yet) is no panel
+        k for k in keys
+        if any(np.isfinite(r.samples()[k][:length]).any() for r in runs)
+    ]  # fmt: skip
+    meanings = runs[0].sample_meanings()
+    cols = min(3, max(1, len(keys)))
+    rows = max(1, -(-len(keys) // cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(11, 2.6 * rows + 0.6),
+                             squeeze=False)  # fmt: skip
     colours = plt.cm.viridis(np.linspace(0, 0.9, len(exp.conditions)))
     for ax, key in zip(axes.flat, keys, strict=False):
         for colour, c in zip(colours, exp.conditions, strict=True):
             if not exp.runs[c]:
                 continue
             series = np.stack([r.samples()[key][:length] for r in exp.runs[c]])
-            q1, med, q3 = np.nanpercentile(series, [25, 50, 75], axis=0)
+            with warnings.catch_warnings():  # samples with no value yet: gaps
+                warnings.simplefilter("ignore", RuntimeWarning)
+                q1, med, q3 = np.nanpercentile(series, [25, 50, 75], axis=0)
             ax.plot(steps, med, color=colour, lw=1.2, label=c)
             ax.fill_between(steps, q1, q3, color=colour, alpha=0.2, lw=0)
-        ax.set_title(key, fontsize=9)
+        meaning, unit = meanings.get(key, ("", ""))
+        ax.set_title(f"{key}\n{meaning}" if meaning else key, fontsize=8)
+        ax.set_ylabel(unit or "value", fontsize=8)
+        ax.set_xlabel("step", fontsize=8)
+        ax.tick_params(labelsize=7)
         ax.grid(alpha=0.3)
     for ax in axes.flat[len(keys) :]:
-        ax.axis("off")
-    axes.flat[0].legend(fontsize=6, frameon=False)
-    for ax in axes[-1]:
-        ax.set_xlabel("step")
-    fig.tight_layout()
+        ax.remove()
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(4, len(labels)),
+               fontsize=7, frameon=False, title="median and interquartile range",
+               title_fontsize=7)  # fmt: skip
+    fig.tight_layout(rect=(0, 0.5 / fig.get_figheight(), 1, 1))
     return fig
 
 

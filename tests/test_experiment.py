@@ -366,3 +366,24 @@ def test_run_experiment_from_python_and_run_refusing_a_sweep(tmp_path):
         scenario(), out=tmp_path / "one", replicates=2, overrides={AXIS: 0.5}
     )
     assert len(one.conditions) == 1
+
+
+def test_the_samples_figure_names_measures_by_meaning_and_unit(tmp_path):
+    pytest.importorskip("matplotlib")
+    from swarmkit import plots
+
+    exp = swarmkit.run_experiment(scenario(), out=tmp_path / "e", replicates=2)
+    fig = plots._samples_figure(exp)
+    try:
+        titles = {ax.get_title().split("\n")[0]: ax for ax in fig.axes}
+        assert set(titles) == {"active_robots", "items_collected"}  # no empty panel
+        items = titles["items_collected"]
+        assert "items collected since the previous sample" in items.get_title()
+        assert items.get_ylabel() == "items" and items.get_xlabel() == "step"
+        assert items.get_legend() is None and len(fig.legends) == 1  # outside the data
+        assert [t.get_text() for t in fig.legends[0].get_texts()] == exp.conditions
+    finally:
+        fig.savefig(tmp_path / "samples.png")
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)

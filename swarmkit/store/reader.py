@@ -631,6 +631,23 @@ class RunData:
                 f"{self.path}: genome {genome_id} cannot be read ({exc})."
             ) from None
 
+    def sample_meanings(self) -> dict[str, tuple[str, str]]:
+        """Measure name -> (meaning, unit) from /samples' attributes ('' when
+        a file does not say)."""
+        out = {}
+        try:
+            with h5py.File(self.path, "r", locking=False) as f:
+                for name, ds in f["samples"].items():
+                    texts = []
+                    for key in ("meaning", "unit"):
+                        v = ds.attrs.get(key, "")
+                        v = v.decode("utf-8", "replace") if isinstance(v, bytes) else v
+                        texts.append(v[:200] if isinstance(v, str) else "")
+                    out[name] = (texts[0], texts[1])
+        except (OSError, KeyError, ValueError, RuntimeError):
+            return {}
+        return out
+
     def io_labels(self) -> tuple[list[str] | None, list[str] | None]:
         """The controller's input and output labels (sensor and actuator
         columns), or None for files written before they were recorded."""
