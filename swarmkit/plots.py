@@ -31,11 +31,26 @@ LABELS = {
 }
 
 
-def plot_experiment(exp, per_condition, target, budget, out: Path) -> list[Path]:
-    """Write both figures as PNG and PDF into `out`; return the files."""
+UNITS = {
+    "f_c": "swarm fitness",
+    "f_b": "swarm fitness",
+    "g_f": "generations",
+    "f_a": "swarm fitness × generations",
+}
+#: below this many runs in a condition, box plots with every run instead of violins
+MIN_VIOLIN_RUNS = 10
+
+
+def plot_experiment(
+    exp, per_condition, target, budget, out: Path, tests=()
+) -> list[Path]:
+    """Write the figures as PNG and PDF into `out`; return the files.
+
+    :param tests: the report's comparison rows; significant ones are marked.
+    """
     return [
         *save_figure(_fitness_figure(exp, target, budget), out, "swarm_fitness"),
-        *save_figure(_measures_figure(per_condition), out, "measures"),
+        *save_figure(_measures_figure(per_condition, tests), out, "measures"),
         *save_figure(_samples_figure(exp), out, "samples"),
     ]
 
@@ -118,32 +133,86 @@ def _fitness_figure(exp, target, budget):
     else:
         ax.set_xlabel("generation")
         ax.set_ylabel("swarm fitness (eq. 5.1)")
-    ax.set_title(exp.scenario.get("scenario", {}).get("name", ""))
-    ax.legend(fontsize=7, frameon=False)
+    _mark_schedule(ax, exp, sampled)
+    meta = exp.scenario.get("scenario", {})
+    ax.set_title(meta.get("description") or meta.get("name", ""), fontsize=9)
+    ax.legend(fontsize=7, frameon=False, loc="upper center",
+              bbox_to_anchor=(0.5, -0.16), ncol=3)  # fmt: skip
     ax.grid(alpha=0.3)
     return fig
 
 
-def _measures_figure(per_condition):
-    fig, axes = plt.subplots(2, 2, figsize=(9, 6.5))
+def _mark_schedule(ax, exp, sampled: bool) -> None:
+    """Vertical lines where `[[schedule]]` changes fired (first run's clock)."""
+    runs = [r for c in exp.conditions for r in exp.runs[c]]
+    if not runs or not runs[0].schedule():
+        return
+    run = runs[0]
+    steps = sorted({step for step, _, _ in run.schedule()})
+    if sampled:
+        positions = np.searchsorted(run.samples()["step"], steps)
+    else:  # the generation that was running when the change fired
+        positions = np.searchsorted(run.swarm_fitness_steps(), steps)
+    for i, x in enumerate(positions):
+        ax.axvline(x, color="tab:red", lw=0.8, alpha=0.5,
+                   label="schedule change" if i == 0 else None)  # fmt: skip
+
+
+def _measures_figure(per_condition, tests=()):
+    fig, axes = plt.subplots(2, 2, figsize=(9, 7))
     conditions = list(per_condition)
     rng = np.random.default_rng(0)  # jitter of the points only
+    few = min(len(per_condition[c]["f_c"]) for c in conditions) < MIN_VIOLIN_RUNS
     for ax, k in zip(axes.flat, metrics.MEASURES, strict=True):
-        data = [per_condition[c][k] for c in conditions]
+        data = [
+            per_condition[c][k][np.isfinite(per_condition[c][k])] for c in conditions
+        ]
         pos = np.arange(1, len(conditions) + 1)
-        if all(np.ptp(d) > 0 for d in data if len(d) > 1):
+        if few or not all(np.ptp(d) > 0 for d in data if len(d) > 1):
+            ax.boxplot(data, positions=pos, widths=0.5, showfliers=False,
+                       medianprops={"color": "tab:red"})  # fmt: skip
+        else:
             parts = ax.violinplot(data, pos, showmedians=True, widths=0.8)
             for body in parts["bodies"]:
                 body.set_alpha(0.35)
-        else:  # a violin needs spread: show medians only
-            ax.scatter(pos, [np.median(d) for d in data], marker="_", s=400, c="k")
         for p, d in zip(pos, data, strict=True):
             ax.scatter(p + rng.uniform(-0.12, 0.12, len(d)), d, s=8, c="k", alpha=0.6)
+        _mark_significant(ax, k, conditions, data, tests)
         ax.set_xticks(pos, conditions, rotation=30, ha="right", fontsize=7)
         ax.set_title(LABELS[k], fontsize=9)
+        ax.set_ylabel(UNITS[k], fontsize=8)
         ax.grid(alpha=0.3, axis="y")
+    shape = "box plots" if few else "violins"
+    fig.suptitle(
+        f"one dot per run; {shape}; brackets: significant after correction "
+        f"(adjusted p < {metrics.SIGNIFICANCE})", fontsize=8,
+    )  # fmt: skip
     fig.tight_layout()
     return fig
+
+
+def _mark_significant(ax, measure, conditions, data, tests, limit: int = 6) -> None:
+    pairs = [r for r in tests if r["measure"] == measure and r["significant"]]
+    if not pairs:
+        return
+    values = np.concatenate([d for d in data if len(d)] or [np.zeros(1)])
+    top, span = float(values.max()), float(np.ptp(values)) or 1.0
+    index = {c: i + 1 for i, c in enumerate(conditions)}
+    for level, r in enumerate(pairs[:limit]):
+        y = top + span * (0.08 + 0.09 * level)
+        a, b = index[r["a"]], index[r["b"]]
+        ax.plot([a, a, b, b], [y - span * 0.02, y, y, y - span * 0.02], c="k", lw=0.8)
+        stars = (
+            "***"
+            if r["p_adjusted"] < 0.001
+            else "**"
+            if r["p_adjusted"] < 0.01
+            else "*"
+        )
+        ax.text((a + b) / 2, y, stars, ha="center", va="bottom", fontsize=8)
+    if len(pairs) > limit:
+        ax.text(0.98, 0.98, f"+{len(pairs) - limit} more (mann_whitney.csv)",
+                transform=ax.transAxes, ha="right", va="top", fontsize=6)  # fmt: skip
 
 
 def plot_network(graph, path, title: str = "") -> None:

@@ -275,7 +275,7 @@ def write_report(
                     "figures need the plot extra: pip install 'swarmkit[plot]'"
                 ) from None
         else:
-            files = plot_experiment(exp, per_condition, target, budget, out)
+            files = plot_experiment(exp, per_condition, target, budget, out, tests)
             if task is not None:
                 files += task.report_figures(exp, per_condition, out)
             lines += ["", "figures: " + ", ".join(str(f) for f in files)]

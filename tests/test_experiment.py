@@ -387,3 +387,40 @@ def test_the_samples_figure_names_measures_by_meaning_and_unit(tmp_path):
         import matplotlib.pyplot as plt
 
         plt.close(fig)
+
+
+def test_measure_and_fitness_figures_are_labelled_and_marked(tmp_path):
+    pytest.importorskip("matplotlib")
+    import matplotlib.pyplot as plt
+
+    from swarmkit import plots
+
+    rng = np.random.default_rng(1)
+    per = {c: {k: rng.normal(mu, 1, 5) for k in ("f_c", "f_b", "g_f", "f_a")}
+           for c, mu in (("low", 0.0), ("high", 10.0))}  # fmt: skip
+    tests = [{"measure": "f_c", "a": "low", "b": "high", "significant": True,
+              "p_adjusted": 0.004}]  # fmt: skip
+    fig = plots._measures_figure(per, tests)
+    try:
+        f_c = fig.axes[0]
+        assert f_c.get_ylabel() == "swarm fitness"
+        assert [t.get_text() for t in f_c.texts] == ["**"]  # the significant pair
+        assert not fig.axes[1].texts  # f_b: nothing significant
+        assert "box plots" in fig._suptitle.get_text()  # 5 runs: no violins
+        assert not any(
+            c.__class__.__name__ == "PolyCollection" for c in f_c.collections
+        )
+    finally:
+        plt.close(fig)
+    data = scenario()
+    data["scenario"]["description"] = "Selection pressure, three values"
+    exp = swarmkit.run_experiment(data, out=tmp_path / "e", replicates=2)
+    fig = plots._fitness_figure(exp, target=1.0, budget=0.9)
+    try:
+        ax = fig.axes[0]
+        assert ax.get_title() == "Selection pressure, three values"
+        assert ax.get_xlabel() == "generation" and "swarm fitness" in ax.get_ylabel()
+        legend = ax.get_legend()
+        assert legend.get_bbox_to_anchor().y0 < ax.bbox.y0  # below the axes
+    finally:
+        plt.close(fig)
