@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from swarmkit import geometry as geo
@@ -75,6 +75,9 @@ def test_ray_cast_matches_brute_force(robots, items, segs, headings):
     pos = _non_overlapping(robots, 2 * RADIUS + 1e-6)
     item_pos = _apart(_non_overlapping(items, 2 * ITEM_R), pos, RADIUS + ITEM_R + 1e-6)
     heading = np.array(headings[: len(pos)], np.float64)
+    # a ray exactly tangent to a disc touches it in one point: whether that
+    # counts is decided by the last bit of a cosine, so such cases say nothing
+    assume(not _grazes(pos, heading, np.r_[item_pos, pos], ITEM_R, RADIUS))
     dist, hit, fd, fl, seen_by, seen, segs = _cast(pos, heading, item_pos, segs)
     ref_dist, ref_hit = geo.brute_force_rays(
         pos, heading, RADIUS, 8, RANGE, item_pos, ITEM_R, segs
@@ -91,6 +94,16 @@ def test_ray_cast_matches_brute_force(robots, items, segs, headings):
     assert sorted(zip(seen_by.tolist(), seen.tolist(), strict=True)) == sorted(
         (int(i), int(hit[1, i, k])) for i, k in rays
     )
+
+
+def _grazes(pos, heading, centres, item_r, robot_r, eps=1e-9) -> bool:
+    """Whether some ray's line passes within `eps` of tangency to a disc."""
+    angles = heading[:, None] + 2 * np.pi * np.arange(8) / 8
+    d = np.stack([np.cos(angles), np.sin(angles)], -1)  # (N, 8, 2)
+    rel = centres[None, None, :, :] - pos[:, None, None, :]  # (N, 1, M, 2)
+    cross = np.abs(rel[..., 0] * d[:, :, None, 1] - rel[..., 1] * d[:, :, None, 0])
+    radii = np.r_[np.full(len(centres) - len(pos), item_r), np.full(len(pos), robot_r)]
+    return bool((np.abs(cross - radii) < eps).any())
 
 
 def test_ray_hits_wall_at_known_distance():
