@@ -213,15 +213,17 @@ def test_ctrl_c_closes_the_file_as_interrupted(tmp_path):
     proc = _swarmkit("run", scenario_file(tmp_path, data), "--out", tmp_path)
     path = tmp_path / "small-seed1.h5"
     deadline = time.monotonic() + 90
+    running = None
     while time.monotonic() < deadline:  # wait until the run is logging
-        try:
-            if swarmkit.load(path).attrs["steps_done"] > 0:
+        try:  # readable while the run writes it; a read that meets a flush
+            # half-way fails cleanly (RunFileError) and is simply tried again
+            running = swarmkit.load(path)
+            if running.attrs["steps_done"] > 0:
                 break
         except swarmkit.RunFileError:
             pass
         time.sleep(0.2)
-    running = swarmkit.load(path)  # readable while the run writes it
-    assert running.status == "running"
+    assert running is not None and running.status == "running"
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and "Traceback" not in err, err
