@@ -41,6 +41,15 @@ def item_palette(colours: int):
     return plt.cm.RdYlGn(np.linspace(0.0, 1.0, colours))
 
 
+def _discs(ax, count: int, radius: float, **style) -> EllipseCollection:
+    """`count` discs of `radius` in data units, placed later by offsets."""
+    return EllipseCollection(
+        np.full(count, 2 * radius), np.full(count, 2 * radius), np.zeros(count),
+        units="xy", offsets=np.zeros((count, 2)), offset_transform=ax.transData,
+        **style,
+    )  # fmt: skip
+
+
 class FrameRenderer:
     """One figure drawing the frames of a run's recording (see the module doc).
 
@@ -166,27 +175,18 @@ class FrameRenderer:
         ax.add_collection(LineCollection(seg.reshape(-1, 2, 2), colors="0.15", lw=1.2))
         r, item_r = scene["robot_radius"], scene["item_radius"]
         n, m = self.rec.n_robots, self.rec.n_items
-        self.items = EllipseCollection(
-            np.full(m, 2 * item_r),
-            np.full(m, 2 * item_r),
-            np.zeros(m),
-            units="xy",
-            offsets=np.zeros((m, 2)),
-            offset_transform=ax.transData,
+        self.items = _discs(
+            ax, m, item_r,
             facecolors=self.palette[scene["item_colour"] % len(self.palette)],
-            edgecolors="none",
-            alpha=0.85,
-        )
+            edgecolors="none", alpha=0.85,
+        )  # fmt: skip
         ax.add_collection(self.items)
         self.trail_lines = LineCollection([], lw=0.8, alpha=0.35)
         ax.add_collection(self.trail_lines)
-        self.bodies = EllipseCollection(
-            np.full(n, 2 * r),
-            np.full(n, 2 * r),
-            np.zeros(n),
-            units="xy",
-            offsets=np.zeros((n, 2)),
-            offset_transform=ax.transData,
+        self.bodies = _discs(
+            ax,
+            n,
+            r,
             edgecolors="black",
             linewidths=0.5,
         )

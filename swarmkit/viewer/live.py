@@ -16,7 +16,7 @@ import time
 
 from ..behaviour import capture, scene_of, state_names
 from ..plugins import hookimpl
-from .payload import plain
+from .payload import plain, scene_json
 
 #: steps between looks at the clock (a frame is shared at most `rate` a second)
 TICK_STEPS = 5
@@ -49,15 +49,7 @@ class LiveFeed:
             "n_robots": int(world.n),
             "n_items": int(len(world.item_pos)),
             "path": str(run.path) if run.path else None,
-            "scene": {
-                "world": run.scenario.setup.world.type,
-                "bounds": plain(scene["bounds"]),
-                "segments": plain(scene["segments"], 2),
-                "item_colour": plain(scene["item_colour"]),
-                "item_colours": scene["item_colours"],
-                "robot_radius": scene["robot_radius"],
-                "item_radius": scene["item_radius"],
-            },
+            "scene": scene_json(scene, run.scenario.setup.world.type),
         }
         first = capture(run, self._states)
         meta["series"] = sorted(first)

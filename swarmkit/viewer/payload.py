@@ -40,6 +40,19 @@ def plain(values, digits: int | None = None):
     return a.tolist()
 
 
+def scene_json(scene: dict, world: str) -> dict:
+    """The static scene (`behaviour.scene_of`, or a recording's) as JSON."""
+    return {
+        "world": world,
+        "bounds": plain(scene["bounds"]),
+        "segments": plain(scene["segments"], 2),
+        "item_colour": plain(scene["item_colour"]),
+        "item_colours": int(scene["item_colours"]),
+        "robot_radius": float(scene["robot_radius"]),
+        "item_radius": float(scene["item_radius"]),
+    }
+
+
 def _number(value) -> float | None:
     value = float(value)
     return value if math.isfinite(value) else None
@@ -88,16 +101,7 @@ class RunView:
             "steps": plain(rec.steps),
             "chunk": CHUNK,
             "series": list(rec.series),
-            "scene": {
-                "world": scene["world"],
-                "bounds": plain(scene["bounds"]),
-                "segments": plain(scene["segments"], 2),
-                "item_colour": plain(scene["item_colour"]),
-                "item_colours": scene["item_colours"],
-                "robot_radius": scene["robot_radius"],
-                "item_radius": scene["item_radius"],
-                "every": scene["every"],
-            },
+            "scene": {**scene_json(scene, scene["world"]), "every": scene["every"]},
             "colour_options": self.colour_options(),
             "fitness": fitness,
             "network_note": self.network_note(),
