@@ -99,8 +99,10 @@ def run_experiment(
         `--set`); an overridden sweep key is fixed to that value.
     :param jobs: runs at a time; `executor` "local" (processes) or "dask"
         (`scheduler` "tcp://host:port", or a local cluster).
-    :param progress: optional callable receiving a dict (done, running,
-        failed, total, eta_s) as runs finish.
+    :param progress: True for the live display `swarmkit run` draws (on
+        stderr, or in a notebook), or a callable receiving snapshot dicts
+        (done, failed, running, total, eta_s, and runs: file, step, steps,
+        steps_per_s of each running run) as runs start, go and end.
 
     Running it again keeps complete runs and redoes the others. Runs that
     fail do not stop the rest; if any failed, `ExperimentFailed` is raised
@@ -110,11 +112,20 @@ def run_experiment(
     from .runner import override_keys, prepare_scenario
 
     sc = prepare_scenario(scenario, seed=seed, steps=steps, overrides=overrides)
-    result = _run(
-        sc, out=out, fixed=override_keys(overrides), axes=axes,
-        replicates=replicates, executor=executor, jobs=jobs,
-        scheduler=scheduler, overwrite=overwrite, progress=progress,
-    )  # fmt: skip
+    display = None
+    if progress is True:
+        from .display import ExperimentDisplay
+
+        display = progress = ExperimentDisplay()
+    try:
+        result = _run(
+            sc, out=out, fixed=override_keys(overrides), axes=axes,
+            replicates=replicates, executor=executor, jobs=jobs,
+            scheduler=scheduler, overwrite=overwrite, progress=progress or None,
+        )  # fmt: skip
+    finally:
+        if display is not None:
+            display.close()
     experiment = load_experiment(result.folder)
     if result.failed:
         raise ExperimentFailed(experiment, result.errors, result.total)

@@ -30,7 +30,6 @@ import copy
 import csv
 import hashlib
 import itertools
-import math
 import re
 import tomllib
 from collections.abc import Sequence
@@ -42,6 +41,7 @@ import numpy as np
 import tomli_w
 
 from .errors import OutputError, ScenarioError
+from .progress import ExperimentProgress
 from .scenario import Scenario, set_dotted
 
 INDEX_COLUMNS = (
@@ -347,18 +347,6 @@ def index_entry_path(folder: Path, file: str) -> Path | None:
     return folder / rel
 
 
-def eta_text(seconds: float) -> str:
-    """h:mm:ss (or m:ss)."""
-    if not math.isfinite(seconds):
-        return "?"
-    s = int(seconds)
-    return (
-        f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}"
-        if s >= 3600
-        else (f"{s // 60}:{s % 60:02d}")
-    )
-
-
 @attrs.frozen
 class ExperimentResult:
     """What `run_experiment` did.
@@ -395,8 +383,9 @@ def run_experiment(
 ) -> ExperimentResult:
     """Run every planned run not yet complete; see the module docstring.
 
-    :param progress: optional callable receiving a dict (done, running,
-        failed, total, eta_s) after each run.
+    :param progress: optional callable receiving a snapshot dict (done,
+        failed, running, total, eta_s, and runs: file, step, steps and
+        steps_per_s of each running run) as runs start, go and end.
     """
     from .locks import FileLock
 
@@ -441,7 +430,8 @@ def _todo(folder, runs, scenario, overwrite):
     todo = []
     for r in runs:
         path = folder / r.file
-        resolved = load_scenario(r.scenario, registry=scenario.registry).to_toml()
+        loaded = load_scenario(r.scenario, registry=scenario.registry)
+        resolved = loaded.to_toml()
         try:
             attrs, text, _ = peek(path)
         except RunFileError:
@@ -458,6 +448,7 @@ def _todo(folder, runs, scenario, overwrite):
                 "path": str(path),
                 "overwrite": overwrite,
                 "index": {"folder": str(folder), "file": r.file},
+                "steps": int(loaded.meta.steps),
             }
         )
     return status, todo
@@ -467,38 +458,37 @@ def _run(folder, runs, status, todo, ex, progress) -> ExperimentResult:
     skipped = len(runs) - len(todo)
     by_path = {str(folder / r.file): r.file for r in runs}
     counts = {"complete": 0, "failed": 0, "interrupted": 0}
-    errors, walls = [], []
+    errors = []
     resumed = retried = 0
+    tracker = ExperimentProgress(
+        len(runs),
+        skipped,
+        {by_path[t["path"]]: t["steps"] for t in todo},
+        ex.workers if ex else 1,
+    )
+    tell = (lambda: progress(tracker.snapshot())) if progress else (lambda: None)
+
+    def report(path, step, steps, rate):
+        tracker.advanced(by_path[path], step, steps, rate)
+        tell()
+
     write_index(folder, runs, status)
-    for outcome in ex.results(todo) if ex else ():
+    for outcome in ex.results(todo, report if progress else None) if ex else ():
         file = by_path[outcome["path"]]
         state = outcome["status"]
         status[file] = (state, outcome.get("error", "") if state != "running" else "")
         write_index(folder, runs, status)
         if state == "running":
+            tracker.started(file)
+            tell()
             continue
         counts[state] = counts.get(state, 0) + 1
         if state == "failed":
             errors.append((file, outcome.get("error", "")))
         resumed += outcome.get("resumed_from") is not None
         retried += outcome.get("attempts", 1) > 1
-        walls.append(outcome.get("wall_s", 0.0))
-        if progress is not None:
-            finished = sum(counts.values())
-            remaining = len(todo) - finished
-            # each worker's first run also compiles (or loads) the numba
-            # kernels: once every worker has finished one, they are left out
-            steady = walls[ex.workers :] or walls
-            eta = float(np.median(steady)) * remaining / max(1, ex.workers)
-            progress(
-                {
-                    "done": skipped + counts["complete"],
-                    "failed": counts["failed"],
-                    "running": min(ex.workers, remaining),
-                    "total": len(runs),
-                    "eta_s": eta,
-                }
-            )
+        tracker.finished(file, state, outcome.get("wall_s", 0.0))
+        tell()
     return ExperimentResult(
         folder,
         len(runs),

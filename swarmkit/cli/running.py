@@ -178,19 +178,10 @@ def _parse_axis(text: str) -> tuple[str, list]:
 def _run_experiment(
     sc, out, fixed, axes, replicates, jobs, executor, scheduler, overwrite, quiet
 ):
-    from ..experiment import eta_text, run_experiment
+    from ..display import ExperimentDisplay
+    from ..experiment import run_experiment
 
-    tty = sys.stderr.isatty()
-
-    def progress(p):
-        if quiet:
-            return
-        text = (
-            f"runs {p['done']}/{p['total']} done, {p['running']} running, "
-            f"{p['failed']} failed, ETA {eta_text(p['eta_s'])}"
-        )
-        click.echo(("\r" + text + " " * 8) if tty else text, err=True, nl=not tty)
-
+    display = None if quiet else ExperimentDisplay()
     try:
         result = run_experiment(
             sc,
@@ -202,17 +193,18 @@ def _run_experiment(
             jobs=jobs,
             scheduler=scheduler,
             overwrite=overwrite,
-            progress=progress,
+            progress=display,
         )
     except KeyboardInterrupt:
+        _close(display)
         click.echo(
             "\nswarmkit: interrupted; complete runs are kept, interrupted ones are "
             "closed and readable. Run the same command again to finish.",
             err=True,
         )
         sys.exit(130)
-    if tty and not quiet:
-        click.echo("", err=True)
+    finally:
+        _close(display)
     click.echo(experiment_text(result))
     table = condition_table(result.folder)
     if table:
@@ -225,6 +217,11 @@ def _run_experiment(
             f"{result.failed} of {result.total} runs failed; {went_on}:\n"
             + "\n".join(lines)
         )
+
+
+def _close(display) -> None:
+    if display is not None:
+        display.close()
 
 
 def experiment_text(result) -> str:

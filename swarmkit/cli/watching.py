@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import click
 
+from ..display import track
 from .base import clean_errors, main
 
 COLOUR_HELP = (
@@ -127,13 +127,8 @@ def _encode(renderer, frames: list[int], path: Path, fps: int, quiet: bool) -> i
         writer = imageio.get_writer(path, **options)
     except (OSError, ValueError, RuntimeError) as exc:
         raise click.ClickException(f"{path}: cannot write a video ({exc})") from None
-    with (
-        writer,
-        click.progressbar(
-            frames, label="rendering", file=sys.stderr, hidden=quiet
-        ) as bar,
-    ):
-        for i in bar:
+    with writer:
+        for i in track(frames, len(frames), "rendering", quiet):
             renderer.draw(i)
             writer.append_data(renderer.rgb())
     return len(frames)

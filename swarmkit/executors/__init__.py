@@ -10,14 +10,20 @@ resumes from it, wherever it runs.
 `Executor.results(tasks)` yields outcome dicts: `{"path", "status"}` with
 status `running` when a task starts (where the executor knows), then one
 final outcome per task (`complete`, `failed`, `interrupted`) with `error`,
-`wall_s`, `resumed_from` and `attempts`.
+`wall_s`, `resumed_from` and `attempts`. With a `report(path, step, steps,
+steps_per_s)` callback, executors that can carry it from their workers
+(in-process, the process pool, Dask) call it as each run goes (see
+`swarmkit.progress.Reporter`).
 """
 
 from __future__ import annotations
 
+import contextlib
+import sys
 import time
 import traceback
-from collections.abc import Iterator
+import types
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from ..errors import SwarmkitError
@@ -29,9 +35,13 @@ class ExecutorError(SwarmkitError):
     """An executor could not be started (e.g. no Dask scheduler answers)."""
 
 
-def run_task(task: dict) -> dict:
-    """Run one task {"scenario": dict, "path": str, ...}; return its outcome."""
+def run_task(task: dict, report: Callable[[int, int, float], None] | None = None):
+    """Run one task {"scenario": dict, "path": str, ...}; return its outcome.
+
+    :param report: called with (step, steps, steps_per_s) as the run goes.
+    """
     from ..errors import RunFailed, RunInterrupted
+    from ..progress import Reporter
     from ..runner import execute_at
     from ..scenario import load_scenario
 
@@ -50,6 +60,7 @@ def run_task(task: dict) -> dict:
             Path(task["path"]),
             overwrite=task.get("overwrite", False),
             replace=True,  # the experiment's own folder: nothing else to keep
+            observers=[Reporter(report)] if report is not None else [],
         )
         outcome["status"] = "complete"
         outcome["resumed_from"] = result.resumed_from
@@ -66,13 +77,33 @@ def run_task(task: dict) -> dict:
     return outcome
 
 
+@contextlib.contextmanager
+def main_hidden():
+    """Start workers without them re-running the parent's main script.
+
+    A spawned child imports the parent's `__main__` first, so a script that
+    calls `run_experiment(jobs=2)` without an `if __name__ == "__main__":`
+    guard would start the experiment again in every worker, which dies of
+    it. Workers run only swarmkit's task function and need nothing from
+    the script, so they are shown an empty `__main__` while they start.
+    """
+    main = sys.modules["__main__"]
+    sys.modules["__main__"] = types.ModuleType("__main__")
+    try:
+        yield
+    finally:
+        sys.modules["__main__"] = main
+
+
 class Executor:
     """Runs tasks; `results(tasks)` yields outcome dicts as runs start and end."""
 
     name = ""
     workers = 1
 
-    def results(self, tasks: list[dict]) -> Iterator[dict]:
+    def results(self, tasks: list[dict], report=None) -> Iterator[dict]:
+        """Outcomes as runs start and end; `report(path, step, steps,
+        steps_per_s)` as they go, where the executor can carry it."""
         raise NotImplementedError
 
     def close(self) -> None:
@@ -84,14 +115,20 @@ class InProcess(Executor):
 
     name = "in-process"
 
-    def results(self, tasks):
+    def results(self, tasks, report=None):
         for task in tasks:
             yield {"path": task["path"], "status": "running"}
-            outcome = run_task(task)
+            outcome = run_task(task, _for_path(report, task["path"]))
             outcome["attempts"] = 1
             yield outcome
             if outcome["status"] == "interrupted":  # Ctrl-C: stop the experiment
                 raise KeyboardInterrupt
+
+
+def _for_path(report, path: str):
+    if report is None:
+        return None
+    return lambda step, steps, rate: report(path, step, steps, rate)
 
 
 def make_executor(kind: str, jobs: int, scheduler: str | None) -> Executor:
@@ -114,6 +151,7 @@ __all__ = [
     "Executor",
     "ExecutorError",
     "InProcess",
+    "main_hidden",
     "make_executor",
     "run_task",
 ]

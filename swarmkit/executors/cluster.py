@@ -5,14 +5,20 @@ seconds — also when something accepts the connection but never speaks the
 Dask protocol — and refuses a malformed address before trying; without
 one, starts a local cluster of `jobs` single-threaded worker processes.
 Dask retries a task whose worker died; a run it gives up on is reported
-failed with the cause.
+failed with the cause. Workers send each run's progress as events on a
+topic of this experiment's own (`Worker.log_event`), which the client
+subscribes to; the events are handed on from the thread that yields the
+outcomes, never from Dask's.
 """
 
 from __future__ import annotations
 
+import queue
 import threading
+import time
+import uuid
 
-from . import SCHEDULER_TIMEOUT_S, Executor, ExecutorError, run_task
+from . import SCHEDULER_TIMEOUT_S, Executor, ExecutorError, main_hidden, run_task
 
 
 def check_address(address: str) -> None:
@@ -79,12 +85,13 @@ class Dask(Executor):
             self.client = _connect(scheduler, SCHEDULER_TIMEOUT_S)
         else:
             try:
-                self._cluster = distributed.LocalCluster(
-                    n_workers=jobs,
-                    threads_per_worker=1,
-                    processes=True,
-                    dashboard_address=None,
-                )
+                with main_hidden():
+                    self._cluster = distributed.LocalCluster(
+                        n_workers=jobs,
+                        threads_per_worker=1,
+                        processes=True,
+                        dashboard_address=None,
+                    )
                 self.client = distributed.Client(self._cluster, set_as_default=False)
             except (OSError, TimeoutError) as exc:
                 raise ExecutorError(
@@ -92,23 +99,61 @@ class Dask(Executor):
                 ) from None
         self.workers = max(1, len(self.client.scheduler_info().get("workers", {})))
 
-    def results(self, tasks):
+    def results(self, tasks, report=None):
         import distributed
 
-        futures = self.client.map(run_task, tasks, pure=False)
+        topic = f"swarmkit-progress-{uuid.uuid4().hex}"
+        events: queue.SimpleQueue = queue.SimpleQueue()
+        if report is not None:
+            self.client.subscribe_topic(topic, events.put)
+            tasks = [{**t, "progress_topic": topic} for t in tasks]
+        futures = self.client.map(run_reporting_task, tasks, pure=False)
         by_key = {f.key: t for f, t in zip(futures, tasks, strict=True)}
         try:
             with self.client.as_current():
-                for future in distributed.as_completed(futures):
-                    yield _outcome(future, by_key[future.key])
+                pending = distributed.as_completed(futures)
+                while not pending.is_empty():
+                    batch = pending.next_batch(block=False)
+                    _hand_on(events, report)
+                    for future in batch:
+                        yield _outcome(future, by_key[future.key])
+                    if not batch:
+                        time.sleep(0.25)
         except BaseException:
             self.client.cancel(futures)
             raise
+        finally:
+            if report is not None:
+                self.client.unsubscribe_topic(topic)
 
     def close(self):
         self.client.close()
         if self._cluster is not None:
             self._cluster.close()
+
+
+def run_reporting_task(task: dict) -> dict:
+    """`run_task` on a Dask worker, its progress as events on the task's topic."""
+    topic = task.get("progress_topic")
+    if topic is None:
+        return run_task(task)
+    from distributed import get_worker
+
+    worker, path = get_worker(), task["path"]
+
+    def report(step, steps, rate):
+        worker.log_event(topic, {"path": path, "at": (step, steps, rate)})
+
+    return run_task(task, report)
+
+
+def _hand_on(events: queue.SimpleQueue, report) -> None:
+    while True:
+        try:
+            _, message = events.get_nowait()
+        except queue.Empty:
+            return
+        report(message["path"], *message["at"])
 
 
 def _outcome(future, task) -> dict:

@@ -27,7 +27,7 @@ from collections import deque
 from multiprocessing.connection import wait
 
 from ..interrupts import absorb_sigint, clear_stop, deferred_signals, request_stop
-from . import Executor, run_task
+from . import Executor, main_hidden, run_task
 
 #: a worker whose parent died gets this long to stop its run cleanly
 ORPHAN_GRACE_S = 30
@@ -41,7 +41,8 @@ class _Worker:
         self.proc = ctx.Process(
             target=worker_main, args=(child_tasks, child_control), daemon=True
         )
-        self.proc.start()
+        with main_hidden():
+            self.proc.start()
         child_tasks.close()
         child_control.close()
         self.task: dict | None = None
@@ -88,7 +89,7 @@ class ProcessPool(Executor):
         self._all.append(w)
         return w
 
-    def results(self, tasks):
+    def results(self, tasks, report=None):
         queue = deque((t, 1) for t in tasks)
         busy: list[_Worker] = []
         stopping = False
@@ -109,7 +110,7 @@ class ProcessPool(Executor):
                 conns = [w.tasks for w in busy] + [w.proc.sentinel for w in busy]
                 ready = set(wait(conns, timeout=0.25)) if conns else set()
                 for w in list(busy):
-                    outcome = self._collect(w, ready)
+                    outcome = self._collect(w, ready, report)
                     if outcome is None:
                         continue
                     busy.remove(w)
@@ -127,17 +128,22 @@ class ProcessPool(Executor):
         if stopping:
             raise KeyboardInterrupt
 
-    def _collect(self, w: _Worker, ready: set) -> dict | None:
-        """The worker's outcome if it finished (or died), else None."""
-        if w.tasks in ready or w.tasks.poll():
+    def _collect(self, w: _Worker, ready: set, report) -> dict | None:
+        """The worker's outcome if it finished (or died), else None; progress
+        messages on the way go to `report`."""
+        while w.tasks in ready or w.tasks.poll():
+            ready = ()
             try:
                 outcome = w.tasks.recv()
             except (EOFError, OSError):
-                outcome = None
-            if outcome is not None:
-                outcome["attempts"] = w.attempt
-                self._idle.append(w)
-                return outcome
+                break
+            if outcome.get("status") == "progress":
+                if report is not None:
+                    report(outcome["path"], *outcome["at"])
+                continue
+            outcome["attempts"] = w.attempt
+            self._idle.append(w)
+            return outcome
         if w.proc.is_alive():
             return None
         w.proc.join(1)
@@ -194,12 +200,22 @@ def worker_main(tasks, control) -> None:
         if task is None:
             return
         clear_stop()
-        outcome = run_task(task)
+        outcome = run_task(task, _sender(tasks, task["path"]))
         try:
             tasks.send(outcome)
         except OSError:  # the parent is gone: keep the index true ourselves
             _record_orphan(task, outcome)
             return
+
+
+def _sender(tasks, path: str):
+    """Progress of the worker's run as messages to the parent."""
+
+    def report(step, steps, rate):
+        with contextlib.suppress(OSError):  # the parent is gone: run on
+            tasks.send({"path": path, "status": "progress", "at": (step, steps, rate)})
+
+    return report
 
 
 def _listen(control, orphaned: threading.Event) -> None:
