@@ -39,7 +39,8 @@ def one(
     return wall, cpu
 
 
-def main() -> None:
+def parser() -> argparse.ArgumentParser:
+    """The command line (the docs' commands are checked against it)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument(
         "--scenario", default=str(ROOT / "scenarios/selection-pressure.toml")
@@ -47,7 +48,11 @@ def main() -> None:
     ap.add_argument("--every", type=int, default=50_000)
     ap.add_argument("--steps", type=int)
     ap.add_argument("--repeats", type=int, default=3)
-    args = ap.parse_args()
+    return ap
+
+
+def main() -> None:
+    args = parser().parse_args()
     scenario = Path(args.scenario)
     times: dict[int, list[tuple[float, float]]] = {0: [], args.every: []}
     with tempfile.TemporaryDirectory() as tmp:

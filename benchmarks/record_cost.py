@@ -48,12 +48,17 @@ def one(name: str, record: bool, steps, out: Path) -> tuple[float, float, int]:
     return time.perf_counter() - start, time.process_time() - cpu, path.stat().st_size
 
 
-def main() -> None:
+def parser() -> argparse.ArgumentParser:
+    """The command line (the docs' commands are checked against it)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenarios", nargs="+", default=SCENARIOS)
     ap.add_argument("--steps", type=int)
     ap.add_argument("--repeats", type=int, default=1)
-    args = ap.parse_args()
+    return ap
+
+
+def main() -> None:
+    args = parser().parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.scenarios:
             one(name, True, 50, Path(tmp) / "warm")  # numba compilation

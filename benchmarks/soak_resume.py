@@ -86,7 +86,8 @@ def soak(scenario, seed, args, sig, rng, tmp) -> tuple[int, list[str]]:
     return kills, bad
 
 
-def main() -> None:
+def parser() -> argparse.ArgumentParser:
+    """The command line (the docs' commands are checked against it)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default=str(ROOT / "scenarios/quickstart.toml"))
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
@@ -94,7 +95,11 @@ def main() -> None:
     ap.add_argument("--checkpoint-every", type=int, default=2000)
     ap.add_argument("--max-delay", type=float, default=3.0)
     ap.add_argument("--signal", choices=["KILL", "TERM"], default="KILL")
-    args = ap.parse_args()
+    return ap
+
+
+def main() -> None:
+    args = parser().parse_args()
     sig = getattr(signal, f"SIG{args.signal}")
     rng = random.Random(0)
     total, failures = 0, 0

@@ -77,19 +77,24 @@ def measure(n: int, steps: int, repeats: int, setup: str) -> None:
     )
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--setup", choices=list(SETUPS), default="selection-pressure")
-    parser.add_argument("--sizes", type=int, nargs="+")
-    parser.add_argument(
+def parser() -> argparse.ArgumentParser:
+    """The command line (the docs' commands are checked against it)."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--setup", choices=list(SETUPS), default="selection-pressure")
+    ap.add_argument("--sizes", type=int, nargs="+")
+    ap.add_argument(
         "--robot-steps",
         type=int,
         default=2_000_000,
         help="robot-steps per timed run (steps = this / N)",
     )
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--one", type=int, help=argparse.SUPPRESS)
-    args = parser.parse_args()
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--one", type=int, help=argparse.SUPPRESS)
+    return ap
+
+
+def main() -> None:
+    args = parser().parse_args()
     if args.one:
         measure(
             args.one, max(200, args.robot_steps // args.one), args.repeats, args.setup

@@ -87,14 +87,19 @@ def live_cost(repeats: int, steps: int) -> None:
     )
 
 
-def main() -> None:
+def parser() -> argparse.ArgumentParser:
+    """The command line (the docs' commands are checked against it)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--run", type=Path, help="run file (default: thesis scale)")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--scrubs", type=int, default=20)
     ap.add_argument("--live", action="store_true", help="also the live feed")
     ap.add_argument("--live-steps", type=int, default=100_000)
-    args = ap.parse_args()
+    return ap
+
+
+def main() -> None:
+    args = parser().parse_args()
     import swarmkit
     from swarmkit.viewer.export import export_html
 

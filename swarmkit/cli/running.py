@@ -144,10 +144,7 @@ def run(
         from .viewing import wait_for_ctrl_c
 
         feed.finished(result.path)
-        click.echo(
-            "the run is complete; the viewer shows its file until Ctrl-C", err=True
-        )
-        wait_for_ctrl_c()
+        wait_for_ctrl_c("the run is complete; the viewer shows its file until Ctrl-C")
 
 
 def _live_view(port: int, browser: bool):

@@ -31,11 +31,14 @@ def start_server(viewer, port: int, browser: bool):
     return server
 
 
-def wait_for_ctrl_c() -> None:
-    """Block until Ctrl-C (or SIGTERM, which the CLI turns into one)."""
+def wait_for_ctrl_c(message: str = "") -> None:
+    """Say `message`, then block until Ctrl-C (or SIGTERM, which the CLI
+    turns into one); a Ctrl-C as soon as the message shows is a clean stop."""
     import threading
 
     try:
+        if message:
+            click.echo(message, err=True)
         threading.Event().wait()
     except KeyboardInterrupt:
         click.echo("viewer stopped", err=True)
@@ -76,5 +79,9 @@ def view(target, port, no_browser, export, max_size):
         return
     viewer = Viewer(target)
     viewer.view(viewer.runs()["runs"][0]["key"])  # a clear error before serving
-    start_server(viewer, port, not no_browser)
+    try:  # a Ctrl-C as soon as the address shows is a clean stop too
+        start_server(viewer, port, not no_browser)
+    except KeyboardInterrupt:
+        click.echo("viewer stopped", err=True)
+        return
     wait_for_ctrl_c()
