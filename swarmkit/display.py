@@ -8,6 +8,7 @@ noise. The numbers come from `swarmkit.progress`.
 
 from __future__ import annotations
 
+import importlib.util
 import sys
 from collections.abc import Iterable, Iterator
 
@@ -16,6 +17,16 @@ from rich.progress import BarColumn, Progress, TextColumn
 from rich.table import Column
 
 from .progress import StepRate, eta_text
+
+
+def _live(console: Console) -> bool:
+    if console.is_terminal:
+        return True
+    if not console.is_jupyter:
+        return False
+    # rich draws live displays in a notebook with ipywidgets; without it,
+    # plain lines (and no warning about it)
+    return importlib.util.find_spec("ipywidgets") is not None
 
 
 def _console(stream=None, live: bool | None = None) -> Console:
@@ -60,7 +71,7 @@ class ExperimentDisplay:
 
     def __init__(self, stream=None, live: bool | None = None):
         self.console = _console(stream, live)
-        self.live = self.console.is_terminal or self.console.is_jupyter
+        self.live = _live(self.console)
         self._bars: Progress | None = None
         self._rows: dict[str, int] = {}
         self._ended = -1
@@ -115,7 +126,7 @@ class RunBar:
 
     def __init__(self, title: str, steps: int, stream=None, live=None):
         self.console = _console(stream, live)
-        self.live = self.console.is_terminal or self.console.is_jupyter
+        self.live = _live(self.console)
         self.steps = steps
         self.meter = StepRate()
         self._decile = -1
@@ -161,7 +172,7 @@ class RunBar:
 def track(items: Iterable, total: int, label: str, quiet=False) -> Iterator:
     """Iterate `items` with a bar on a terminal (nothing elsewhere or if quiet)."""
     console = _console()
-    if quiet or not (console.is_terminal or console.is_jupyter):
+    if quiet or not _live(console):
         yield from items
         return
     bars = _bars(console)
