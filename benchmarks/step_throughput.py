@@ -1,19 +1,28 @@
 """Step throughput of a thesis setup at several swarm sizes.
 
-`--setup selection-pressure` (default; N = 50, 200, 1000) or
-`--setup odneat-navigation` (ch. 7: odNEAT, Gene Clocks, NEAT networks,
+`--setup selection-pressure` (default; ch. 5, N = 50, 200, 1000),
+`--setup collaborative-foraging` (ch. 6: the 35-input sensor, the LED
+colour effector and the collaborative collection rule; N = 50, 200, 1000)
+or `--setup odneat-navigation` (ch. 7: odNEAT, Gene Clocks, NEAT networks,
 energy navigation; N = 100, 400, 1000, the thesis density of 100 robots in
 512 x 512 px).
 
 Measures the real step (sensing, control, motion, collisions, collection,
-communication and the two-phase mEDEA strategy) with the arena area and the
-item count scaled with N (the thesis density: 50 robots and 150 items in
-1024 x 1024 px, with the twenty walls scaled along). Each size runs in its
-own process after a warm-up (numba compilation), and reports the median of
-`--repeats` timed runs and the process's peak resident memory:
+communication and the strategy) with the arena area and the item count
+scaled with N (the setup's own density, walls scaled along). Each size runs
+in its own process after a warm-up (numba compilation), and reports the
+median of `--repeats` timed runs, as wall-clock and as CPU-time rates (the
+machine is shared: CPU time is what the process itself used), and the
+process's peak resident memory:
 
     python benchmarks/step_throughput.py
-    robots=50 robot_steps_per_s=... peak_mib=...
+    robots=50 robot_steps_per_s=... peak_mib=... cpu_robot_steps_per_s=... setup=...
+
+`--reference DIR` (the fused-step reference, e.g. ../shared/reference/
+fused-step; not part of the project) also runs the reference's one-thread
+fused step (`nb_serial_run`) at the same N and density, alternating with
+swarmkit's repeats in the same process, and prints its rates and the ratio
+swarmkit / reference.
 
 Set NUMBA_NUM_THREADS=1 or not: the kernels are single-threaded.
 """
@@ -31,50 +40,111 @@ import tomllib
 from pathlib import Path
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
-#: setup -> (robots, arena side, items per robot) of the thesis density
+#: setup -> (robots, items per robot) of the setup's own density
 SETUPS = {
-    "selection-pressure": (50, 1024, 3),
-    "odneat-navigation": (100, 512, 0),
+    "selection-pressure": (50, 3),
+    "collaborative-foraging": (200, 0.5),
+    "odneat-navigation": (100, 0),
 }
-SIZES = {"selection-pressure": [50, 200, 1000], "odneat-navigation": [100, 400, 1000]}
+SIZES = {
+    "selection-pressure": [50, 200, 1000],
+    "collaborative-foraging": [50, 200, 1000],
+    "odneat-navigation": [100, 400, 1000],
+}
 
 
 def scaled_scenario(n: int, setup: str = "selection-pressure") -> dict:
     """The setup's scenario with area (and items) scaled to n robots."""
     data = tomllib.loads((SCENARIOS / f"{setup}.toml").read_text())
     data.pop("sweep", None)
-    base_n, side, items = SETUPS[setup]
+    data.pop("schedule", None)
+    base_n, items = SETUPS[setup]
     scale = math.sqrt(n / base_n)
     world = data["world"]
-    world["width"] = world["height"] = side * scale
-    world["walls"] = [[c * scale for c in seg] for seg in world["walls"]]
-    world["items"]["count"] = items * n
+    for key in ("width", "height", "size", "radius"):
+        if key in world:
+            world[key] = world[key] * scale
+    if "walls" in world:
+        world["walls"] = [[c * scale for c in seg] for seg in world["walls"]]
+    if "items" in world:
+        world["items"]["count"] = round(items * n)
     data["robot"]["count"] = n
     return data
 
 
-def measure(n: int, steps: int, repeats: int, setup: str) -> None:
-    """Time `repeats` runs of `steps` steps (after a warm-up) and print a line."""
+def reference_world(n: int, setup: str):
+    """(N, items, side, interior walls) of the reference at the setup's density."""
+    data = scaled_scenario(n, setup)
+    world = data["world"]
+    side = world.get("width", world.get("size"))
+    items = world.get("items", {}).get("count", 0)
+    return n, items, side, len(world.get("walls", []))
+
+
+class Reference:
+    """The reference's one-thread fused step (`nb_serial_run`), from DIR."""
+
+    def __init__(self, folder: Path, n: int, setup: str):
+        sys.path.insert(0, str(folder))
+        from common import copy_world, make_world
+        from nb_sim import NbSim
+
+        self._copy, self._sim = copy_world, NbSim
+        n, m, side, walls = reference_world(n, setup)
+        self.world = make_world(n, max(1, m), float(side), walls, 0)
+        self.time(2)  # compile
+
+    def time(self, steps: int) -> tuple[float, float]:
+        """(wall s, CPU s) of `steps` steps from the same start."""
+        import numpy as np
+
+        sim = self._sim(self._copy(self.world), np.random.default_rng(1))
+        wall, cpu = time.perf_counter(), time.process_time()
+        sim.run(steps)
+        return time.perf_counter() - wall, time.process_time() - cpu
+
+
+def measure(n: int, steps: int, repeats: int, setup: str, reference=None) -> None:
+    """Time `repeats` runs of `steps` steps (after a warm-up) and print a
+    line; with a reference folder, its run of the same length after each."""
     from swarmkit.engine import Run
     from swarmkit.scenario import load_scenario
 
     data = scaled_scenario(n, setup)
-    rates = []
+    data["record"] = {"every": 0}  # what the step costs, not the recording
+    ref = Reference(reference, n, setup) if reference else None
+    walls, cpus, ref_walls, ref_cpus = [], [], [], []
     for r in range(repeats + 1):
         data["scenario"]["steps"] = steps if r else 50
         data["scenario"]["seed"] = r
         run = Run(load_scenario(data))
-        start = time.perf_counter()
+        wall, cpu = time.perf_counter(), time.process_time()
         run.execute()
-        elapsed = time.perf_counter() - start
+        wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
         if r:  # r == 0 is the warm-up
-            rates.append(n * steps / elapsed)
+            walls.append(wall)
+            cpus.append(cpu)
+            if ref is not None:
+                w, c = ref.time(steps)
+                ref_walls.append(w)
+                ref_cpus.append(c)
     peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    rate = n * steps / statistics.median(walls)
+    cpu_rate = n * steps / statistics.median(cpus)
     print(
-        f"setup={setup} robots={n} robot_steps_per_s={statistics.median(rates):.0f} "
-        f"peak_mib={peak_mib:.0f}",
+        f"robots={n} robot_steps_per_s={rate:.0f} peak_mib={peak_mib:.0f} "
+        f"cpu_robot_steps_per_s={cpu_rate:.0f} setup={setup}",
         flush=True,
     )
+    if ref is not None:
+        ref_rate = n * steps / statistics.median(ref_walls)
+        ref_cpu = n * steps / statistics.median(ref_cpus)
+        print(
+            f"  reference robots={n} robot_steps_per_s={ref_rate:.0f} "
+            f"cpu_robot_steps_per_s={ref_cpu:.0f} ratio={rate / ref_rate:.2f} "
+            f"cpu_ratio={cpu_rate / ref_cpu:.2f}",
+            flush=True,
+        )
 
 
 def parser() -> argparse.ArgumentParser:
@@ -89,6 +159,11 @@ def parser() -> argparse.ArgumentParser:
         help="robot-steps per timed run (steps = this / N)",
     )
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument(
+        "--reference",
+        type=Path,
+        help="the fused-step reference folder: run it alongside, print the ratio",
+    )
     ap.add_argument("--one", type=int, help=argparse.SUPPRESS)
     return ap
 
@@ -96,9 +171,8 @@ def parser() -> argparse.ArgumentParser:
 def main() -> None:
     args = parser().parse_args()
     if args.one:
-        measure(
-            args.one, max(200, args.robot_steps // args.one), args.repeats, args.setup
-        )
+        steps = max(200, args.robot_steps // args.one)
+        measure(args.one, steps, args.repeats, args.setup, args.reference)
         return
     for n in (
         args.sizes or SIZES[args.setup]
@@ -115,6 +189,7 @@ def main() -> None:
                 str(args.repeats),
                 "--setup",
                 args.setup,
+                *(["--reference", str(args.reference)] if args.reference else []),
             ],
             check=True,
         )
