@@ -1,0 +1,247 @@
+"""The local lists of the mEDEA family: every robot's received genomes.
+
+A list is keyed by genome id (notes §1.1). Each robot holds at most one
+*current* entry per sender (the latest genome heard from it, refreshed
+with the latest fitness) and keeps older genomes of a sender that has
+since changed genome aside, in `extra`. Memory is O(N): each robot has
+`slots` fixed slots for current entries (arrays of sender, genome id and
+fitness), and a robot that hears more senders than that keeps the rest in
+a per-robot dictionary (`overflow`), which costs Python time but never
+more memory than the entries themselves.
+
+Hearing again a genome a robot already holds is the common case: a whole
+step's refreshes of slot entries are one numba pass. Only the rest goes
+through Python: a new entry, the capacity rule, an older genome moved
+aside, an entry in `overflow`.
+
+Selection sees a list in a fixed order, the same as the earlier N x N
+layout gave: current entries by sender index, then the older genomes in
+the order they were set aside.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+#: current entries per robot held in arrays; more go to `overflow` (lists
+#: are short in the thesis's settings: 1.5 genomes on average in ch. 5)
+SLOTS = 32
+
+
+class LocalLists:
+    """Every robot's local population, refreshed in bulk (design.md)."""
+
+    def __init__(self, n: int, capacity: int, slots: int = SLOTS):
+        k = max(1, min(slots, n))
+        self.sender = np.full((n, k), -1, np.int64)
+        self.gid = np.full((n, k), -1, np.int64)
+        self.fitness = np.zeros((n, k))
+        self.fill = np.zeros(n, np.int64)  # slots in use, packed at the front
+        self.count = np.zeros(n, np.int64)  # the capacity rule's count
+        # sender -> [genome id, fitness] of current entries beyond the slots
+        self.overflow: list[dict[int, list]] = [{} for _ in range(n)]
+        self.extra: list[dict[int, tuple[float, np.ndarray]]] = [{} for _ in range(n)]
+        self.genome: dict[int, np.ndarray] = {}  # genomes of current entries
+        self.capacity = capacity
+
+    def receive(self, receivers, senders, gids, fitness, genomes) -> None:
+        """Store (gid, fitness) sent by `senders` to `receivers` (arrays)."""
+        new = _refresh(
+            self.sender, self.gid, self.fitness, self.fill,
+            receivers, senders, gids, fitness,
+        )  # fmt: skip
+        rest = []
+        for m in new.tolist():  # refreshes of overflow entries, as the pass did
+            r, s = int(receivers[m]), int(senders[m])
+            held = self.overflow[r].get(s)
+            if held is not None and held[0] == gids[m]:
+                held[1] = float(fitness[m])
+            else:
+                rest.append(m)
+        for m in rest:
+            r, s, g = int(receivers[m]), int(senders[m]), int(gids[m])
+            self._receive_one(r, s, g, float(fitness[m]), genomes[s])
+        if len(self.genome) > 4 * len(self.count) + 64:
+            live = self._current_gids()
+            self.genome = {g: v for g, v in self.genome.items() if g in live}
+
+    def _current_gids(self) -> set[int]:
+        live = set(self.gid[self.gid >= 0].tolist())
+        for entries in self.overflow:
+            live.update(g for g, _ in entries.values())
+        return live
+
+    def _find(self, r: int, s: int) -> int:
+        """The slot of sender s's current entry in robot r's list, or -1."""
+        hits = np.flatnonzero(self.sender[r, : self.fill[r]] == s)
+        return int(hits[0]) if len(hits) else -1
+
+    def _receive_one(self, r, s, gid, fitness, genome) -> None:
+        k = self._find(r, s)
+        if k >= 0:
+            old = int(self.gid[r, k])
+        elif s in self.overflow[r]:
+            old = self.overflow[r][s][0]
+        else:
+            old = -1
+        if old == gid:  # an overflow entry, or one added earlier this step
+            self._set(r, s, k, gid, fitness)
+            return
+        if old >= 0:  # the sender has a newer genome: keep the old entry aside
+            old_fitness = self.fitness[r, k] if k >= 0 else self.overflow[r][s][1]
+            self.extra[r][old] = (float(old_fitness), self.genome[old])
+        elif self.count[r] >= self.capacity and not self._drop_worst(r, fitness):
+            return
+        else:
+            self.count[r] += 1
+        self._set(r, s, self._find(r, s), gid, fitness)
+        self.genome[gid] = genome
+
+    def _set(self, r, s, k, gid, fitness) -> None:
+        """Make (gid, fitness) sender s's current entry (slot k, or a new one)."""
+        if k < 0 and s not in self.overflow[r] and self.fill[r] < self.gid.shape[1]:
+            k = int(self.fill[r])
+            self.fill[r] += 1
+            self.sender[r, k] = s
+        if k >= 0:
+            self.gid[r, k] = gid
+            self.fitness[r, k] = fitness
+        else:
+            self.overflow[r][s] = [gid, fitness]
+
+    def _current(self, r) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Robot r's current entries (senders, gids, fitness) by sender."""
+        f = self.fill[r]
+        senders = self.sender[r, :f]
+        gids, fitness = self.gid[r, :f], self.fitness[r, :f]
+        if self.overflow[r]:
+            more = self.overflow[r]
+            senders = np.concatenate([senders, np.fromiter(more, np.int64)])
+            gids = np.concatenate([gids, [v[0] for v in more.values()]])
+            fitness = np.concatenate([fitness, [v[1] for v in more.values()]])
+        order = np.argsort(senders, kind="stable")
+        return senders[order], gids[order].astype(np.int64), fitness[order]
+
+    def _drop_worst(self, r, fitness) -> bool:
+        """Full list: drop the least fit entry if the newcomer is as fit."""
+        senders, _, current = self._current(r)
+        worst = int(np.argmin(current)) if len(current) else None
+        worst_extra = min(
+            self.extra[r], key=lambda g: self.extra[r][g][0], default=None
+        )
+        f_slot = current[worst] if worst is not None else np.inf
+        f_extra = self.extra[r][worst_extra][0] if worst_extra is not None else np.inf
+        if fitness < min(f_slot, f_extra):
+            return False
+        if f_slot <= f_extra:
+            self._remove(r, int(senders[worst]))
+        else:
+            del self.extra[r][worst_extra]
+        return True
+
+    def _remove(self, r, s) -> None:
+        """Drop sender s's current entry; an overflow entry takes its slot."""
+        if self.overflow[r].pop(s, None) is not None:
+            return
+        k, last = self._find(r, s), int(self.fill[r]) - 1
+        rows = (self.sender[r], self.gid[r], self.fitness[r])
+        for row in rows:
+            row[k] = row[last]
+        if self.overflow[r]:
+            moved = next(iter(self.overflow[r]))
+            gid, fit = self.overflow[r].pop(moved)
+            self.sender[r, last], self.gid[r, last] = moved, gid
+            self.fitness[r, last] = fit
+        else:
+            self.sender[r, last] = self.gid[r, last] = -1
+            self.fill[r] = last
+
+    def entries(self, r) -> tuple[list[int], list[float], list[np.ndarray]]:
+        """Robot r's list as (genome ids, fitness values, genomes)."""
+        _, gids, fitness = self._current(r)
+        gids, fitness = gids.tolist(), fitness.tolist()
+        genomes = [self.genome[g] for g in gids]
+        for g, (f, genome) in self.extra[r].items():
+            gids.append(g)
+            fitness.append(f)
+            genomes.append(genome)
+        return gids, fitness, genomes
+
+    def as_dict(self, r) -> dict[int, tuple[float, np.ndarray]]:
+        """Robot r's list as {genome id: (fitness, genome)}."""
+        gids, fitness, genomes = self.entries(r)
+        return {g: (f, x) for g, f, x in zip(gids, fitness, genomes, strict=True)}
+
+    def clear(self, r) -> None:
+        """Empty robot r's list (after selection, notes §1.1)."""
+        self.sender[r] = self.gid[r] = -1
+        self.fill[r] = 0
+        self.overflow[r].clear()
+        self.extra[r].clear()
+        self.count[r] = 0
+
+    def checkpoint_state(self) -> dict:
+        """Everything the lists hold, as plain data (for checkpoints)."""
+        overflow = [{s: tuple(v) for s, v in o.items()} for o in self.overflow]
+        return {
+            "sender": self.sender,
+            "gid": self.gid,
+            "fitness": self.fitness,
+            "fill": self.fill,
+            "count": self.count,
+            "overflow": overflow,
+            "extra": self.extra,
+            "genome": self.genome,
+        }
+
+    def restore_state(self, state: dict) -> None:
+        """Take back a `checkpoint_state()` (the capacity comes from the
+        parameters); a checkpoint of the earlier N x N layout is read too."""
+        self.clear_all()
+        if "sender" not in state:  # N x N: slot [r, s] held sender s's entry
+            gid, fitness = np.asarray(state["gid"]), np.asarray(state["fitness"])
+            for r, s in zip(*np.nonzero(gid >= 0), strict=True):
+                self._set(int(r), int(s), -1, int(gid[r, s]), float(fitness[r, s]))
+        else:
+            self.sender[...] = state["sender"]
+            self.gid[...] = state["gid"]
+            self.fitness[...] = state["fitness"]
+            self.fill[...] = state["fill"]
+            self.overflow = [
+                {int(s): list(v) for s, v in o.items()} for o in state["overflow"]
+            ]
+        self.count[...] = state["count"]
+        self.extra = [dict(e) for e in state["extra"]]
+        self.genome = dict(state["genome"])
+
+    def clear_all(self) -> None:
+        """Empty every list."""
+        for r in range(len(self.count)):
+            self.clear(r)
+
+    @staticmethod
+    def memory_estimate(n_robots: int, slots: int = SLOTS) -> int:
+        """Bytes of the slot arrays (sender, genome id, fitness)."""
+        return 24 * n_robots * max(1, min(slots, n_robots))
+
+
+@numba.njit(cache=True)
+def _refresh(sender, gid, fit, fill, receivers, senders, gids, fitness):
+    """Refresh the fitness of slot entries already held; return the other pairs."""
+    new = np.empty(receivers.shape[0], np.int64)
+    m = 0
+    for p in range(receivers.shape[0]):
+        r = receivers[p]
+        s = senders[p]
+        held = False
+        for k in range(fill[r]):
+            if sender[r, k] == s:
+                if gid[r, k] == gids[p]:
+                    fit[r, k] = fitness[p]
+                    held = True
+                break
+        if not held:
+            new[m] = p
+            m += 1
+    return new[:m]
