@@ -177,9 +177,10 @@ def _measures_figure(per_condition, tests=()):
                 body.set_alpha(0.35)
         for p, d in zip(pos, data, strict=True):
             ax.scatter(p + rng.uniform(-0.12, 0.12, len(d)), d, s=8, c="k", alpha=0.6)
-        _mark_significant(ax, k, conditions, data, tests)
+        hidden = _mark_significant(ax, k, conditions, data, tests)
         ax.set_xticks(pos, conditions, rotation=30, ha="right", fontsize=7)
-        ax.set_title(LABELS[k], fontsize=9)
+        more = f" (+{hidden} pairs: mann_whitney.csv)" if hidden else ""
+        ax.set_title(LABELS[k] + more, fontsize=9)
         ax.set_ylabel(UNITS[k], fontsize=8)
         ax.grid(alpha=0.3, axis="y")
     shape = "box plots" if few else "violins"
@@ -191,16 +192,40 @@ def _measures_figure(per_condition, tests=()):
     return fig
 
 
-def _mark_significant(ax, measure, conditions, data, tests, limit: int = 6) -> None:
+def bracket_levels(spans: list[tuple[int, int]]) -> list[int]:
+    """The level of each bracket (a, b), a < b: the lowest at which it meets
+    no other; shorter brackets go lower, so nested pairs read inside-out."""
+    levels = [0] * len(spans)
+    taken: list[list[tuple[int, int]]] = []
+    for i in sorted(range(len(spans)), key=lambda i: (spans[i][1] - spans[i][0], i)):
+        a, b = spans[i]
+        level = next(  # sharing an end is meeting
+            k
+            for k, used in enumerate([*taken, []])
+            if all(b < lo or a > hi for lo, hi in used)
+        )
+        if level == len(taken):
+            taken.append([])
+        taken[level].append((a, b))
+        levels[i] = level
+    return levels
+
+
+def _mark_significant(ax, measure, conditions, data, tests, limit: int = 10) -> int:
+    """Brackets with stars over the pairs significant after correction, at
+    most `limit` levels of them; returns how many did not fit."""
     pairs = [r for r in tests if r["measure"] == measure and r["significant"]]
     if not pairs:
-        return
+        return 0
     values = np.concatenate([d for d in data if len(d)] or [np.zeros(1)])
     top, span = float(values.max()), float(np.ptp(values)) or 1.0
     index = {c: i + 1 for i, c in enumerate(conditions)}
-    for level, r in enumerate(pairs[:limit]):
-        y = top + span * (0.08 + 0.09 * level)
-        a, b = index[r["a"]], index[r["b"]]
+    spans = [tuple(sorted((index[r["a"]], index[r["b"]]))) for r in pairs]
+    levels = bracket_levels(spans)
+    for r, (a, b), level in zip(pairs, spans, levels, strict=True):
+        if level >= limit:
+            continue
+        y = top + span * (0.08 + 0.11 * level)
         ax.plot([a, a, b, b], [y - span * 0.02, y, y, y - span * 0.02], c="k", lw=0.8)
         stars = (
             "***"
@@ -210,9 +235,10 @@ def _mark_significant(ax, measure, conditions, data, tests, limit: int = 6) -> N
             else "*"
         )
         ax.text((a + b) / 2, y, stars, ha="center", va="bottom", fontsize=8)
-    if len(pairs) > limit:
-        ax.text(0.98, 0.98, f"+{len(pairs) - limit} more (mann_whitney.csv)",
-                transform=ax.transAxes, ha="right", va="top", fontsize=6)  # fmt: skip
+    highest = min(max(levels), limit - 1)
+    bottom, _ = ax.get_ylim()
+    ax.set_ylim(bottom, top + span * (0.08 + 0.11 * highest + 0.1))  # room for stars
+    return sum(level >= limit for level in levels)
 
 
 def plot_network(graph, path, title: str = "") -> None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from swarmkit import metrics
@@ -108,3 +108,26 @@ def test_a_factorial_sweep_reports_each_factor_with_the_others_pooled(tmp_path):
         <= float(r["median_ci95_high"])
         for r in summary
     )
+
+
+@settings(deadline=None)  # the first example imports matplotlib
+@given(
+    st.lists(
+        st.tuples(st.integers(1, 8), st.integers(1, 8)).filter(lambda t: t[0] < t[1]),
+        max_size=20,
+    )
+)
+def test_significance_brackets_at_one_level_never_meet(spans):
+    from swarmkit.plots import bracket_levels
+
+    levels = bracket_levels(spans)
+
+    def meet(i, j):
+        (a, b), (c, d) = spans[i], spans[j]
+        return not (b < c or a > d)
+
+    for i, level in enumerate(levels):
+        same = [j for j, other in enumerate(levels) if other == level and j != i]
+        assert not any(meet(i, j) for j in same)
+        for lower in range(level):  # each lower level is taken where i would be
+            assert any(meet(i, j) for j, other in enumerate(levels) if other == lower)
