@@ -471,6 +471,84 @@ def pairs_within(
 
 
 @numba.njit(cache=True)
+def _overlaps_indexed(
+    x, y, reach2, points, mask, start, order, recent, k, x0, y0, cs, gx, gy
+):
+    """Whether a masked point lies closer than sqrt(reach2) to (x, y): those
+    in the grid's cells within k of (x, y)'s cell, and those in `recent`."""
+    cx, cy = _cell(x, y, x0, y0, cs, gx, gy)
+    for yy in range(max(cy - k, 0), min(cy + k, gy - 1) + 1):
+        lo = start[yy * gx + max(cx - k, 0)]
+        hi = start[yy * gx + min(cx + k, gx - 1) + 1]
+        for t in range(lo, hi):
+            j = order[t]
+            if mask[j]:
+                dx = points[j, 0] - x
+                dy = points[j, 1] - y
+                if dx * dx + dy * dy < reach2:
+                    return True
+    for t in range(recent.shape[0]):
+        j = recent[t]
+        if mask[j]:
+            dx = points[j, 0] - x
+            dy = points[j, 1] - y
+            if dx * dx + dy * dy < reach2:
+                return True
+    return False
+
+
+@numba.njit(cache=True)
+def first_free_indexed(
+    candidates, clearance,
+    robots, robot_mask, robot_radius, r_start, r_order, r_recent,
+    items, item_mask, item_reach, i_start, i_order, i_recent,
+    segments, w_start, w_list, wall_margin,
+    x0, y0, cs, gx, gy,
+):  # fmt: skip
+    """`first_free` through the grids: the same answer in time independent
+    of the swarm size. Robots and items are looked up in their counting-sort
+    grids (masked points only) plus the `recent` indices placed since the
+    grid was built; walls in the candidate cell's list when `clearance` is
+    within the lists' margin, else all of them.
+    """
+    c2 = clearance * clearance
+    rr = (clearance + robot_radius) ** 2
+    ri = (clearance + item_reach) ** 2
+    kr = int(math.ceil((clearance + robot_radius) / cs))
+    ki = int(math.ceil((clearance + item_reach) / cs))
+    local_walls = clearance <= wall_margin
+    for c in range(candidates.shape[0]):
+        x = candidates[c, 0]
+        y = candidates[c, 1]
+        free = True
+        if local_walls:
+            cx, cy = _cell(x, y, x0, y0, cs, gx, gy)
+            cell = cy * gx + cx
+            for t in range(w_start[cell], w_start[cell + 1]):
+                if _seg_dist2(x, y, segments, w_list[t]) < c2:
+                    free = False
+                    break
+        else:
+            for s in range(segments.shape[0]):
+                if _seg_dist2(x, y, segments, s) < c2:
+                    free = False
+                    break
+        if free and _overlaps_indexed(
+            x, y, rr, robots, robot_mask, r_start, r_order, r_recent,
+            kr, x0, y0, cs, gx, gy,
+        ):  # fmt: skip
+            free = False
+        if free and _overlaps_indexed(
+            x, y, ri, items, item_mask, i_start, i_order, i_recent,
+            ki, x0, y0, cs, gx, gy,
+        ):  # fmt: skip
+            free = False
+        if free:
+            return c
+    return -1
+
+
+@numba.njit(cache=True)
 def first_free(
     candidates,
     clearance,

@@ -174,61 +174,96 @@ class World(Component):
         self._gx = int(math.ceil((xmax - xmin) / self.cell)) + 2
         self._gy = int(math.ceil((ymax - ymin) / self.cell)) + 2
         margin = self.radius + max(self.ray_range, slack)
+        self._wall_margin = margin
         self._w_start, self._w_list = geo.wall_cells(
             self._segments, self._x0, self._y0, self.cell, self._gx, self._gy, margin
         )
         self.heading[:] = self.rng.uniform(-math.pi, math.pi, self.n)
-        for i in range(self.n):
-            self._place_robot(i)
+        self._place_robots()
         self._robots_grid()
-        for j in range(len(self.item_pos)):
-            self._place_item(j)
+        self._place_items()
         self._items_grid()
 
     # -- placement ----------------------------------------------------------
     placement_batch = 16
+    #: robots (or items) placed at set-up between two builds of the grid
+    #: that placement looks things up in; the ones placed since are checked
+    #: one by one, so set-up is linear in the swarm size
+    placement_chunk = 256
 
-    def _free_point(self, clearance: float, n_robots: int, item_reach: float):
+    def _free_point(self, clearance: float, robots: tuple, item_reach: float,
+                    items: tuple):  # fmt: skip
         """A uniform free position: candidates come from `sample_points` in
         batches and the first whose disc of radius `clearance` overlaps no
-        wall, none of the first `n_robots` robots and no active item is taken.
-        Returns None after `max_placement_tries` candidates.
+        wall, no robot and no item of the indexes is taken (`robots` and
+        `items` are (mask, grid start, grid order, recent indices): the
+        points to avoid). Returns None after `max_placement_tries`
+        candidates.
         """
         for _ in range(0, self.max_placement_tries, self.placement_batch):
             candidates = self.sample_points(self.placement_batch, self.rng)
-            c = geo.first_free(
+            c = geo.first_free_indexed(
                 np.ascontiguousarray(candidates, np.float64),
                 clearance,
-                self.pos,
-                self.radius,
-                n_robots,
-                self.item_pos,
-                self.item_active,
-                item_reach,
-                self._segments,
-            )
+                self.pos, robots[0], self.radius, *robots[1:],
+                self.item_pos, items[0], item_reach, *items[1:],
+                self._segments, self._w_start, self._w_list, self._wall_margin,
+                *self._grid_args(),
+            )  # fmt: skip
             if c >= 0:
                 return candidates[c]
         return None
 
-    def _place_robot(self, i: int) -> None:
-        p = self._free_point(self.radius, i, 0.0)
-        if p is None:
-            raise RuntimeError(
-                f"could not place robot {i} after {self.max_placement_tries} tries: "
-                f"the arena is too crowded for {self.n} robots"
-            )
-        self.pos[i] = p
+    def _index(self, points, mask, recent=()) -> tuple:
+        start, order = geo.build_grid(points, mask, *self._grid_args())
+        return mask, start, order, np.asarray(recent, np.int64)
 
-    def _place_item(self, j: int) -> bool:
+    def _place_robots(self) -> None:
+        placed = np.zeros(self.n, bool)
+        no_items = self._index(self.item_pos, self.item_active)
+        for first in range(0, self.n, self.placement_chunk):
+            _, start, order, _ = self._index(self.pos, placed.copy())
+            for i in range(first, min(first + self.placement_chunk, self.n)):
+                robots = (placed, start, order, np.arange(first, i, dtype=np.int64))
+                p = self._free_point(self.radius, robots, 0.0, no_items)
+                if p is None:
+                    raise RuntimeError(
+                        f"could not place robot {i} after {self.max_placement_tries} "
+                        f"tries: the arena is too crowded for {self.n} robots"
+                    )
+                self.pos[i] = p
+                placed[i] = True
+
+    def _place_items(self) -> None:
+        robots = self._index(self.pos, self._all)
+        count = len(self.item_pos)
+        for first in range(0, count, self.placement_chunk):
+            _, start, order, _ = self._index(self.item_pos, self.item_active.copy())
+            for j in range(first, min(first + self.placement_chunk, count)):
+                recent = np.arange(first, j, dtype=np.int64)
+                self._place_item(j, robots, (self.item_active, start, order, recent))
+
+    def _place_item(self, j: int, robots: tuple, items: tuple) -> bool:
         # Roborobo: neither the solid disc nor the footprint may overlap anything
         clearance = max(self.item_radius, self.item_footprint)
-        p = self._free_point(clearance, self.n, clearance)
+        p = self._free_point(clearance, robots, clearance, items)
         if p is None:
             return False  # tried again at the next step
         self.item_pos[j] = p
         self.item_active[j] = True
         return True
+
+    def _replace_items(self, items) -> None:
+        """Place `items` (inactive now) anew, during a run."""
+        if self._r_start is None:
+            self._robots_grid()  # robots moved since sensing
+        robots = (self._all, self._r_start, self._r_order, np.zeros(0, np.int64))
+        placed: list[int] = []
+        for j in items:
+            recent = np.array(placed, np.int64)
+            index = (self.item_active, self._i_start, self._i_order, recent)
+            if self._place_item(int(j), robots, index):
+                placed.append(int(j))
 
     # -- per-step queries --------------------------------------------------
     def _grid_args(self):
@@ -342,8 +377,7 @@ class World(Component):
         self.item_active[items] = False
         self.item_timer[items] = self.item_respawn_delay
         if self.item_respawn_delay == 0:
-            for j in items:
-                self._place_item(j)
+            self._replace_items(items)
         self._items_grid()
 
     def respawn_items(self) -> None:
@@ -351,9 +385,11 @@ class World(Component):
         waiting = np.nonzero(~self.item_active)[0]
         if len(waiting) == 0:
             return
+        due = []
         for j in waiting:
             if self.item_timer[j] > 0:
                 self.item_timer[j] -= 1
             if self.item_timer[j] == 0:
-                self._place_item(j)
+                due.append(j)
+        self._replace_items(due)
         self._items_grid()

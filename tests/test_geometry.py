@@ -239,3 +239,59 @@ def test_first_free_is_free_and_first(candidates, robots, clearance):
         for p in c
     ]
     assert k == (free.index(True) if any(free) else -1)
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    points, points, points, segments, st.floats(1, 40), st.floats(0, 40),
+    st.integers(0, 25), st.integers(0, 25), st.integers(0, 2**32 - 1),
+)  # fmt: skip
+def test_placement_through_the_grids_matches_brute_force(
+    candidates, robots, items, segs, clearance, item_reach, r_split, i_split, seed
+):
+    """The grid lookup gives `first_free`'s answer, whatever part of the
+    robots and items is in the grid and whatever part is `recent`, for any
+    reach (stencils wider than one cell included) and walls near or far."""
+    c = np.array(candidates, np.float64)
+    r = np.array(robots, np.float64)
+    it = np.array(items, np.float64)
+    walls = np.array(segs, np.float64).reshape(-1, 4)
+    rng = np.random.default_rng(seed)
+    r_mask, i_mask = rng.random(len(r)) < 0.8, rng.random(len(it)) < 0.7
+    margin = RADIUS + RANGE
+    w_start, w_list = geo.wall_cells(walls, *_grid(r)[2], margin)
+
+    def index(pts, mask, split):  # the first `split` in the grid, the rest recent
+        in_grid = mask & (np.arange(len(pts)) < split)
+        start, order, _ = _grid(pts, in_grid)
+        return start, order, np.arange(min(split, len(pts)), len(pts), dtype=np.int64)
+
+    got = geo.first_free_indexed(
+        c, clearance,
+        r, r_mask, RADIUS, *index(r, r_mask, r_split),
+        it, i_mask, item_reach, *index(it, i_mask, i_split),
+        walls, w_start, w_list, margin, *_grid(r)[2],
+    )  # fmt: skip
+    expected = geo.first_free(
+        c, clearance, r[r_mask], RADIUS, int(r_mask.sum()), it, i_mask, item_reach,
+        walls,
+    )  # fmt: skip
+    assert got == expected
+
+
+def test_set_up_places_the_same_swarm_whatever_the_placement_chunk():
+    from swarmkit import testing
+
+    data = testing.small_scenario(robot__count=30)
+    worlds = []
+    for chunk in (1, 7, 256):
+        run = testing.build_run(data)
+        world = run.world
+        world.placement_chunk = chunk
+        world.rng = np.random.default_rng(5)
+        world.item_active[:] = False
+        world.reset()
+        worlds.append((world.pos.copy(), world.item_pos.copy()))
+    for pos, item_pos in worlds[1:]:
+        assert np.array_equal(pos, worlds[0][0])
+        assert np.array_equal(item_pos, worlds[0][1])
