@@ -498,6 +498,22 @@ def _overlaps_indexed(
 
 
 @numba.njit(cache=True)
+def _walls_free(x, y, c2, segments, w_start, w_list, local, x0, y0, cs, gx, gy):
+    """No wall closer than sqrt(c2): the cell's list if `local`, else all."""
+    if local:
+        cx, cy = _cell(x, y, x0, y0, cs, gx, gy)
+        cell = cy * gx + cx
+        for t in range(w_start[cell], w_start[cell + 1]):
+            if _seg_dist2(x, y, segments, w_list[t]) < c2:
+                return False
+        return True
+    for s in range(segments.shape[0]):  # noqa: SIM110 - numba has no all(genexpr)
+        if _seg_dist2(x, y, segments, s) < c2:
+            return False
+    return True
+
+
+@numba.njit(cache=True)
 def first_free_indexed(
     candidates, clearance,
     robots, robot_mask, robot_radius, r_start, r_order, r_recent,
@@ -516,36 +532,84 @@ def first_free_indexed(
     ri = (clearance + item_reach) ** 2
     kr = int(math.ceil((clearance + robot_radius) / cs))
     ki = int(math.ceil((clearance + item_reach) / cs))
-    local_walls = clearance <= wall_margin
+    local = clearance <= wall_margin
     for c in range(candidates.shape[0]):
         x = candidates[c, 0]
         y = candidates[c, 1]
-        free = True
-        if local_walls:
-            cx, cy = _cell(x, y, x0, y0, cs, gx, gy)
-            cell = cy * gx + cx
-            for t in range(w_start[cell], w_start[cell + 1]):
-                if _seg_dist2(x, y, segments, w_list[t]) < c2:
-                    free = False
-                    break
-        else:
-            for s in range(segments.shape[0]):
-                if _seg_dist2(x, y, segments, s) < c2:
-                    free = False
-                    break
-        if free and _overlaps_indexed(
+        if not _walls_free(
+            x, y, c2, segments, w_start, w_list, local, x0, y0, cs, gx, gy
+        ):
+            continue
+        if _overlaps_indexed(
             x, y, rr, robots, robot_mask, r_start, r_order, r_recent,
             kr, x0, y0, cs, gx, gy,
         ):  # fmt: skip
-            free = False
-        if free and _overlaps_indexed(
+            continue
+        if _overlaps_indexed(
             x, y, ri, items, item_mask, i_start, i_order, i_recent,
             ki, x0, y0, cs, gx, gy,
         ):  # fmt: skip
-            free = False
-        if free:
-            return c
+            continue
+        return c
     return -1
+
+
+@numba.njit(cache=True)
+def _overlaps_linked(x, y, reach2, points, head, nxt, k, x0, y0, cs, gx, gy):
+    """Whether a point of the cell lists within k cells lies closer than
+    sqrt(reach2) to (x, y)."""
+    cx, cy = _cell(x, y, x0, y0, cs, gx, gy)
+    for yy in range(max(cy - k, 0), min(cy + k, gy - 1) + 1):
+        for xx in range(max(cx - k, 0), min(cx + k, gx - 1) + 1):
+            j = head[yy * gx + xx]
+            while j >= 0:
+                dx = points[j, 0] - x
+                dy = points[j, 1] - y
+                if dx * dx + dy * dy < reach2:
+                    return True
+                j = nxt[j]
+    return False
+
+
+@numba.njit(cache=True)
+def first_free_linked(
+    candidates, clearance,
+    robots, robot_radius, r_head, r_next,
+    items, item_reach, i_head, i_next,
+    segments, w_start, w_list, wall_margin,
+    x0, y0, cs, gx, gy,
+):  # fmt: skip
+    """`first_free` for set-up, where points are only ever added: robots
+    and items are linked into per-cell lists (`link`) as they are placed,
+    so each placement costs the same however many came before."""
+    c2 = clearance * clearance
+    rr = (clearance + robot_radius) ** 2
+    ri = (clearance + item_reach) ** 2
+    kr = int(math.ceil((clearance + robot_radius) / cs))
+    ki = int(math.ceil((clearance + item_reach) / cs))
+    local = clearance <= wall_margin
+    for c in range(candidates.shape[0]):
+        x = candidates[c, 0]
+        y = candidates[c, 1]
+        if not _walls_free(
+            x, y, c2, segments, w_start, w_list, local, x0, y0, cs, gx, gy
+        ):
+            continue
+        if _overlaps_linked(x, y, rr, robots, r_head, r_next, kr, x0, y0, cs, gx, gy):
+            continue
+        if _overlaps_linked(x, y, ri, items, i_head, i_next, ki, x0, y0, cs, gx, gy):
+            continue
+        return c
+    return -1
+
+
+@numba.njit(cache=True)
+def link(points, i, head, nxt, x0, y0, cs, gx, gy):
+    """Add point i to the list of its cell (for `first_free_linked`)."""
+    cx, cy = _cell(points[i, 0], points[i, 1], x0, y0, cs, gx, gy)
+    cell = cy * gx + cx
+    nxt[i] = head[cell]
+    head[cell] = i
 
 
 @numba.njit(cache=True)

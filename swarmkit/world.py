@@ -186,62 +186,60 @@ class World(Component):
 
     # -- placement ----------------------------------------------------------
     placement_batch = 16
-    #: robots (or items) placed at set-up between two builds of the grid
-    #: that placement looks things up in; the ones placed since are checked
-    #: one by one, so set-up is linear in the swarm size
-    placement_chunk = 256
 
     def _free_point(self, clearance: float, robots: tuple, item_reach: float,
                     items: tuple):  # fmt: skip
         """A uniform free position: candidates come from `sample_points` in
         batches and the first whose disc of radius `clearance` overlaps no
-        wall, no robot and no item of the indexes is taken (`robots` and
-        `items` are (mask, grid start, grid order, recent indices): the
-        points to avoid). Returns None after `max_placement_tries`
-        candidates.
+        wall, no robot and no item to avoid is taken. At set-up `robots` and
+        `items` are (head, next) cell lists of what is placed so far; during
+        a run (mask, grid start, grid order, indices placed since the grid).
+        Returns None after `max_placement_tries` candidates.
         """
+        linked = len(robots) == 2
         for _ in range(0, self.max_placement_tries, self.placement_batch):
-            candidates = self.sample_points(self.placement_batch, self.rng)
-            c = geo.first_free_indexed(
-                np.ascontiguousarray(candidates, np.float64),
-                clearance,
-                self.pos, robots[0], self.radius, *robots[1:],
-                self.item_pos, items[0], item_reach, *items[1:],
-                self._segments, self._w_start, self._w_list, self._wall_margin,
-                *self._grid_args(),
-            )  # fmt: skip
+            candidates = np.ascontiguousarray(
+                self.sample_points(self.placement_batch, self.rng), np.float64
+            )
+            walls = (self._segments, self._w_start, self._w_list, self._wall_margin)
+            if linked:
+                c = geo.first_free_linked(
+                    candidates, clearance, self.pos, self.radius, *robots,
+                    self.item_pos, item_reach, *items, *walls, *self._grid_args(),
+                )  # fmt: skip
+            else:
+                c = geo.first_free_indexed(
+                    candidates, clearance,
+                    self.pos, robots[0], self.radius, *robots[1:],
+                    self.item_pos, items[0], item_reach, *items[1:],
+                    *walls, *self._grid_args(),
+                )  # fmt: skip
             if c >= 0:
                 return candidates[c]
         return None
 
-    def _index(self, points, mask, recent=()) -> tuple:
-        start, order = geo.build_grid(points, mask, *self._grid_args())
-        return mask, start, order, np.asarray(recent, np.int64)
+    def _cell_lists(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        return np.full(self._gx * self._gy, -1, np.int64), np.full(n, -1, np.int64)
 
     def _place_robots(self) -> None:
-        placed = np.zeros(self.n, bool)
-        no_items = self._index(self.item_pos, self.item_active)
-        for first in range(0, self.n, self.placement_chunk):
-            _, start, order, _ = self._index(self.pos, placed.copy())
-            for i in range(first, min(first + self.placement_chunk, self.n)):
-                robots = (placed, start, order, np.arange(first, i, dtype=np.int64))
-                p = self._free_point(self.radius, robots, 0.0, no_items)
-                if p is None:
-                    raise RuntimeError(
-                        f"could not place robot {i} after {self.max_placement_tries} "
-                        f"tries: the arena is too crowded for {self.n} robots"
-                    )
-                self.pos[i] = p
-                placed[i] = True
+        robots, no_items = self._cell_lists(self.n), self._cell_lists(0)
+        for i in range(self.n):
+            p = self._free_point(self.radius, robots, 0.0, no_items)
+            if p is None:
+                raise RuntimeError(
+                    f"could not place robot {i} after {self.max_placement_tries} "
+                    f"tries: the arena is too crowded for {self.n} robots"
+                )
+            self.pos[i] = p
+            geo.link(self.pos, i, *robots, *self._grid_args())
+        self._robot_lists = robots  # for the items placed next
 
     def _place_items(self) -> None:
-        robots = self._index(self.pos, self._all)
-        count = len(self.item_pos)
-        for first in range(0, count, self.placement_chunk):
-            _, start, order, _ = self._index(self.item_pos, self.item_active.copy())
-            for j in range(first, min(first + self.placement_chunk, count)):
-                recent = np.arange(first, j, dtype=np.int64)
-                self._place_item(j, robots, (self.item_active, start, order, recent))
+        items = self._cell_lists(len(self.item_pos))
+        for j in range(len(self.item_pos)):
+            if self._place_item(j, self._robot_lists, items):
+                geo.link(self.item_pos, j, *items, *self._grid_args())
+        del self._robot_lists
 
     def _place_item(self, j: int, robots: tuple, items: tuple) -> bool:
         # Roborobo: neither the solid disc nor the footprint may overlap anything

@@ -279,19 +279,35 @@ def test_placement_through_the_grids_matches_brute_force(
     assert got == expected
 
 
-def test_set_up_places_the_same_swarm_whatever_the_placement_chunk():
+def test_set_up_places_robots_and_items_where_brute_force_would():
+    """Set-up through the cell lists gives the positions the brute-force
+    search (`first_free` over everything placed so far) gives."""
     from swarmkit import testing
 
-    data = testing.small_scenario(robot__count=30)
-    worlds = []
-    for chunk in (1, 7, 256):
-        run = testing.build_run(data)
-        world = run.world
-        world.placement_chunk = chunk
-        world.rng = np.random.default_rng(5)
-        world.item_active[:] = False
-        world.reset()
-        worlds.append((world.pos.copy(), world.item_pos.copy()))
-    for pos, item_pos in worlds[1:]:
-        assert np.array_equal(pos, worlds[0][0])
-        assert np.array_equal(item_pos, worlds[0][1])
+    world = testing.build_run(testing.small_scenario(robot__count=30)).world
+    state = world.rng.bit_generator.state
+    world.item_active[:] = False
+    world.reset()
+    rng = np.random.default_rng()
+    rng.bit_generator.state = state
+    rng.uniform(-math.pi, math.pi, world.n)  # the headings come first
+    segs = world._segments
+    pos, items = np.zeros_like(world.pos), np.zeros_like(world.item_pos)
+    active = np.zeros(len(items), bool)
+
+    def place(clearance, n_robots, reach):
+        while True:
+            c = world.sample_points(world.placement_batch, rng)
+            k = geo.first_free(c, clearance, pos, world.radius, n_robots,
+                               items, active, reach, segs)  # fmt: skip
+            if k >= 0:
+                return c[k]
+
+    for i in range(world.n):
+        pos[i] = place(world.radius, i, 0.0)
+    clearance = max(world.item_radius, world.item_footprint)
+    for j in range(len(items)):
+        items[j] = place(clearance, world.n, clearance)
+        active[j] = True
+    assert np.array_equal(world.pos, pos)
+    assert np.array_equal(world.item_pos, items)
