@@ -97,18 +97,23 @@ class ExperimentProgress:
         self.steps = dict(steps)
         self.waiting = dict(steps)
         self.running: dict[str, dict] = {}
+        self.ended: set[str] = set()
         self.walls: list[float] = []
         self._per_worker: float | None = None
         self._smoothed_at = 0.0
 
     def started(self, file: str) -> None:
         """A run began (it may spend a while compiling before it reports)."""
+        self.ended.discard(file)  # a retried run starts again
         self.waiting.pop(file, None)
         steps = self.steps.get(file, 0)
         self.running[file] = {"step": 0, "steps": steps, "steps_per_s": 0.0}
 
     def advanced(self, file: str, step: int, steps: int, rate: float, now=None):
-        """A running run reported its step and rate."""
+        """A running run reported its step and rate (a report that arrives
+        after the run's end, as Dask's may, is dropped)."""
+        if file in self.ended:
+            return
         if file not in self.running:
             self.started(file)
         self.running[file] = {"step": step, "steps": steps, "steps_per_s": rate}
@@ -118,6 +123,7 @@ class ExperimentProgress:
         """A run ended: complete, failed or interrupted."""
         self.running.pop(file, None)
         self.waiting.pop(file, None)
+        self.ended.add(file)
         if state == "complete":
             self.done += 1
         elif state == "failed":

@@ -8,6 +8,7 @@ import math
 import subprocess
 import sys
 import textwrap
+import time
 
 import pytest
 from conftest import default_signals
@@ -82,12 +83,8 @@ def test_eta_text():
     assert eta_text(math.nan) == "?"
 
 
-@pytest.mark.parametrize(
-    ("executor", "jobs"), [("local", 1), ("local", 2), ("dask", 1)]
-)
-def test_every_executor_reports_each_runs_steps(tmp_path, executor, jobs):
-    if executor == "dask":
-        pytest.importorskip("distributed")
+@pytest.mark.parametrize(("executor", "jobs"), [("local", 1), ("local", 2)])
+def test_local_executors_report_each_runs_steps(tmp_path, executor, jobs):
     data = testing.small_scenario(scenario__steps=400, scenario__sample_every=50)
     data["sweep"] = {AXIS: [0.0, 1.0]}
     snaps = []
@@ -107,9 +104,58 @@ def test_every_executor_reports_each_runs_steps(tmp_path, executor, jobs):
             seen.setdefault(r["file"], set()).add(r["step"])
             assert r["steps"] == 400
     assert sorted(seen) == ["pressure=0.0/rep-000.h5", "pressure=1.0/rep-000.h5"]
-    assert all(400 in steps for steps in seen.values())  # the last step reported
+    assert all({0, 400} <= steps for steps in seen.values())  # first and last
     assert snaps[-1]["done"] == 2 and snaps[-1]["runs"] == []
     assert snaps[-1]["eta_s"] == 0.0
+
+
+def test_dask_workers_send_each_runs_progress_as_events(tmp_path):
+    """Dask delivers worker events asynchronously (a report may come after
+    the run's outcome, and is then dropped), so the path itself is checked:
+    a task's reports reach a client subscribed to its topic."""
+    distributed = pytest.importorskip("distributed")
+    from swarmkit.executors.cluster import run_reporting_task
+    from swarmkit.scenario import load_scenario
+
+    data = testing.small_scenario(scenario__steps=300, scenario__sample_every=50)
+    task = {
+        "scenario": load_scenario(data).to_dict(),
+        "path": str(tmp_path / "run.h5"),
+        "progress_topic": "swarmkit-progress-test",
+    }
+    events = []
+    with (
+        distributed.LocalCluster(
+            n_workers=1, threads_per_worker=1, processes=True,
+            host="127.0.0.1", dashboard_address=None,
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):  # fmt: skip
+        client.subscribe_topic("swarmkit-progress-test", events.append)
+        outcome = client.submit(run_reporting_task, task, pure=False).result()
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and not any(
+            e[1]["at"][0] == 300 for e in events
+        ):
+            time.sleep(0.1)
+    assert outcome["status"] == "complete"
+    steps = [e[1]["at"][0] for e in events]
+    assert steps[0] == 0 and steps[-1] == 300
+    assert all(e[1]["path"] == task["path"] for e in events)
+
+
+def test_an_experiment_on_dask_ends_with_every_run_done(tmp_path):
+    pytest.importorskip("distributed")
+    data = testing.small_scenario(scenario__steps=300)
+    data["sweep"] = {AXIS: [0.0, 1.0]}
+    snaps = []
+    swarmkit.run_experiment(
+        data, out=tmp_path, replicates=1, executor="dask", jobs=1,
+        progress=snaps.append,
+    )  # fmt: skip
+    files = {"pressure=0.0/rep-000.h5", "pressure=1.0/rep-000.h5"}
+    assert all({r["file"] for r in s["runs"]} <= files for s in snaps)
+    assert snaps[-1]["done"] == 2 and snaps[-1]["runs"] == []
 
 
 def snapshot(done=1, runs=()):
@@ -192,3 +238,11 @@ def test_a_script_without_a_main_guard_runs_an_experiment_in_a_pool(tmp_path):
     )
     assert done.returncode == 0, done.stderr[-2000:]
     assert done.stdout.strip().splitlines()[-1] == "runs 2"
+
+
+def test_a_report_arriving_after_the_run_ended_does_not_bring_it_back():
+    p = four_runs()
+    p.started("r0.h5")
+    p.finished("r0.h5", "complete", 3.0)
+    p.advanced("r0.h5", 1000, 1000, 50.0, now=1.0)  # Dask's events may be late
+    assert p.snapshot()["runs"] == [] and p.snapshot()["done"] == 1
