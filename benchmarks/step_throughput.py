@@ -39,6 +39,8 @@ import time
 import tomllib
 from pathlib import Path
 
+from swarmkit.plugins import hookimpl
+
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 #: setup -> (robots, items per robot) of the setup's own density
 SETUPS = {
@@ -104,6 +106,19 @@ class Reference:
         return time.perf_counter() - wall, time.process_time() - cpu
 
 
+class Clock:
+    """Wall and CPU time from the run's start (set-up done) to its end."""
+
+    @hookimpl
+    def swarmkit_run_start(self, run):
+        self.wall, self.cpu = time.perf_counter(), time.process_time()
+
+    @hookimpl
+    def swarmkit_run_end(self, run, status, error):
+        self.wall = time.perf_counter() - self.wall
+        self.cpu = time.process_time() - self.cpu
+
+
 def measure(n: int, steps: int, repeats: int, setup: str, reference=None) -> None:
     """Time `repeats` runs of `steps` steps (after a warm-up) and print a
     line; with a reference folder, its run of the same length after each."""
@@ -117,10 +132,10 @@ def measure(n: int, steps: int, repeats: int, setup: str, reference=None) -> Non
     for r in range(repeats + 1):
         data["scenario"]["steps"] = steps if r else 50
         data["scenario"]["seed"] = r
-        run = Run(load_scenario(data))
-        wall, cpu = time.perf_counter(), time.process_time()
+        clock = Clock()
+        run = Run(load_scenario(data), observers=[clock])
         run.execute()
-        wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+        wall, cpu = clock.wall, clock.cpu  # the steps, not the set-up
         if r:  # r == 0 is the warm-up
             walls.append(wall)
             cpus.append(cpu)
