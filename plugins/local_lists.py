@@ -74,8 +74,7 @@ class LocalLists:
 
     def _find(self, r: int, s: int) -> int:
         """The slot of sender s's current entry in robot r's list, or -1."""
-        hits = np.flatnonzero(self.sender[r, : self.fill[r]] == s)
-        return int(hits[0]) if len(hits) else -1
+        return _slot_of(self.sender, self.fill, r, s)
 
     def _receive_one(self, r, s, gid, fitness, genome) -> None:
         k = self._find(r, s)
@@ -224,6 +223,14 @@ class LocalLists:
     def memory_estimate(n_robots: int, slots: int = SLOTS) -> int:
         """Bytes of the slot arrays (sender, genome id, fitness)."""
         return 24 * n_robots * max(1, min(slots, n_robots))
+
+
+@numba.njit(cache=True)
+def _slot_of(sender, fill, r, s):
+    for k in range(fill[r]):
+        if sender[r, k] == s:
+            return k
+    return -1
 
 
 @numba.njit(cache=True)
