@@ -70,26 +70,43 @@ class Registered:
     plugin: str
     distribution: str = ""  # "name version" of the package that provided it
 
+    def source(self) -> str:
+        """Where it comes from, for messages: the package, or the plugin."""
+        return (
+            f"package {self.distribution}"
+            if self.distribution
+            else (f"plugin {self.plugin}")
+        )
+
 
 class Registry:
-    """Component classes by kind and name; unknown names fail loudly."""
+    """Component classes by kind and name; unknown names fail loudly.
+
+    Every component has a qualified name, `plugin:name` (the plugin's entry
+    point or module name, then the component's `name`). The short name
+    works wherever it is unique among the installed plugins; when two
+    plugins register the same name, both are kept and the short name asks
+    for the qualified one (a clash never stops swarmkit).
+    """
 
     def __init__(self, pm: pluggy.PluginManager | None = None) -> None:
         self._by_kind: dict[str, dict[str, Registered]] = {k: {} for k in KINDS}
+        self._short: dict[str, dict[str, list[str]]] = {k: {} for k in KINDS}
         #: the plugin manager the components came from; runs fire events on it
         self.pm = pm
 
     def add(self, cls: type, plugin: str, distribution: str = "") -> None:
-        """Register `cls` (from `plugin`); duplicate names are an error."""
+        """Register `cls` (from `plugin`) as `plugin:name`."""
         kind, name = getattr(cls, "kind", ""), getattr(cls, "name", "")
         if kind not in KINDS:
             raise PluginError(
                 f"plugin '{plugin}' registers {cls.__qualname__} with unknown "
                 f"kind {kind!r}; known kinds: {', '.join(KINDS)}."
             )
-        if not name:
+        if not name or ":" in name:
             raise PluginError(
-                f"plugin '{plugin}' registers {cls.__qualname__} without a name."
+                f"plugin '{plugin}' registers {cls.__qualname__} "
+                + ("without a name." if not name else f"as {name!r}: no ':' in names.")
             )
         base = BASES[kind]
         if not (isinstance(cls, type) and issubclass(cls, Component)):
@@ -102,34 +119,54 @@ class Registry:
                 f"plugin '{plugin}': {kind} '{name}' has a Params that is not an "
                 f"attrs class."
             )
-        known = self._by_kind[kind]
-        if name in known:
+        qualified = f"{plugin}:{name}"
+        if qualified in self._by_kind[kind]:
             raise PluginError(
-                f"{kind} '{name}' is registered twice: by plugin "
-                f"'{known[name].plugin}' and by plugin '{plugin}'. Block one "
-                f"(scenario.block or SWARMKIT_BLOCK_PLUGINS)."
+                f"plugin '{plugin}' registers two {kind} components named '{name}'."
             )
-        known[name] = Registered(cls, plugin, distribution)
+        self._by_kind[kind][qualified] = Registered(cls, plugin, distribution)
+        self._short[kind].setdefault(name, []).append(qualified)
+
+    def qualified(self, kind: str, name: str) -> str:
+        """The qualified name `name` stands for; KeyError (with a hint, or the
+        qualified names to choose from) when there is none or several."""
+        if name in self._by_kind[kind]:
+            return name
+        choices = self._short[kind].get(name, [])
+        if len(choices) == 1:
+            return choices[0]
+        if choices:
+            listed = "; ".join(
+                f"'{q}' ({self._by_kind[kind][q].source()})" for q in sorted(choices)
+            )
+            raise KeyError(
+                f"{kind} type {name!r} is provided by {len(choices)} plugins: "
+                f'{listed}. Name the one you mean, e.g. type = "{sorted(choices)[0]}".'
+            )
+        known = self.names(kind)
+        raise KeyError(
+            f"unknown {kind} type {name!r}; known {kind} types: "
+            f"{', '.join(known) or '(none)'}.{closest(name, known)}"
+        )
 
     def get(self, kind: str, name: str) -> Registered:
-        """The component `name` of `kind`; raises KeyError with a hint."""
-        known = self._by_kind[kind]
-        if name not in known:
-            raise KeyError(
-                f"unknown {kind} type {name!r}; known {kind} types: "
-                f"{', '.join(sorted(known)) or '(none)'}.{closest(name, known)}"
-            )
-        return known[name]
+        """The component `name` (short or qualified) of `kind`; raises
+        KeyError with a hint."""
+        return self._by_kind[kind][self.qualified(kind, name)]
 
     def names(self, kind: str) -> list[str]:
-        """Registered names of one kind, sorted."""
-        return sorted(self._by_kind[kind])
+        """Registered names of one kind, sorted: the short name where it is
+        unique, the qualified names where plugins clash."""
+        out = []
+        for name, choices in self._short[kind].items():
+            out.extend([name] if len(choices) == 1 else choices)
+        return sorted(out)
 
     def items(self) -> Iterable[tuple[str, str, Registered]]:
         """Every (kind, name, registered) triple, by kind then name."""
         for kind in KINDS:
-            for name in sorted(self._by_kind[kind]):
-                yield kind, name, self._by_kind[kind][name]
+            for name in self.names(kind):
+                yield kind, name, self.get(kind, name)
 
 
 def _env_list(var: str) -> list[str]:

@@ -58,10 +58,14 @@ SMALL = {
 
 
 def registry(*plugins, autoload: bool = False) -> Registry:
-    """Built-ins plus `plugins` (modules or objects with hook implementations)."""
+    """Built-ins plus `plugins` (modules or objects with hook implementations),
+    each registered under its module's name (a module) or its class's name
+    in lower case (an object): the first part of its components' qualified
+    names."""
     pm = make_manager(autoload=autoload)
     for plugin in plugins:
-        pm.register(plugin)
+        name = getattr(plugin, "__name__", None) or type(plugin).__name__.lower()
+        pm.register(plugin, name=name)
     return build_registry(pm)
 
 

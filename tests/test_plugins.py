@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import swarmkit
-from swarmkit import PluginError, ScenarioError, hookspecs, testing
+from swarmkit import ScenarioError, hookspecs, testing
 from swarmkit.params import fields_of
 from swarmkit.plugins import build_registry, make_manager
 from swarmkit.scenario import load_scenario
@@ -50,19 +50,39 @@ def test_builtins_come_from_the_entry_point_group():
     assert reg.get("strategy", "two-phase-medea").plugin == "medea"
 
 
-def test_duplicate_names_fail_loudly():
+def test_a_name_two_plugins_register_asks_for_the_qualified_name():
     class Clash(swarmkit.Selection):
         """A second 'best'."""
 
         name = "best"
+
+        def select(self, fitness):
+            return int(np.argmin(fitness))
 
     class Plugin:
         @swarmkit.hookimpl
         def swarmkit_register_components(self):
             return [Clash]
 
-    with pytest.raises(PluginError, match="registered twice"):
-        testing.registry(Plugin())
+    registry = testing.registry(Plugin())  # a clash does not stop swarmkit
+    names = registry.names("selection")
+    assert "best" not in names and "selection:best" in names
+    own = "plugin:best"  # the object's class name, as testing.registry names it
+    assert registry.get("selection", own).cls is Clash
+    assert registry.get("selection", "selection:best").cls is not Clash
+    assert registry.get("selection", "tournament").plugin == "selection"  # unique
+    with pytest.raises(KeyError, match="provided by 2 plugins") as exc:
+        registry.get("selection", "best")
+    message = exc.value.args[0]
+    assert "'plugin:best' (plugin plugin)" in message
+    assert "'selection:best' (package swarmkit" in message
+    data = testing.small_scenario()
+    data["evolution"]["selection"] = {"type": "best"}
+    with pytest.raises(ScenarioError, match="evolution.selection.type.*provided by 2"):
+        load_scenario(data, registry=registry)
+    data["evolution"]["selection"] = {"type": own}
+    spec = load_scenario(data, registry=registry).setup.evolution.params.selection
+    assert spec.type == own and spec.plugin == "plugin"
 
 
 def test_misspelt_hook_fails_before_step_zero():
