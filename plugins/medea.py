@@ -144,8 +144,36 @@ class MedeaParams(VanillaParams):
     selection: ComponentSpec = _selection("random")
 
 
+#: the run-file group (`run.output`) of the selections' record
+OUTPUT_GROUP = "medea"
+#: columns of /plugins/medea/selections, one row per selection
+SELECTION_COLUMNS = ("step", "robot", "generation", "list_size", "entrants")
+
+
 class EmbodiedEvolution(Strategy):
-    """Common machinery of the three variants (see the module docstring)."""
+    """Common machinery of the three variants (see the module docstring).
+
+    Every selection is recorded (thesis ch. 5: how large are the local lists
+    the tournament draws from?): a row of /plugins/medea/selections per
+    selection — the step, the robot, the generation that just ended, the
+    size of the list selection saw (the robot's own genome included with
+    self-insemination) and how many entries it compared (a tournament's
+    size; 1 = a random pick) — and two sample measures over the selections
+    since the last sample.
+    """
+
+    measure_meanings = {
+        "selection_list_size": (
+            "mean size of the local list at the selections since the last sample "
+            "(the robot's own genome included with self-insemination)",
+            "genomes",
+        ),
+        "selection_two_or_more": (
+            "share of those selections that compared at least two entries (with "
+            "fewer, selection is a random pick)",
+            "fraction",
+        ),
+    }
 
     def setup(self, run) -> StrategyEvents:
         p = self.params
@@ -177,6 +205,7 @@ class EmbodiedEvolution(Strategy):
             else None
         )
         self.generations_completed = 0
+        self._selected = self._selected_sizes = self._selected_two = 0
         self.active = np.ones(n, bool)
         self._set_masks()
         self.controller.load(np.arange(n), np.asarray(self.genomes))
@@ -263,7 +292,7 @@ class EmbodiedEvolution(Strategy):
         return StrategyEvents(births=births, evaluations=evaluations, loaded=loaded)
 
     def _reproduce(self, step, robots) -> Births | None:
-        chosen, parents, copied = [], [], []
+        chosen, parents, copied, seen = [], [], [], []
         for r in robots.tolist():
             gids, fitness, genomes = self.lists.entries(r)
             if self.params.self_insemination:
@@ -281,12 +310,16 @@ class EmbodiedEvolution(Strategy):
                     self.aggregate, [self.histories[g] for g in gids], fitness
                 )
                 pick = self.history_selection.select(values)
+                entrants = self.history_selection.entrants(len(gids))
             else:
                 pick = self.selection.select(fitness)
+                entrants = self.selection.entrants(len(gids))
+            seen.append((step, r, int(self.generation[r]), len(gids), entrants))
             chosen.append(r)
             parents.append((gids[pick], genomes[pick], float(fitness[pick])))
             copied.append(on_history)
             self.lists.clear(r)
+        self._record_selections(seen)
         if not chosen:
             return None
         chosen = np.array(chosen)
@@ -313,6 +346,46 @@ class EmbodiedEvolution(Strategy):
             step,
             parent_fitness=parent_fitness,
         )
+
+    def _record_selections(self, rows: list[tuple]) -> None:
+        if not rows:
+            return
+        table = np.array(rows, np.int64)
+        self._selected += len(table)
+        self._selected_sizes += int(table[:, 3].sum())
+        self._selected_two += int(np.count_nonzero(table[:, 4] >= 2))
+        output = getattr(self.run, "output", None)
+        if output is not None:  # a run with a file
+            output.group(OUTPUT_GROUP).series(
+                "selections", np.int64, (len(SELECTION_COLUMNS),),
+                meaning="one row per selection: " + ", ".join(SELECTION_COLUMNS),
+                unit="step, index, generation, genomes, entries",
+            ).append(table)  # fmt: skip
+
+    def sample(self) -> dict[str, float]:
+        """The local-list size at the selections since the last sample."""
+        n = self._selected
+        out = {
+            "selection_list_size": self._selected_sizes / n if n else float("nan"),
+            "selection_two_or_more": self._selected_two / n if n else float("nan"),
+        }
+        self._selected = self._selected_sizes = self._selected_two = 0
+        return out
+
+    @classmethod
+    def run_measures(cls, run) -> dict[str, float]:
+        """Mean local-list size at selection, and the share of selections
+        that compared at least two entries, over the whole run."""
+        try:
+            rows = run.plugin_data(OUTPUT_GROUP)["datasets"]["selections"]
+        except KeyError:  # a run file from before the record
+            return {}
+        if len(rows) == 0:
+            return {}
+        return {
+            "list_size_at_selection": float(rows[:, 3].mean()),
+            "selections_two_or_more": float(np.mean(rows[:, 4] >= 2)),
+        }
 
     def _on_history(self) -> bool:
         p = self.params.history_probability

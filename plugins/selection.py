@@ -4,15 +4,27 @@
 first max(1, floor(theta * |l|)) entries (sampling without replacement) and
 return the fittest, the earliest in shuffled order on ties. theta = 0 is
 uniform random selection, theta = 1 the best with random tie-breaks.
+`rounding` = "ceil" or "round" (halves up) instead of "floor" is a
+documented variant beyond the thesis, which writes floor: with the short
+lists of chapter 5 (|l| of 1.5 on average) floor makes weak pressures a
+random pick, ceil makes every pressure > 0 compare at least two entries
+when |l| >= 2.
 `roulette` is fitness-proportionate (FAEA, thesis Alg. 8.1).
 """
 
 from __future__ import annotations
 
+import math
+from typing import Literal
+
 import attrs
 import numpy as np
 
 from swarmkit import NoParams, Selection, between, hookimpl, param
+
+#: theta * |l| within this of an integer counts as that integer (0.29 * 100
+#: is 28.999999999999996 in floating point) for "ceil" and "round"
+_EPS = 1e-9
 
 
 @attrs.frozen
@@ -24,6 +36,23 @@ class TournamentParams:
         help="selection pressure theta_sp: tournament size floor(theta*|l|), >= 1",
         validator=between(0, 1),
     )
+    rounding: Literal["floor", "ceil", "round"] = param(
+        "floor",
+        help="how theta*|l| becomes the tournament size: floor (the thesis), "
+        "ceil or round (halves up); beyond the thesis",
+    )
+
+
+def tournament_size(pressure: float, n: int, rounding: str = "floor") -> int:
+    """max(1, rounding(pressure * n)), at most n."""
+    x = pressure * n
+    if rounding == "floor":
+        size = int(x)  # as the thesis's code: no tolerance, runs stay as they were
+    elif rounding == "ceil":
+        size = math.ceil(x - _EPS)
+    else:
+        size = math.floor(x + 0.5 + _EPS)
+    return min(n, max(1, size))
 
 
 class Tournament(Selection):
@@ -35,9 +64,13 @@ class Tournament(Selection):
 
     def select(self, fitness: np.ndarray) -> int:
         n = len(fitness)
-        size = max(1, int(self.params.pressure * n))
+        size = self.entrants(n)
         entrants = self.rng.permutation(n)[:size]
         return int(entrants[np.argmax(fitness[entrants])])
+
+    def entrants(self, n: int) -> int:
+        """The tournament's size for a list of n."""
+        return tournament_size(self.params.pressure, n, self.params.rounding)
 
 
 class Best(Selection):
@@ -59,6 +92,10 @@ class Random(Selection):
 
     def select(self, fitness: np.ndarray) -> int:
         return int(self.rng.integers(len(fitness)))
+
+    def entrants(self, n: int) -> int:
+        """One: the pick ignores fitness."""
+        return 1
 
 
 class Roulette(Selection):

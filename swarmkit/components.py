@@ -95,6 +95,17 @@ class Component:
         default_restore(self, state, self.label())
 
     @classmethod
+    def run_measures(cls, run) -> dict[str, float]:
+        """This component's own per-run measures for `swarmkit report`
+        (tasks and strategies of the scenario are asked).
+
+        :param run: a `swarmkit.store.RunData` of a complete run.
+        :return: name -> value; reported per condition (median, IQR) and
+            compared with Mann–Whitney like the online measures.
+        """
+        return {}
+
+    @classmethod
     def memory_estimate(cls, params: Any, n_robots: int) -> int:
         """Bytes this component will hold for `n_robots` robots (0: small).
 
@@ -242,6 +253,13 @@ class Selection(Component):
         """Return the index of the selected entry (`fitness` is non-empty)."""
         raise NotImplementedError
 
+    def entrants(self, n: int) -> int:
+        """How many of `n` entries `select` compares by fitness (a
+        tournament's size; 1 for a random pick). Strategies report the share
+        of selections with at least two: below that, selection is random.
+        The default, `n`, suits operators that look at every entry."""
+        return n
+
 
 class Variation(Component):
     """Produces offspring genomes from parent genomes."""
@@ -285,16 +303,6 @@ class Task(Component):
 
     def summary(self) -> dict[str, float]:
         """Measures for the end-of-run summary (name -> value)."""
-        return {}
-
-    @classmethod
-    def run_measures(cls, run) -> dict[str, float]:
-        """The task's own per-run measures for `swarmkit report`.
-
-        :param run: a `swarmkit.store.RunData` of a complete run.
-        :return: name -> value; reported per condition (median, IQR) and
-            compared with Mann–Whitney like the online measures.
-        """
         return {}
 
     @classmethod

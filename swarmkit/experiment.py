@@ -437,7 +437,8 @@ def _todo(folder, runs, scenario, overwrite):
         except RunFileError:
             attrs = None
         if attrs is not None and not overwrite:
-            same = run_identity(text) == run_identity(resolved)
+            reg = scenario.registry
+            same = run_identity(text, reg) == run_identity(resolved, reg)
             if same and attrs["status"] == "complete" and path.exists():
                 status[r.file] = ("complete", "")
                 continue

@@ -109,12 +109,20 @@ class Experiment:
 
     def task_class(self):
         """The class of the experiment's task (None if it is not registered)."""
-        if hasattr(self, "_task"):
-            return self._task
-        self._task = self._find_task()
-        return self._task
+        return self.component_class("task", "task")
 
-    def _find_task(self):
+    def strategy_class(self):
+        """The class of the experiment's strategy (None if not registered)."""
+        return self.component_class("strategy", "evolution")
+
+    def component_class(self, kind: str, table: str):
+        """The class the scenario's `[table] type` names, or None."""
+        found = self.__dict__.setdefault("_classes", {})
+        if table not in found:
+            found[table] = self._find(kind, table)
+        return found[table]
+
+    def _find(self, kind: str, table: str):
         from .plugins import build_registry, make_manager
 
         meta = self.scenario.get("scenario", {})
@@ -122,7 +130,7 @@ class Experiment:
         try:
             # installed plugins only: a module the folder names is never imported
             registry = build_registry(make_manager((), [str(b) for b in block]))
-            return registry.get("task", str(self.scenario["task"]["type"])).cls
+            return registry.get(kind, str(self.scenario[table]["type"])).cls
         except (KeyError, TypeError, SwarmkitError):
             return None
 
@@ -185,10 +193,11 @@ def run_measures(exp, budget: float = 0.9, target_frac: float = 0.75):
     """Per condition, measure name -> one value per run (the four online
     measures and the task's own); and the target. See `Experiment.measures`."""
     per_condition, target = exp.measures(budget, target_frac)
-    task = exp.task_class()
-    if task is not None:  # the task's own measures, through its contract
-        for c in per_condition:
-            rows = [task.run_measures(run) for run in exp.runs[c]]
+    for cls in (exp.task_class(), exp.strategy_class()):
+        if cls is None:
+            continue
+        for c in per_condition:  # the component's own measures, by its contract
+            rows = [cls.run_measures(run) for run in exp.runs[c]]
             for key in dict.fromkeys(k for row in rows for k in row):
                 per_condition[c][key] = np.array([row.get(key, np.nan) for row in rows])
     return per_condition, target

@@ -152,7 +152,7 @@ def plan_run(
         another scenario's) are replaced instead of refused — an experiment
         owns its folder.
     """
-    mine = run_identity(scenario.to_toml())
+    mine = run_identity(scenario.to_toml(), scenario.registry)
     replace = replace or overwrite
     if files.final.exists():
         try:
@@ -165,7 +165,7 @@ def plan_run(
                     f"--out folder."
                 ) from None
             old_attrs, old_toml = {}, ""
-        same = run_identity(old_toml) == mine
+        same = run_identity(old_toml, scenario.registry) == mine
         if old_toml and not same and not replace:
             raise OutputError(
                 f"{files.final} holds a different run (its resolved scenario "
@@ -185,7 +185,7 @@ def _plan_unfinished(files, scenario, mine: str, replace: bool) -> RunPlan:
             old_attrs, old_toml, _ = peek(files.part)
         except RunFileError:
             return RunPlan()  # killed before its first checkpoint: nothing kept
-        if run_identity(old_toml) != mine and not replace:
+        if run_identity(old_toml, scenario.registry) != mine and not replace:
             raise _different_unfinished(files.part, old_attrs)
     return RunPlan()
 
@@ -196,7 +196,7 @@ def _plan_from_checkpoint(files, scenario, mine: str, replace: bool) -> RunPlan:
         checkpoint = read_checkpoint(files.checkpoint)
     except RunFileError as exc:
         return RunPlan(note=f"note: {exc} Starting the run again from step 0.")
-    if run_identity(old_toml) != mine:
+    if run_identity(old_toml, scenario.registry) != mine:
         if replace:
             return RunPlan()
         raise _different_unfinished(files.checkpoint, old_attrs)

@@ -13,6 +13,7 @@ back with tomli-w into every run file, so a run can be repeated from its log.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import os
 import re
@@ -176,13 +177,23 @@ class Scenario:
 NOT_IDENTITY = ("checkpoint_every",)
 
 
-def run_identity(toml_text: str) -> str:
+def run_identity(toml_text: str, registry: Registry | None = None) -> str:
     """What makes two runs the same: the resolved scenario without the keys
-    that do not change results (the checkpoint interval)."""
+    that do not change results (the checkpoint interval).
+
+    With `registry` (the current run's) the text is first resolved again by
+    today's code, so a parameter added since — whose default keeps the old
+    behaviour — does not make a run written before look different. The
+    registry is used as it is: nothing the text names is imported.
+    """
     try:
         data = tomllib.loads(toml_text)
     except tomllib.TOMLDecodeError:
         return toml_text
+    if registry is not None:
+        # not resolvable by today's code (a removed key): compare as written
+        with contextlib.suppress(Exception):
+            data = tomllib.loads(_build(data, "<run file>", registry).to_toml())
     meta = data.get("scenario")
     if isinstance(meta, dict):
         for key in NOT_IDENTITY:

@@ -199,7 +199,9 @@ def test_report_tables_csv_figures_and_skipped_files(tmp_path):
     assert "Mann-Whitney U, two-sided" in text and "f_c" in text
     rows = (out / "measures.csv").read_text().splitlines()
     assert len(rows) == 1 + 8 and rows[0].startswith("condition,file,seed,")
-    assert len((out / "mann_whitney.csv").read_text().splitlines()) == 1 + 4 * 3
+    # the four online measures and the strategy's two (the local-list size)
+    assert len((out / "mann_whitney.csv").read_text().splitlines()) == 1 + 6 * 3
+    assert "list_size_at_selection" in text and "selections_two_or_more" in text
     pytest.importorskip("matplotlib")
     for name in ("swarm_fitness", "measures"):
         for ext in ("png", "pdf"):

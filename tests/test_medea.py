@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
+import swarmkit
 from swarmkit import testing
 from swarmkit_plugins.medea import EVALUATING, INACTIVE, LISTENING
 
@@ -171,3 +174,61 @@ def test_local_lists_capacity_replaces_the_least_fit():
     assert set(lists.as_dict(0)) == {1, 2}  # less fit than all: rejected
     lists.receive(np.array([0]), np.array([3]), np.array([4]), np.array([3.0]), g)
     assert set(lists.as_dict(0)) == {1, 4}  # ties replace (>=, notes §1.1)
+
+
+@given(st.floats(0, 1), st.integers(1, 200))
+def test_tournament_size_rounds_as_asked_and_stays_in_range(pressure, n):
+    from swarmkit_plugins.selection import tournament_size
+
+    floor, ceil, nearest = (
+        tournament_size(pressure, n, r) for r in ("floor", "ceil", "round")
+    )
+    assert floor == max(1, int(pressure * n))  # the thesis's, unchanged
+    assert 1 <= floor <= nearest <= ceil <= n
+    assert ceil - floor <= 1
+    if pressure * n >= 1.5:
+        assert nearest >= 2 and ceil >= 2
+
+
+def test_every_selection_is_recorded_with_its_list_size(tmp_path):
+    from swarmkit_plugins.selection import tournament_size
+
+    data = testing.small_scenario(scenario__steps=1500, scenario__sample_every=100)
+    data["evolution"]["selection"] = {"type": "tournament", "pressure": 0.5,
+                                      "rounding": "ceil"}  # fmt: skip
+    path = swarmkit.run(data, out=tmp_path)
+    run = swarmkit.load(path)
+    rows = run.plugin_data("medea")["datasets"]["selections"]
+    step, robot, generation, size, entrants = rows.T
+    births = len(run.phylogeny()) - run.n_robots  # every selection makes a child
+    assert len(rows) == births > 0
+    assert (size >= 1).all() and (np.diff(step) >= 0).all()
+    assert all(
+        e == tournament_size(0.5, s, "ceil")
+        for s, e in zip(size, entrants, strict=True)
+    )
+    assert (generation >= 1).all() and set(robot) <= set(range(run.n_robots))
+    samples = run.samples()
+    measured = samples["selection_list_size"][~np.isnan(samples["selection_list_size"])]
+    assert measured.size and (measured >= 1).all()
+    from swarmkit_plugins.medea import EmbodiedEvolution
+
+    m = EmbodiedEvolution.run_measures(run)
+    assert m["list_size_at_selection"] == pytest.approx(size.mean())
+    assert m["selections_two_or_more"] == pytest.approx(np.mean(entrants >= 2))
+
+
+def test_the_selection_record_survives_a_resume(tmp_path):
+    data = testing.small_scenario(scenario__steps=1500, scenario__sample_every=50)
+    testing.check_resume(data, tmp_path)
+
+
+def test_a_run_written_before_a_parameter_existed_is_the_same_run():
+    from swarmkit.scenario import load_scenario, run_identity
+
+    sc = load_scenario(testing.small_scenario())
+    now = sc.to_toml()
+    before = now.replace('rounding = "floor"\n', "")  # as written before it
+    assert before != now
+    assert run_identity(before) != run_identity(now)  # as text they differ
+    assert run_identity(before, sc.registry) == run_identity(now, sc.registry)

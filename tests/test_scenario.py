@@ -28,7 +28,11 @@ def error(scenario, overrides=None) -> str:
 def test_defaults_are_filled_in_and_dumped(small):
     sc = load_scenario(small)
     resolved = sc.to_dict()
-    assert resolved["evolution"]["selection"] == {"type": "tournament", "pressure": 1.0}
+    assert resolved["evolution"]["selection"] == {
+        "type": "tournament",
+        "pressure": 1.0,
+        "rounding": "floor",
+    }
     assert resolved["evolution"]["variation"]["bounds"] == [-5.0, 5.0]
     assert resolved["communication"] == {"type": "ray-contact"}
     assert resolved["world"]["items"]["footprint"] == 12.0
