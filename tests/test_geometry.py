@@ -311,3 +311,20 @@ def test_set_up_places_robots_and_items_where_brute_force_would():
         active[j] = True
     assert np.array_equal(world.pos, pos)
     assert np.array_equal(world.item_pos, items)
+
+
+def test_the_little_environment_layout_has_thick_walls_and_a_frame():
+    from swarmkit_plugins.arena import LITTLE_ENVIRONMENT, little_environment
+
+    walls = little_environment(1024, 1024)
+    assert len(walls) == 4 + 4 * len(LITTLE_ENVIRONMENT) == 76
+    frame = walls[:4]
+    assert frame.min() == 12 and frame.max() == 1012  # the 6 px frame, x 2
+    for k, (x1, y1, x2, y2, width) in enumerate(LITTLE_ENVIRONMENT):
+        sides = walls[4 + 4 * k : 8 + 4 * k]
+        # the two long sides are the centreline moved by half the width, x 2
+        mid = np.array([x1 + x2, y1 + y2]) / 2 * 2
+        d = [geo.point_segment_distance(mid[None], s)[0] for s in sides[[0, 2]]]
+        assert np.allclose(d, width)  # half the width x 2, each side
+        length = np.hypot(x2 - x1, y2 - y1) * 2
+        assert np.isclose(np.hypot(*(sides[0, 2:] - sides[0, :2])), length)
