@@ -164,13 +164,11 @@ class EmbodiedEvolution(Strategy):
 
     measure_meanings = {
         "selection_list_size": (
-            "mean size of the local list at the selections since the last sample "
-            "(the robot's own genome included with self-insemination)",
+            "mean local-list size at the selections since the previous sample",
             "genomes",
         ),
         "selection_two_or_more": (
-            "share of those selections that compared at least two entries (with "
-            "fewer, selection is a random pick)",
+            "share of those selections comparing two or more entries",
             "fraction",
         ),
     }
@@ -376,16 +374,48 @@ class EmbodiedEvolution(Strategy):
     def run_measures(cls, run) -> dict[str, float]:
         """Mean local-list size at selection, and the share of selections
         that compared at least two entries, over the whole run."""
-        try:
-            rows = run.plugin_data(OUTPUT_GROUP)["datasets"]["selections"]
-        except KeyError:  # a run file from before the record
-            return {}
-        if len(rows) == 0:
+        rows = _selections(run)
+        if rows is None or len(rows) == 0:
             return {}
         return {
             "list_size_at_selection": float(rows[:, 3].mean()),
             "selections_two_or_more": float(np.mean(rows[:, 4] >= 2)),
         }
+
+    @classmethod
+    def report_figures(cls, experiment, measures, out) -> list:
+        """The local-list size at selection per condition: the share of
+        selections at each size, all runs of a condition pooled, with the
+        share that compared at least two entries in the legend."""
+        import matplotlib.pyplot as plt
+
+        from swarmkit.plots import save_figure
+
+        pooled = {}
+        for c in experiment.conditions:
+            rows = [_selections(run) for run in experiment.runs[c]]
+            rows = [r for r in rows if r is not None and len(r)]
+            if rows:
+                pooled[c] = np.concatenate(rows)
+        if not pooled:
+            return []
+        top = int(min(max(int(r[:, 3].max()) for r in pooled.values()), 30))
+        sizes = np.arange(1, top + 1)
+        width = 0.8 / len(pooled)
+        fig, ax = plt.subplots(figsize=(7, 3.6))
+        for k, (c, r) in enumerate(pooled.items()):
+            share = np.bincount(np.minimum(r[:, 3], top), minlength=top + 1)[1:]
+            two = float(np.mean(r[:, 4] >= 2))
+            label = f"{c}: mean {r[:, 3].mean():.2f}, {two:.0%} with >= 2 entrants"
+            ax.bar(sizes + (k - (len(pooled) - 1) / 2) * width, share / len(r),
+                   width=width, label=label)  # fmt: skip
+        capped = f"; {top} = {top} or more" if top == 30 else ""
+        ax.set_xlabel(f"local-list size at selection |l| (genomes{capped})")
+        ax.set_ylabel("share of selections")
+        ax.set_title("What the selections chose from", fontsize=9)
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1), frameon=False)
+        ax.grid(alpha=0.3, axis="y")
+        return save_figure(fig, out, "list_sizes")
 
     def _on_history(self) -> bool:
         p = self.params.history_probability
@@ -400,6 +430,17 @@ class EmbodiedEvolution(Strategy):
             for extra in self.lists.extra:
                 live |= set(extra)
             self.histories = {g: v for g, v in h.items() if g in live}
+
+
+def _selections(run) -> np.ndarray | None:
+    """A run file's selection record, (k, 5), or None (written before it)."""
+    try:
+        rows = run.plugin_data(OUTPUT_GROUP)["datasets"]["selections"]
+    except KeyError:
+        return None
+    if rows.ndim != 2 or rows.shape[1] != len(SELECTION_COLUMNS):
+        raise ValueError(f"/plugins/{OUTPUT_GROUP}/selections has shape {rows.shape}")
+    return rows
 
 
 @numba.njit(cache=True)

@@ -106,6 +106,17 @@ class Component:
         return {}
 
     @classmethod
+    def report_figures(cls, experiment, measures: dict, out) -> list:
+        """Extra figures for `swarmkit report` (tasks and strategies are
+        asked; matplotlib is installed).
+
+        :param experiment: the `swarmkit.report.Experiment`.
+        :param measures: condition -> measure name -> per-run values.
+        :param out: the report folder; return the files written.
+        """
+        return []
+
+    @classmethod
     def memory_estimate(cls, params: Any, n_robots: int) -> int:
         """Bytes this component will hold for `n_robots` robots (0: small).
 
@@ -309,16 +320,6 @@ class Task(Component):
     def condition_measures(cls, runs: list) -> dict[str, float]:
         """Measures over all runs of one condition (e.g. between-run similarity)."""
         return {}
-
-    @classmethod
-    def report_figures(cls, experiment, measures: dict, out) -> list:
-        """Extra figures for `swarmkit report` (matplotlib is installed).
-
-        :param experiment: the `swarmkit.report.Experiment`.
-        :param measures: condition -> measure name -> per-run values.
-        :param out: the report folder; return the files written.
-        """
-        return []
 
 
 class Communication(Component):

@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import textwrap
 import warnings
 from pathlib import Path
 
@@ -83,7 +84,8 @@ def _samples_figure(exp):
             ax.plot(steps, med, color=colour, lw=1.2, label=c)
             ax.fill_between(steps, q1, q3, color=colour, alpha=0.2, lw=0)
         meaning, unit = meanings.get(key, ("", ""))
-        ax.set_title(f"{key}\n{meaning}" if meaning else key, fontsize=8)
+        wrapped = textwrap.fill(meaning, 52)  # panels sit side by side
+        ax.set_title(f"{key}\n{wrapped}" if meaning else key, fontsize=8)
         ax.set_ylabel(unit or "value", fontsize=8)
         ax.set_xlabel("step", fontsize=8)
         ax.tick_params(labelsize=7)

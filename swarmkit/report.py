@@ -76,7 +76,7 @@ class Experiment:
             if run.status != "complete":
                 self.skipped.append((row["file"], f"status {run.status}"))
                 continue
-            problem = _unusable(run, self.task_class())
+            problem = _unusable(run, self.task_class(), self.strategy_class())
             if problem:
                 self.skipped.append((row["file"], problem))
                 continue
@@ -151,12 +151,14 @@ class Experiment:
         )
 
 
-def _unusable(run: RunData, task) -> str:
-    """Why a readable run cannot enter the report ('' if it can)."""
+def _unusable(run: RunData, *classes) -> str:
+    """Why a readable run cannot enter the report ('' if it can): its
+    fitness, and the measures of `classes` (the task, the strategy)."""
     try:
         fitness = run.swarm_fitness
-        if task is not None:
-            task.run_measures(run)
+        for cls in classes:
+            if cls is not None:
+                cls.run_measures(run)
     except RunFileError as exc:
         return str(exc).split(": ", 1)[-1]
     except Exception as exc:  # crafted contents a task's measures cannot use
@@ -285,8 +287,9 @@ def write_report(
                 ) from None
         else:
             files = plot_experiment(exp, per_condition, target, budget, out, tests)
-            if task is not None:
-                files += task.report_figures(exp, per_condition, out)
+            for cls in (task, exp.strategy_class()):
+                if cls is not None:
+                    files += cls.report_figures(exp, per_condition, out)
             lines += ["", "figures: " + ", ".join(str(f) for f in files)]
     lines.append(
         f"CSV: {out / 'measures.csv'}, {out / 'summary.csv'}, "

@@ -203,7 +203,7 @@ def test_report_tables_csv_figures_and_skipped_files(tmp_path):
     assert len((out / "mann_whitney.csv").read_text().splitlines()) == 1 + 6 * 3
     assert "list_size_at_selection" in text and "selections_two_or_more" in text
     pytest.importorskip("matplotlib")
-    for name in ("swarm_fitness", "measures"):
+    for name in ("swarm_fitness", "measures", "list_sizes"):  # the last: medea's
         for ext in ("png", "pdf"):
             assert (out / f"{name}.{ext}").stat().st_size > 1000
 
@@ -235,7 +235,8 @@ def test_cli_experiment_and_report(tmp_path):
     assert header.split(",")[4:9] == ["p", "p_adjusted", "correction", "A12", "effect"]
     short = runner.invoke(main, ["report", str(tmp_path / "e"), "--no-plots"]).output
     listed = [ln for ln in short.splitlines() if " vs " in ln]
-    n_sig = int(re.search(r"(\d+) of 4 comparisons significant", short).group(1))
+    # one pair, six measures: the four online ones and the strategy's two
+    n_sig = int(re.search(r"(\d+) of 6 comparisons significant", short).group(1))
     assert len(listed) == n_sig and all(ln.rstrip().endswith("*") for ln in listed)
     res = runner.invoke(main, ["report", str(tmp_path)])
     assert res.exit_code == 1 and "not an experiment folder" in res.output
@@ -378,7 +379,10 @@ def test_the_samples_figure_names_measures_by_meaning_and_unit(tmp_path):
     fig = plots._samples_figure(exp)
     try:
         titles = {ax.get_title().split("\n")[0]: ax for ax in fig.axes}
-        assert set(titles) == {"active_robots", "items_collected"}  # no empty panel
+        assert set(titles) == {  # no empty panel
+            "active_robots", "items_collected",
+            "selection_list_size", "selection_two_or_more",
+        }  # fmt: skip
         items = titles["items_collected"]
         assert "items collected since the previous sample" in items.get_title()
         assert items.get_ylabel() == "items" and items.get_xlabel() == "step"
