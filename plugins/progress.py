@@ -19,6 +19,7 @@ class Progress(Observer):
 
     name = "progress"
     Params = NoParams
+    transient = frozenset({"bar"})  # a display: rebuilt at every run start
     stream = None
     live = None
 

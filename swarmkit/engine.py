@@ -165,6 +165,8 @@ class Run:
         self.task = self.build(setup.task, "task")
         self._guard("task", self.task.setup, self.world)
         n_inputs, n_outputs = self._controller_io()
+        #: the controller's input and output widths (sensors', actuators' sum)
+        self.n_inputs, self.n_outputs = n_inputs, n_outputs
         widths = [s.width for s in self.sensors]
         self._slices = np.cumsum([0, *widths])
         self._inputs = np.zeros((self.n_robots, int(self._slices[-1])))

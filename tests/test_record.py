@@ -78,7 +78,7 @@ def test_no_recording_is_a_clear_error(tmp_path, small):
     small["record"] = {"every": 0}
     run = swarmkit.load(swarmkit.run(small, out=tmp_path))
     with h5py.File(run.path) as f:
-        assert "plugins" not in f
+        assert "record" not in f.get("plugins", {})  # (the strategy writes there)
     with pytest.raises(RunFileError, match="has no recording"):
         run.recording()
     with pytest.raises(KeyError, match="no /plugins/record"):

@@ -1,0 +1,102 @@
+"""Small scenarios and runs for tests: the starting point of every check."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+from ..engine import Run
+from ..plugins import Registry, build_registry, make_manager
+from ..scenario import load_scenario, set_dotted
+from ..store import RunData, RunWriter
+
+SMALL = {
+    "scenario": {"name": "small", "seed": 1, "steps": 400, "sample_every": 50},
+    "world": {
+        "type": "rectangular-arena",
+        "width": 200.0,
+        "height": 200.0,
+        "items": {"count": 12},
+    },
+    "robot": {"type": "circular", "count": 8},
+    "sensors": [{"type": "obstacle-rays"}, {"type": "item-rays"}],
+    "task": {"type": "item-collection"},
+    "evolution": {
+        "type": "two-phase-medea",
+        "evaluation_steps": 100,
+        "evaluation_jitter": 20,
+        "listening_steps": 20,
+    },
+}
+
+
+#: a tiny odNEAT assembly (NEAT networks, energy navigation), for markers
+SMALL_ODNEAT = {
+    "scenario": {"name": "small-odneat", "seed": 3, "steps": 400, "sample_every": 50},
+    "world": {"type": "rectangular-arena", "width": 200.0, "height": 200.0},
+    "robot": {"type": "circular", "count": 10, "radius": 5.0, "ray_range": 30.0},
+    "sensors": [{"type": "obstacle-rays", "encoding": "distance"}, {"type": "energy"}],
+    "actuators": [{"type": "differential-drive", "max_speed": 2.0}],
+    "controller": {"type": "neat-network"},
+    "task": {"type": "energy-navigation"},
+    "evolution": {"type": "odneat", "preset": "odNForTune"},
+}
+
+
+def registry(*plugins, autoload: bool = False) -> Registry:
+    """Built-ins plus `plugins` (modules or objects with hook implementations),
+    each registered under its module's name (a module) or its class's name
+    in lower case (an object): the first part of its components' qualified
+    names."""
+    pm = make_manager(autoload=autoload)
+    for plugin in plugins:
+        name = getattr(plugin, "__name__", None) or type(plugin).__name__.lower()
+        pm.register(plugin, name=name)
+    return build_registry(pm)
+
+
+def small_scenario(**changes) -> dict:
+    """A tiny valid scenario; `changes` maps dotted keys (with '__' for '.')."""
+    data = copy.deepcopy(SMALL)
+    for key, value in changes.items():
+        set_dotted(data, key.replace("__", "."), value, "small_scenario")
+    return data
+
+
+def build_run(scenario: dict, registry: Registry | None = None, observers=()) -> Run:
+    """A `Run` of `scenario` with every component set up, not yet stepped."""
+    run = Run(load_scenario(scenario, registry=registry), observers=observers)
+    run._setup()
+    return run
+
+
+def run_small(scenario: dict, path, registry: Registry | None = None) -> RunData:
+    """Run `scenario` into the HDF5 file `path`; return its `RunData`."""
+    path = Path(path)
+    Run(
+        load_scenario(scenario, registry=registry), observers=[RunWriter(path)]
+    ).execute()
+    return RunData(path)
+
+
+def small_odneat_scenario(**changes) -> dict:
+    """A tiny odNEAT scenario (NEAT genomes); `changes` as `small_scenario`."""
+    data = copy.deepcopy(SMALL_ODNEAT)
+    for key, value in changes.items():
+        set_dotted(data, key.replace("__", "."), value, "small_odneat_scenario")
+    return data
+
+
+def datasets(path) -> dict:
+    """Every dataset of an HDF5 file by path, read into memory."""
+    import h5py
+
+    out = {}
+    with h5py.File(path, "r") as f:
+
+        def visit(name, obj):  # returns None: a value would stop the visit
+            if isinstance(obj, h5py.Dataset):
+                out[name] = obj[()]
+
+        f.visititems(visit)
+    return out

@@ -1,0 +1,166 @@
+"""Every built-in component passes the conformance kit a plugin author uses
+(`swarmkit.testing.check_<kind>`), in a shipped scenario that uses it (cut
+to a dozen robots) or else the small scenario; and the kit fails a
+component that breaks its contract."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import swarmkit
+from swarmkit import testing
+from swarmkit.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parent.parent
+REGISTRY = testing.registry()
+CHECKS = {
+    "sensor": testing.check_sensor,
+    "actuator": testing.check_actuator,
+    "controller": testing.check_controller,
+    "selection": testing.check_selection,
+    "variation": testing.check_variation,
+    "task": testing.check_task,
+    "strategy": testing.check_strategy,
+    "observer": testing.check_observer,
+    "world": testing.check_world,
+    "marker": testing.check_marker,
+    "aggregate": testing.check_aggregate,
+    "communication": testing.check_communication,
+    "body": testing.check_body,
+}
+
+
+def _types(data: dict) -> set[tuple[str, str]]:
+    """(kind, type) of every component a resolved scenario uses."""
+    ev = data.get("evolution", {})
+    found = {
+        ("world", data["world"]["type"]),
+        ("controller", data["controller"]["type"]),
+        ("task", data["task"]["type"]),
+        ("communication", data["communication"]["type"]),
+        ("strategy", ev["type"]),
+        ("body", data["robot"]["type"]),
+    }
+    found |= {("sensor", s["type"]) for s in data.get("sensors", [])}
+    found |= {("actuator", a["type"]) for a in data.get("actuators", [])}
+    found |= {("observer", o["type"]) for o in data.get("observers", [])}
+    for kind in ("selection", "variation", "marker", "aggregate"):
+        if isinstance(ev.get(kind), dict):
+            found.add((kind, ev[kind]["type"]))
+    return found
+
+
+#: shipped scenarios to take a base from, cheapest first (a faea-regression
+#: step is a generation of 80 network evaluations)
+CHEAPEST_FIRST = [
+    "quickstart", "selection-pressure", "collaborative-foraging",
+    "odneat-navigation", "odneat-collection", "faea-swarm-cyclic",
+    "selection-pressure-512", "selection-pressure-listen-and-evaluate",
+    "faea-regression",
+]  # fmt: skip
+STEPS_IN = {"faea-regression": 16}
+
+
+def _shipped() -> list[tuple[str, dict]]:
+    """Every shipped scenario, once per sweep value, resolved, cut down."""
+    paths = sorted((ROOT / "scenarios").glob("*.toml"))
+    order = {name: i for i, name in enumerate(CHEAPEST_FIRST)}
+    out = []
+    for path in sorted(paths, key=lambda p: order.get(p.stem, len(order))):
+        sc = load_scenario(path)
+        values = [{}] + [{k: v} for k, vs in sc.sweep.items() for v in vs]
+        for fixed in values:
+            data = load_scenario(path, fixed).to_dict()
+            data.pop("sweep", None)
+            data["robot"]["count"] = min(data["robot"]["count"], 12)
+            out.append((path.stem, data))
+    return out
+
+
+SHIPPED = _shipped()
+
+
+def _fits_the_small_scenario(kind: str, name: str) -> bool:
+    from swarmkit.testing.conformance import _assembly
+
+    data = _assembly(kind, name, None, None, 40)
+    try:
+        testing.build_run(data, REGISTRY)
+    except Exception:  # noqa: BLE001 - it needs another assembly
+        return False
+    return True
+
+
+def base_for(kind: str, name: str) -> tuple[dict | None, int]:
+    """(scenario, steps) for the check: the small scenario where the
+    component fits in it, else the cheapest shipped scenario using it."""
+    if _fits_the_small_scenario(kind, name):
+        return None, testing.conformance.STEPS
+    for stem, data in SHIPPED:
+        if (kind, name) in _types(data):
+            return copy.deepcopy(data), STEPS_IN.get(stem, testing.conformance.STEPS)
+    return None, testing.conformance.STEPS
+
+
+BUILT_INS = [(kind, name) for kind, name, _ in REGISTRY.items() if kind in CHECKS]
+
+
+def test_every_kind_has_a_check_and_every_built_in_is_listed():
+    kinds = {kind for kind, _, _ in REGISTRY.items()}
+    assert kinds <= set(CHECKS), kinds - set(CHECKS)
+    assert len(BUILT_INS) >= 30
+
+
+@pytest.mark.parametrize(("kind", "name"), BUILT_INS, ids=lambda x: str(x))
+def test_the_built_in_passes_its_conformance_check(kind, name):
+    scenario, steps = base_for(kind, name)
+    CHECKS[kind](name, scenario=scenario, steps=steps)
+
+
+class Impure(swarmkit.Selection):
+    """Draws from NumPy's global generator instead of its own."""
+
+    name = "impure"
+    Params = swarmkit.NoParams
+
+    def select(self, fitness):
+        return int(np.random.randint(len(fitness)))
+
+
+class Overshoot(swarmkit.Actuator):
+    """Commands twice the speed the world allows."""
+
+    name = "overshoot"
+    Params = swarmkit.NoParams
+
+    def setup(self, world):
+        self.width = 1
+        world.max_speed = max(world.max_speed, 1.0)
+
+    def apply(self, outputs, world):
+        world.command_speed[:] = 2 * world.max_speed
+
+
+class Plugin:
+    @swarmkit.hookimpl
+    def swarmkit_register_components(self):
+        return [Impure, Overshoot]
+
+
+def test_the_kit_fails_a_component_that_breaks_its_contract():
+    with pytest.raises(AssertionError, match="differ"):  # its runs are not repeatable
+        testing.check_selection("impure", plugins=[Plugin()])
+    with pytest.raises(AssertionError, match="above world.max_speed"):
+        testing.check_actuator("overshoot", plugins=[Plugin()])
+
+
+def test_components_that_need_another_assembly_find_one_in_the_shipped_ones():
+    needy = [b for b in BUILT_INS if not _fits_the_small_scenario(*b)]
+    assert ("task", "collaborative-collection") in needy  # needs coloured items
+    assert all(base_for(*b)[0] is not None for b in needy), [
+        b for b in needy if base_for(*b)[0] is None
+    ]
