@@ -94,6 +94,18 @@ class Component:
 
         default_restore(self, state, self.label())
 
+    def evaluation_started(self, robots: np.ndarray, step: int) -> None:
+        """The evaluations of `robots` began at `step` (of the genome each now
+        carries: the founders at step 0, then whenever the strategy says so —
+        by default the robots born). Called for every component of the run
+        that defines it, after the strategy's step; a task can reset what it
+        counts per evaluation here."""
+
+    def evaluation_ended(self, evaluations: Evaluations) -> None:
+        """Evaluations that ended this step, as the strategy reports them
+        (robots, generations, genome ids, fitness, step); called before the
+        `evaluation_started` of the same step."""
+
     @classmethod
     def run_measures(cls, run) -> dict[str, float]:
         """This component's own per-run measures for `swarmkit report`
@@ -373,6 +385,9 @@ class StrategyEvents:
     births: Births | None = None
     evaluations: Evaluations | None = None
     loaded: np.ndarray | None = None  # robots whose genome changed
+    #: robots whose evaluation began this step; None: the robots born (a
+    #: strategy that evaluates a genome again without a birth says so here)
+    started: np.ndarray | None = None
 
 
 class Strategy(Component):

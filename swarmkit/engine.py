@@ -204,6 +204,7 @@ class Run:
         if self.checkpoint_every:
             for role in self.components:
                 self._guard(role, self._check_checkpointable, role)
+        self._listeners = _evaluation_listeners(self.components.items())
         if self._resume is None:
             self._emit(founders)
         else:
@@ -360,8 +361,19 @@ class Run:
         if events.births is not None and len(events.births.ids):
             self.genomes_born += len(events.births.ids)
             self.pm.hook.swarmkit_births(run=self, births=events.births)
-        if events.evaluations is not None and len(events.evaluations.robots):
-            self.pm.hook.swarmkit_evaluations(run=self, evaluations=events.evaluations)
+        ended = events.evaluations
+        if ended is not None and len(ended.robots):
+            self.pm.hook.swarmkit_evaluations(run=self, evaluations=ended)
+        if not self._listeners:
+            return
+        started = events.started
+        if started is None and events.births is not None:
+            started = events.births.robots
+        for role, component in self._listeners:
+            if ended is not None and len(ended.robots):
+                self._guard(role, component.evaluation_ended, ended)
+            if started is not None and len(started):
+                self._guard(role, component.evaluation_started, started, self.step)
 
     # -- the loop -------------------------------------------------------------
     def execute(self) -> str:
@@ -457,7 +469,11 @@ class Run:
                 events = strategy.step(t + 1, rewards, senders, receivers)
                 self.step = t + 1
                 role = "observers"
-                if events.births is not None or events.evaluations is not None:
+                if (
+                    events.births is not None
+                    or events.evaluations is not None
+                    or events.started is not None
+                ):
                     self._emit(events)
                 if self.step % self.sample_every == 0 or self.step == self.steps:
                     self.wall_time = time.perf_counter() - t0
@@ -490,3 +506,19 @@ class Run:
         measures.update(self.task.sample())
         measures.update(self.strategy.sample())
         self.pm.hook.swarmkit_sample(run=self, step=self.step, measures=measures)
+
+
+def _evaluation_listeners(components) -> list[tuple[str, object]]:
+    """The components that define `evaluation_started` or `evaluation_ended`
+    (the others are not called: most components do not care)."""
+    from .components import Component
+
+    out = []
+    for role, c in components:
+        cls = type(c)
+        if (
+            getattr(cls, "evaluation_started", None) is not Component.evaluation_started
+            or getattr(cls, "evaluation_ended", None) is not Component.evaluation_ended
+        ):
+            out.append((role, c))
+    return out
