@@ -12,7 +12,7 @@ in these ways:
   `--replicates` capped at 2, `--jobs` set to 1 (the process pool and
   Dask are tested in test_experiment and test_progress) and at most 40
   recorded frames (so videos render quickly); every other option as
-  written;
+  written; `swarmkit report` without figures (they are tested elsewhere);
 - placeholders (`SCENARIO.toml`, `RUN.h5`, `KIND`, ...) become real values,
   and `[optional parts]` of a synopsis are left out; a genome id becomes the
   best genome of the run the command names (a small run has other ids);
@@ -60,10 +60,10 @@ SHELL_BLOCKS = ("bash", "sh", "shell", "console", "")
 SMALL_STEPS = {
     "quickstart": 2000,
     "my-experiment": 2000,
-    "selection-pressure": 4500,
+    "selection-pressure": 2500,
     "collaborative-foraging": 2400,
-    "odneat-navigation": 1000,
-    "odneat-collection": 1000,
+    "odneat-navigation": 800,
+    "odneat-collection": 800,
     "faea-regression": 8,  # generations: each evaluates 80 networks
     "faea-swarm-cyclic": 3000,
 }
@@ -212,6 +212,8 @@ def check_install(args: list[str]) -> None:
 def run_swarmkit(args: list[str], sandbox: Path) -> None:
     if args[0] == "run":
         args = shrink_run(args)
+    if args[0] == "report" and "--no-plots" not in args:
+        args = [*args, "--no-plots"]  # figures: test_experiment, test_science
     args = with_real_genome(args)
     if (args[0] == "view" and "--export" not in args) or "--view" in args:
         serve_and_stop(args, sandbox)

@@ -132,8 +132,7 @@ def test_recency_decay_is_validated():
         build_params(RecencyParams, {"decay": 0.0}, "agg", "t.toml", None)
 
 
-def test_roulette_conforms_and_is_fitness_proportionate():
-    testing.check_selection("roulette")
+def test_roulette_is_fitness_proportionate():  # conformance: test_conformance
     sel = Roulette(None, np.random.default_rng(4))
     picks = np.bincount(
         [sel.select(np.array([0.0, 1.0, 3.0, -2.0])) for _ in range(4000)]

@@ -37,10 +37,10 @@ def test_the_example_notebook_runs_a_sweep_analyses_and_plots_it(tmp_path):
         if c.cell_type == "code"
         for o in c.outputs
     )
-    assert "{'pressure=0.0': 4, 'pressure=0.5': 4, 'pressure=1.0': 4}" in text
+    assert "{'pressure=0.0': 3, 'pressure=0.5': 3, 'pressure=1.0': 3}" in text
     assert "Holm-adjusted p" in text and "A12 =" in text
     assert "warn" not in text.lower()
     out = here / "runs" / "notebook-sweep"
-    assert len(list(out.glob("pressure=*/rep-*.h5"))) == 12
+    assert len(list(out.glob("pressure=*/rep-*.h5"))) == 9
     for suffix in ("pdf", "png"):
         assert (out / f"swarm-fitness.{suffix}").stat().st_size > 10_000

@@ -10,7 +10,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import stats
 
-from swarmkit import testing
 from swarmkit.params import ScenarioError, build_params
 from swarmkit_plugins.mutation import Gaussian, GaussianParams, reflect
 from swarmkit_plugins.selection import Best, Random, Tournament, TournamentParams
@@ -114,11 +113,3 @@ def test_mutation_statistics_and_bounds():
         GaussianParams(sigma=20.0, boundary="none"), np.random.default_rng(1)
     )
     assert np.abs(free.mutate(parents)).max() > 5
-
-
-def test_conformance_kit_accepts_the_builtins():
-    for name in ("tournament", "best", "random"):
-        testing.check_selection(name)
-    testing.check_variation("gaussian")
-    testing.check_sensor("obstacle-rays")
-    testing.check_sensor("item-rays", {"encoding": "distance"})

@@ -151,15 +151,6 @@ def test_example_plugin_is_not_loaded_when_autoload_is_off(small):
         load_scenario(small)
 
 
-def test_example_components_pass_the_conformance_kit(tmp_path):
-    testing.check_selection("rank", {"pressure": 2.0}, plugins=[example])
-    testing.check_sensor("light", plugins=[example])
-    scenario = testing.small_scenario()
-    scenario["evolution"]["selection"] = {"type": "rank"}
-    scenario["sensors"].append({"type": "light", "x": 100, "y": 100})
-    testing.check_resume(scenario, tmp_path, registry=testing.registry(example))
-
-
 class _ForgetfulTask(swarmkit.Task):
     """Rewards every seventh step it counts, and wrongly calls its count transient."""
 

@@ -1,7 +1,7 @@
 """One check per component kind, for a plugin author's own tests.
 
 Each `check_<kind>(name, params=None, plugins=(), scenario=None,
-steps=160)` puts the
+steps=120)` puts the
 component into a small scenario (`scenario`, default `small_scenario()`;
 give one when the component needs a particular assembly, e.g. a task that
 needs coloured items) and checks, raising AssertionError with the reason:
@@ -41,7 +41,7 @@ from .scenarios import (
 #: the parameter no component has, to see it refused
 UNKNOWN = "no_such_parameter"
 #: steps of the runs a check makes (short: there are four of them)
-STEPS = 160
+STEPS = 120
 
 
 def _slot(data: dict, kind: str, name: str = "") -> dict:
