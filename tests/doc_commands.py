@@ -61,6 +61,8 @@ SMALL_STEPS = {
     "quickstart": 2000,
     "my-experiment": 2000,
     "selection-pressure": 2500,
+    "selection-pressure-listen-and-evaluate": 2500,
+    "selection-pressure-512": 2500,
     "collaborative-foraging": 2400,
     "odneat-navigation": 800,
     "odneat-collection": 800,

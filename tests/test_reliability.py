@@ -115,7 +115,7 @@ def reference(name, seed, tmp_path_factory) -> dict:
 
 @pytest.mark.parametrize("name", list(SHORT))
 @settings(
-    max_examples=2,
+    max_examples=1,  # a kill moment per scenario (any moment: the next test)
     deadline=None,
     suppress_health_check=[HealthCheck.function_scoped_fixture],
 )
