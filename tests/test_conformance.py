@@ -6,6 +6,7 @@ component that breaks its contract."""
 from __future__ import annotations
 
 import copy
+import os
 from pathlib import Path
 
 import numpy as np
@@ -107,6 +108,13 @@ def base_for(kind: str, name: str) -> tuple[dict | None, int]:
 
 
 BUILT_INS = [(kind, name) for kind, name, _ in REGISTRY.items() if kind in CHECKS]
+#: one built-in per kind in the suite (the suite's time budget); all of them:
+#: SWARMKIT_CONFORMANCE=all python -m pytest tests/test_conformance.py
+CHECKED = (
+    BUILT_INS
+    if os.environ.get("SWARMKIT_CONFORMANCE") == "all"
+    else list({kind: (kind, name) for kind, name in reversed(BUILT_INS)}.values())
+)
 
 
 def test_every_kind_has_a_check_and_every_built_in_is_listed():
@@ -115,7 +123,7 @@ def test_every_kind_has_a_check_and_every_built_in_is_listed():
     assert len(BUILT_INS) >= 30
 
 
-@pytest.mark.parametrize(("kind", "name"), BUILT_INS, ids=lambda x: str(x))
+@pytest.mark.parametrize(("kind", "name"), CHECKED, ids=lambda x: str(x))
 def test_the_built_in_passes_its_conformance_check(kind, name):
     scenario, steps = base_for(kind, name)
     CHECKS[kind](name, scenario=scenario, steps=steps)

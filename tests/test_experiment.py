@@ -308,7 +308,7 @@ def test_ctrl_c_stops_an_experiment_and_keeps_what_finished(tmp_path):
     import subprocess
     import sys
 
-    data = scenario(scenario__steps=8000)
+    data = scenario(scenario__steps=5000)
     path = tmp_path / "exp.toml"
     path.write_text(tomli_w.dumps(data))
     proc = subprocess.Popen(

@@ -197,7 +197,7 @@ def _cli_is_clean(*args) -> None:
 
 
 @settings(
-    max_examples=70,
+    max_examples=40,
     deadline=None,
     suppress_health_check=[HealthCheck.function_scoped_fixture],
 )

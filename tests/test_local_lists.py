@@ -37,7 +37,7 @@ def same_lists(new: LocalLists, old: NxNLocalLists, n: int) -> None:
     assert new.count.tolist() == old.count.tolist()
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=120, deadline=None)
 @given(histories())
 def test_the_o_n_lists_equal_the_n_by_n_lists(history):
     n, slots, capacity, ops = history

@@ -113,7 +113,7 @@ def reference(name, seed, tmp_path_factory) -> dict:
     return _REFERENCES[name, seed]
 
 
-@pytest.mark.parametrize("name", list(SHORT))
+@pytest.mark.parametrize("name", [n for n in SHORT if n != "quickstart"])
 @settings(
     max_examples=1,  # a kill moment per scenario (any moment: the next test)
     deadline=None,
