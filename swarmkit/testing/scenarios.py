@@ -57,9 +57,13 @@ def registry(*plugins, autoload: bool = False) -> Registry:
 
 def small_scenario(**changes) -> dict:
     """A tiny valid scenario; `changes` maps dotted keys (with '__' for '.')."""
-    data = copy.deepcopy(SMALL)
+    return _changed(SMALL, changes, "small_scenario")
+
+
+def _changed(base: dict, changes: dict, where: str) -> dict:
+    data = copy.deepcopy(base)
     for key, value in changes.items():
-        set_dotted(data, key.replace("__", "."), value, "small_scenario")
+        set_dotted(data, key.replace("__", "."), value, where)
     return data
 
 
@@ -81,10 +85,7 @@ def run_small(scenario: dict, path, registry: Registry | None = None) -> RunData
 
 def small_odneat_scenario(**changes) -> dict:
     """A tiny odNEAT scenario (NEAT genomes); `changes` as `small_scenario`."""
-    data = copy.deepcopy(SMALL_ODNEAT)
-    for key, value in changes.items():
-        set_dotted(data, key.replace("__", "."), value, "small_odneat_scenario")
-    return data
+    return _changed(SMALL_ODNEAT, changes, "small_odneat_scenario")
 
 
 def datasets(path) -> dict:
