@@ -67,6 +67,17 @@ class Component:
         self.params = params
         self.rng = rng
 
+    def sample(self) -> dict[str, float]:
+        """Measures to log with every sample (name -> value).
+
+        Any component may sample measures: the engine asks every component
+        whose class defines `sample` (the task and the strategy first, then
+        the others in scenario order) and logs them as /samples/<name>.
+        Names must be unique within a run; say what each means in
+        `measure_meanings`.
+        """
+        return {}
+
     def checkpoint_state(self) -> dict[str, Any]:
         """The component's run state, as a tree of plain data (`swarmkit.state`).
 
@@ -448,8 +459,12 @@ class Observer(Component):
     """Sees run events: an object whose methods are `@hookimpl` hooks.
 
     The engine registers each scenario observer with the run's plugin
-    manager, so it receives `swarmkit_run_start`, `swarmkit_sample`,
-    `swarmkit_births`, `swarmkit_evaluations` and `swarmkit_run_end`.
+    manager, so it receives every hook of `swarmkit.hookspecs` it marks
+    `@swarmkit.hookimpl` (`swarmkit_run_start`, `swarmkit_sample`,
+    `swarmkit_births`, `swarmkit_evaluations`, `swarmkit_schedule`,
+    `swarmkit_checkpoint`, `swarmkit_run_end`). It writes its own datasets
+    through `run.output` and may add sample measures with `sample()`, as
+    any component.
     """
 
     kind = "observer"

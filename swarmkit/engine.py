@@ -205,6 +205,7 @@ class Run:
             for role in self.components:
                 self._guard(role, self._check_checkpointable, role)
         self._listeners = _evaluation_listeners(self.components.items())
+        self._samplers = _samplers(self.components)
         if self._resume is None:
             self._emit(founders)
         else:
@@ -503,9 +504,37 @@ class Run:
 
     def _sample(self, active) -> None:
         measures = {"active_robots": float(np.count_nonzero(active))}
-        measures.update(self.task.sample())
-        measures.update(self.strategy.sample())
+        sampled_by = {}
+        for role, component in self._samplers:
+            for name, value in self._guard(role, component.sample).items():
+                if name in measures:
+                    first = sampled_by.get(name, "the engine")
+                    raise ComponentFailed(
+                        self._labels.get(role, role),
+                        ValueError(
+                            f"measure '{name}' is also sampled by {first}; "
+                            "measure names must be unique within a run"
+                        ),
+                        role,
+                    )
+                measures[name] = value
+                sampled_by[name] = self._labels.get(role, role)
         self.pm.hook.swarmkit_sample(run=self, step=self.step, measures=measures)
+
+
+def _samplers(components: dict) -> list[tuple[str, object]]:
+    """The components whose class defines `sample`: the task and the
+    strategy first (their measures come first in every sample), then the
+    others in scenario order."""
+    from .components import Component
+
+    first = [r for r in ("task", "evolution") if r in components]
+    roles = first + [r for r in components if r not in first]
+    return [
+        (role, components[role])
+        for role in roles
+        if type(components[role]).sample is not Component.sample
+    ]
 
 
 def _evaluation_listeners(components) -> list[tuple[str, object]]:

@@ -71,3 +71,68 @@ def test_a_task_hears_every_evaluation_start_and_end():
 def test_components_without_the_methods_are_not_called():
     run = testing.build_run(testing.small_scenario())
     assert run._listeners == []  # no built-in needs them: no cost per event
+
+
+class CountingObserver(swarmkit.Observer):
+    """Samples a measure of its own (births so far), as any component may."""
+
+    name = "counting-observer"
+    Params = swarmkit.NoParams
+    measure_meanings = {"births_so_far": ("genomes born so far", "genomes")}
+
+    def __init__(self, params, rng):
+        super().__init__(params, rng)
+        self.births = 0  # the founders are born before swarmkit_run_start
+
+    @swarmkit.hookimpl
+    def swarmkit_births(self, run, births):
+        self.births += len(births.ids)
+
+    def sample(self):
+        return {"births_so_far": float(self.births)}
+
+
+class ClashingObserver(CountingObserver):
+    name = "clashing-observer"
+
+    def sample(self):
+        return {"active_robots": 1.0}
+
+
+class ObserverPlugin:
+    @swarmkit.hookimpl
+    def swarmkit_register_components(self):
+        return [CountingObserver, ClashingObserver]
+
+
+def test_an_observer_samples_measures_like_the_task_and_strategy(tmp_path):
+    import h5py
+
+    data = testing.small_scenario(scenario__steps=600, scenario__sample_every=100)
+    data["observers"] = [{"type": "counting-observer"}]
+    run = testing.run_small(
+        data, tmp_path / "run.h5", testing.registry(ObserverPlugin())
+    )
+    births = run.samples()["births_so_far"]
+    assert len(births) == 6 and births[0] >= 8  # the founders are births
+    assert (np.diff(births) >= 0).all() and births[-1] > births[0]
+    with h5py.File(run.path) as f:
+        assert f["samples/births_so_far"].attrs["meaning"] == "genomes born so far"
+        assert f["samples/births_so_far"].attrs["unit"] == "genomes"
+
+
+def test_two_components_sampling_one_name_is_a_clear_error(tmp_path):
+    data = testing.small_scenario(scenario__steps=200)
+    data["observers"] = [{"type": "clashing-observer"}]
+    from swarmkit.engine import Run
+    from swarmkit.scenario import load_scenario
+
+    run = Run(load_scenario(data, registry=testing.registry(ObserverPlugin())))
+    try:
+        run.execute()
+    except Exception as exc:  # noqa: BLE001 - the message is what is tested
+        message = str(exc)
+    else:
+        raise AssertionError("a repeated measure name was accepted")
+    assert "clashing-observer" in message and "'active_robots'" in message
+    assert "unique" in message
