@@ -28,6 +28,8 @@ from .components import BASES, KINDS, Component
 from .errors import PluginError, closest
 
 ENTRY_POINT_GROUP = "swarmkit.plugins"
+#: The marker of every hook implementation: `@swarmkit.hookimpl` on a plugin
+#: module's `swarmkit_register_components` and on an observer's methods.
 hookimpl = pluggy.HookimplMarker("swarmkit")
 
 

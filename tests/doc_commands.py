@@ -22,7 +22,9 @@ in these ways:
 - `python benchmarks/...` (minutes each) and `pip install` are not run: the
   benchmark's own parser must accept the arguments, and an install must name
   extras and paths that exist;
-- `python -m pytest` is this suite.
+- `python -m pytest` is this suite, and `sphinx-build` the documentation
+  site's build, which test_docs_site runs: the arguments must be the ones
+  it uses.
 
 The documents run two at a time, each in a worker process of its own with
 its own sandbox folder (the runs inside use one process each).
@@ -55,6 +57,9 @@ from swarmkit.cli import main
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 SHELL_BLOCKS = ("bash", "sh", "shell", "console", "")
+# The documentation site's build as the README gives it (test_docs_site
+# builds with these flags).
+DOCS_BUILD_ARGS = ["-W", "-n", "docs", "site"]
 
 #: steps a documented run is cut to, by scenario (a few generations each)
 SMALL_STEPS = {
@@ -87,12 +92,12 @@ def commands(doc: Path) -> list[str]:
     """The commands of `doc`'s shell code blocks, in order: continuation
     lines joined, prompts and comments dropped, `a && b` split."""
     found = []
-    for lang, block in re.findall(r"```(\w*)\n(.*?)```", doc.read_text(), re.S):
+    for lang, block in re.findall(r"```([\w{}-]*)\n(.*?)```", doc.read_text(), re.S):
         if lang not in SHELL_BLOCKS:
             continue
         for line in block.replace("\\\n", " ").splitlines():
             line = line.strip().removeprefix("$ ")
-            if not re.match(r"(swarmkit|python|pip)\b", line):
+            if not re.match(r"(swarmkit|python|pip|sphinx-build)\b", line):
                 continue  # output shown after a command
             for part in line.split("&&"):
                 found.append(" ".join(shlex.split(part, comments=True)))
@@ -211,6 +216,11 @@ def check_install(args: list[str]) -> None:
             assert extra in extras, f"{target}: no extra {extra!r}"
 
 
+def check_docs_build(args: list[str]) -> None:
+    """`sphinx-build ARGS`: the build test_docs_site runs."""
+    assert args[1:] == DOCS_BUILD_ARGS, f"test_docs_site builds {DOCS_BUILD_ARGS}"
+
+
 def run_swarmkit(args: list[str], sandbox: Path) -> None:
     if args[0] == "run":
         args = shrink_run(args)
@@ -257,6 +267,8 @@ def run_document(doc: str, sandbox: str) -> str | None:
                 check_install(words)
             elif words[:3] == ["python", "-m", "pytest"]:
                 continue
+            elif words[0] == "sphinx-build":
+                check_docs_build(words)
             elif words[0] == "python":
                 check_benchmark(words)
             else:

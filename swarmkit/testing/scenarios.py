@@ -10,6 +10,8 @@ from ..plugins import Registry, build_registry, make_manager
 from ..scenario import load_scenario, set_dotted
 from ..store import RunData, RunWriter
 
+#: a tiny mEDEA assembly (perceptron, rays, item collection): what
+#: `small_scenario()` copies and changes
 SMALL = {
     "scenario": {"name": "small", "seed": 1, "steps": 400, "sample_every": 50},
     "world": {
