@@ -46,6 +46,7 @@ class EnergyNavigation(Task):
         straight = 1.0 - np.sqrt(np.abs(right - left))
         clearance = world.ray_first_dist.min(axis=1) / world.ray_range
         delta = 2.0 * speed * straight * clearance - 1.0
+        delta[~active] = 0.0  # only robots being evaluated gain or spend
         self.total += float(delta.sum())
         return delta
 
@@ -76,6 +77,7 @@ class EnergyCollection(Task):
 
     def step(self, world, active) -> np.ndarray:
         self._delta[:] = -self.params.cost
+        self._delta[~active] = 0.0  # only robots being evaluated spend
         robots, items = world.item_contacts(active)
         if len(items):
             items, first = np.unique(items, return_index=True)

@@ -131,7 +131,7 @@ class Regression(Task):
         y = self.controller.evaluate(np.broadcast_to(x[None, :, None], (n, len(x), 1)))
         for k, target in enumerate(self.targets):
             self._errors[k] = np.abs(y[:, :, 0] - target(x)[None, :]).mean(axis=1)
-        return 2.0 - self._errors[p.target - 1]
+        return np.where(active, 2.0 - self._errors[p.target - 1], 0.0)
 
     def sample(self) -> dict[str, float]:
         e = self._errors

@@ -153,10 +153,20 @@ class Overshoot(swarmkit.Actuator):
         world.command_speed[:] = 2 * world.max_speed
 
 
+class Generous(swarmkit.Task):
+    """Rewards every robot, evaluated or not."""
+
+    name = "generous"
+    Params = swarmkit.NoParams
+
+    def step(self, world, active):
+        return np.ones(world.n)
+
+
 class Plugin:
     @swarmkit.hookimpl
     def swarmkit_register_components(self):
-        return [Impure, Overshoot]
+        return [Impure, Overshoot, Generous]
 
 
 def test_the_kit_fails_a_component_that_breaks_its_contract():
@@ -164,6 +174,8 @@ def test_the_kit_fails_a_component_that_breaks_its_contract():
         testing.check_selection("impure", plugins=[Plugin()])
     with pytest.raises(AssertionError, match="above world.max_speed"):
         testing.check_actuator("overshoot", plugins=[Plugin()])
+    with pytest.raises(AssertionError, match="not active"):
+        testing.check_task("generous", plugins=[Plugin()])
 
 
 def test_components_that_need_another_assembly_find_one_in_the_shipped_ones():

@@ -210,7 +210,8 @@ def check_controller(
 def check_task(
     name: str, params=None, plugins: Iterable = (), scenario=None, steps: int = STEPS
 ):
-    """Check a task: `(N,)` finite rewards for any active mask, finite samples."""
+    """Check a task: `(N,)` finite rewards for any active mask, none for an
+    inactive robot, finite samples."""
     data, reg = _check("task", name, params, plugins, scenario, steps)
     run = build_run(data, reg)
     active = np.zeros(run.n_robots, bool)
@@ -221,6 +222,11 @@ def check_task(
         f"task {name}: step returned shape {rewards.shape}, not ({run.n_robots},)"
     )
     assert np.isfinite(rewards).all(), f"task {name}: rewards not finite"
+    assert not rewards[~active].any(), (
+        f"task {name}: rewarded robots that are not active (robots "
+        f"{np.flatnonzero(rewards * ~active)[:5].tolist()}); the strategies add "
+        "rewards as given, so a task rewards only robots with active[i]"
+    )
     assert all(np.isfinite(v) or np.isnan(v) for v in run.task.sample().values())
 
 

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import copy
+from importlib.metadata import entry_points
 from pathlib import Path
 
 from ..engine import Run
-from ..plugins import Registry, build_registry, make_manager
+from ..plugins import ENTRY_POINT_GROUP, Registry, build_registry, make_manager
 from ..scenario import load_scenario, set_dotted
 from ..store import RunData, RunWriter
 
@@ -46,15 +47,28 @@ SMALL_ODNEAT = {
 
 
 def registry(*plugins, autoload: bool = False) -> Registry:
-    """Built-ins plus `plugins` (modules or objects with hook implementations),
-    each registered under its module's name (a module) or its class's name
-    in lower case (an object): the first part of its components' qualified
-    names."""
+    """Built-ins plus `plugins` (modules or objects with hook implementations).
+
+    Each is registered under the name that is the first part of its
+    components' qualified names: a module's entry point name when an
+    installed package points the `swarmkit.plugins` group at it (so
+    `"example:rank"` means the same in a test as in `swarmkit run`), else
+    its module name; an object's class name in lower case.
+    """
     pm = make_manager(autoload=autoload)
     for plugin in plugins:
-        name = getattr(plugin, "__name__", None) or type(plugin).__name__.lower()
-        pm.register(plugin, name=name)
+        pm.register(plugin, name=_plugin_name(plugin))
     return build_registry(pm)
+
+
+def _plugin_name(plugin) -> str:
+    module = getattr(plugin, "__name__", None)
+    if module is None:
+        return type(plugin).__name__.lower()
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        if ep.value == module:
+            return ep.name
+    return module
 
 
 def small_scenario(**changes) -> dict:
