@@ -123,6 +123,12 @@ def _check_runs(kind, name, data, reg) -> None:
         execute_at(load_scenario(one, registry=reg), folder / "one.h5")
 
 
+def _built(components, cls):
+    """The component of class `cls` among those a run built (the name under
+    check may be short or qualified: the class is what it stands for)."""
+    return next(x for x in components if type(x) is cls)
+
+
 def _same(a: dict, b: dict, key: str) -> bool:
     if key not in b:
         return False
@@ -148,7 +154,7 @@ def check_sensor(
     for _ in range(2):
         run = build_run(data, reg)
         run.world.sense()
-        sensor = next(x for x in run.sensors if x.name == name)
+        sensor = _built(run.sensors, reg.get("sensor", name).cls)
         assert sensor.width >= 1, f"sensor {name}: width must be >= 1"
         out = np.full((run.n_robots, sensor.width), np.nan)
         sensor.read(run.world, out)
@@ -165,7 +171,7 @@ def check_actuator(
     data, reg = _check("actuator", name, params, plugins, scenario, steps)
     run = build_run(data, reg)
     world = run.world
-    actuator = next(x for x in run.actuators if x.name == name)
+    actuator = _built(run.actuators, reg.get("actuator", name).cls)
     assert actuator.width >= 1, f"actuator {name}: width must be >= 1"
     outputs = np.random.default_rng(0).uniform(-1, 1, (run.n_robots, actuator.width))
     before = outputs.copy()
