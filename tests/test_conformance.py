@@ -9,10 +9,9 @@ import copy
 import os
 from pathlib import Path
 
-import numpy as np
+import broken_components as broken
 import pytest
 
-import swarmkit
 from swarmkit import testing
 from swarmkit.scenario import load_scenario
 
@@ -129,53 +128,33 @@ def test_the_built_in_passes_its_conformance_check(kind, name):
     CHECKS[kind](name, scenario=scenario, steps=steps)
 
 
-class Impure(swarmkit.Selection):
-    """Draws from NumPy's global generator instead of its own."""
-
-    name = "impure"
-    Params = swarmkit.NoParams
-
-    def select(self, fitness):
-        return int(np.random.randint(len(fitness)))
-
-
-class Overshoot(swarmkit.Actuator):
-    """Commands twice the speed the world allows."""
-
-    name = "overshoot"
-    Params = swarmkit.NoParams
-
-    def setup(self, world):
-        self.width = 1
-        world.max_speed = max(world.max_speed, 1.0)
-
-    def apply(self, outputs, world):
-        world.command_speed[:] = 2 * world.max_speed
+# kind -> (the broken component, what its check must say)
+BROKEN = {
+    "sensor": ("leaves-nan", "NaN"),
+    "actuator": ("overshoot", "above world.max_speed"),
+    "controller": ("loud", r"in \[-1, 1\]"),
+    "selection": ("impure", "differ"),  # its runs are not repeatable
+    "variation": ("in-place", "modified its input"),
+    "task": ("generous", "not active"),
+    "strategy": ("shared-ids", "one distinct id per robot"),
+    "observer": ("forgetful", "resum"),
+    "world": ("too-small", "outside bounds"),
+    "body": ("odd-body", "even"),
+    "marker": ("backwards", "innovation order"),
+    "aggregate": ("zero-for-nothing", "NaN for an empty history"),
+    "communication": ("talks-to-itself", "a robot and itself"),
+}
 
 
-class Generous(swarmkit.Task):
-    """Rewards every robot, evaluated or not."""
-
-    name = "generous"
-    Params = swarmkit.NoParams
-
-    def step(self, world, active):
-        return np.ones(world.n)
+def test_every_check_has_a_broken_component_it_fails():
+    assert set(BROKEN) == set(CHECKS)
 
 
-class Plugin:
-    @swarmkit.hookimpl
-    def swarmkit_register_components(self):
-        return [Impure, Overshoot, Generous]
-
-
-def test_the_kit_fails_a_component_that_breaks_its_contract():
-    with pytest.raises(AssertionError, match="differ"):  # its runs are not repeatable
-        testing.check_selection("impure", plugins=[Plugin()])
-    with pytest.raises(AssertionError, match="above world.max_speed"):
-        testing.check_actuator("overshoot", plugins=[Plugin()])
-    with pytest.raises(AssertionError, match="not active"):
-        testing.check_task("generous", plugins=[Plugin()])
+@pytest.mark.parametrize("kind", sorted(BROKEN))
+def test_the_check_fails_a_component_that_breaks_its_contract(kind):
+    name, reason = BROKEN[kind]
+    with pytest.raises(AssertionError, match=reason):
+        CHECKS[kind](name, plugins=[broken.Plugin()])
 
 
 def test_components_that_need_another_assembly_find_one_in_the_shipped_ones():

@@ -23,6 +23,7 @@ import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 
+import h5py
 import numpy as np
 
 from ..errors import ScenarioError
@@ -34,6 +35,7 @@ from .scenarios import (
     build_run,
     datasets,
     registry,
+    run_small,
     small_odneat_scenario,
     small_scenario,
 )
@@ -109,7 +111,10 @@ def _check_runs(kind, name, data, reg) -> None:
         folder = Path(tmp)
         first = execute_at(sc, folder / "a.h5").path
         (folder / "resume").mkdir()
-        check_resume(data, folder / "resume", registry=reg)  # runs it again, too
+        try:
+            check_resume(data, folder / "resume", registry=reg)  # runs it again, too
+        except AssertionError as exc:
+            raise AssertionError(f"{kind} {name}: {exc}") from None
         a, b = datasets(first), datasets(folder / "resume" / "plain.h5")
         # the resumed run's scenario text names its checkpoint interval
         differ = [k for k in a if k != "scenario" and not _same(a, b, k)]
@@ -261,7 +266,25 @@ def check_observer(
 ):
     """Check an observer: runs with a run file, and what it wrote (if
     anything) reads back through `plugin_data`."""
-    _check("observer", name, params, plugins, scenario, steps)
+    data, reg = _check("observer", name, params, plugins, scenario, steps)
+    from ..store.output import GROUP
+
+    with tempfile.TemporaryDirectory(prefix="swarmkit-check-") as tmp:
+        run = run_small(data, Path(tmp) / "run.h5", reg)
+        with h5py.File(run.path, "r") as f:
+            groups = list(f[GROUP]) if GROUP in f else []
+        for group in groups:
+            try:
+                written = run.plugin_data(group)
+            except Exception as exc:  # noqa: BLE001 - reported as the failure
+                raise AssertionError(
+                    f"observer {name}: /{GROUP}/{group} does not read back "
+                    f"through plugin_data: {exc}"
+                ) from exc
+            for key, values in written["datasets"].items():
+                assert np.asarray(values).dtype.kind in "biuf", (
+                    f"observer {name}: /{GROUP}/{group}/{key} is not numeric"
+                )
 
 
 def check_world(
@@ -312,8 +335,24 @@ def check_body(
 def check_marker(
     name: str, params=None, plugins: Iterable = (), scenario=None, steps: int = STEPS
 ):
-    """Check an innovation marker in an odNEAT run: int64 markers, and runs."""
-    _check("marker", name, params, plugins, scenario or small_odneat_scenario(), steps)
+    """Check an innovation marker in an odNEAT run: integer markers, in
+    innovation order for each robot (a later gene never gets a smaller
+    marker), and runs."""
+    data, reg = _check(
+        "marker", name, params, plugins, scenario or small_odneat_scenario(), steps
+    )
+    run = build_run(data, reg)
+    marker = _built(run.components.values(), reg.get("marker", name).cls)
+    for robot in range(min(run.n_robots, 3)):
+        for issue in (marker.new_node, marker.new_link):
+            keys = [issue(robot, step) for step in (10, 20, 30)]
+            assert all(isinstance(k, int | np.integer) for k in keys), (
+                f"marker {name}: {issue.__name__} returned {keys!r}, not integers"
+            )
+            assert keys == sorted(keys), (
+                f"marker {name}: {issue.__name__} of robot {robot} went back in "
+                f"innovation order: {keys}"
+            )
 
 
 def check_aggregate(

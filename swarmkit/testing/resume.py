@@ -68,5 +68,6 @@ def check_resume(
         )
         assert same, (
             f"{key} differs after a stop and resume: some component's state is "
-            f"missing from its checkpoint_state() (plugin guide, 'Run state')"
+            f"missing from its checkpoint_state() (plugin guide, 'Run state'), "
+            f"or a component draws random numbers from outside its own generator"
         )

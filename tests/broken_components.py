@@ -1,0 +1,182 @@
+"""One deliberately broken component per kind, each breaking one thing its
+conformance check is there to catch (see test_conformance)."""
+
+from __future__ import annotations
+
+import attrs
+import numpy as np
+
+import swarmkit
+from swarmkit import param
+from swarmkit_plugins.aggregate import Mean
+from swarmkit_plugins.arena import RectangularArena
+from swarmkit_plugins.communication import Disc
+from swarmkit_plugins.markers import Timestamps
+from swarmkit_plugins.medea import TwoPhaseMedea
+from swarmkit_plugins.mutation import Gaussian
+from swarmkit_plugins.perceptron import RecurrentPerceptron
+
+
+class LeavesNaN(swarmkit.Sensor):
+    """Writes its reading for every robot but the last."""
+
+    name = "leaves-nan"
+    Params = swarmkit.NoParams
+
+    def setup(self, world):
+        self.width = 1
+
+    def read(self, world, out):
+        out[:-1, 0] = 0.5
+
+
+class Overshoot(swarmkit.Actuator):
+    """Commands twice the speed the world allows."""
+
+    name = "overshoot"
+    Params = swarmkit.NoParams
+
+    def setup(self, world):
+        self.width = 1
+        world.max_speed = max(world.max_speed, 1.0)
+
+    def apply(self, outputs, world):
+        world.command_speed[:] = 2 * world.max_speed
+
+
+class Loud(RecurrentPerceptron):
+    """Outputs outside [-1, 1]."""
+
+    name = "loud"
+
+    def forward(self, inputs):
+        return 3.0 * super().forward(inputs)
+
+
+class Impure(swarmkit.Selection):
+    """Draws from NumPy's global generator instead of its own."""
+
+    name = "impure"
+    Params = swarmkit.NoParams
+
+    def select(self, fitness):
+        return int(np.random.randint(len(fitness)))
+
+
+class InPlace(Gaussian):
+    """Mutates the parents it is given instead of a copy."""
+
+    name = "in-place"
+
+    def mutate(self, genomes):
+        genomes += self.rng.normal(0.0, 0.1, genomes.shape)
+        return genomes
+
+
+class Generous(swarmkit.Task):
+    """Rewards every robot, evaluated or not."""
+
+    name = "generous"
+    Params = swarmkit.NoParams
+
+    def step(self, world, active):
+        return np.ones(world.n)
+
+
+class SharedIds(TwoPhaseMedea):
+    """Reports one genome id for every robot."""
+
+    name = "shared-ids"
+
+    @property
+    def genome_ids(self):
+        return np.zeros(len(self.ids), np.int64)
+
+
+class Forgetful(swarmkit.Observer):
+    """Counts samples into its run-file group, but leaves the count out of
+    its checkpoint, so a resumed run writes other numbers."""
+
+    name = "forgetful"
+    Params = swarmkit.NoParams
+    transient = frozenset({"count", "series"})
+
+    @swarmkit.hookimpl
+    def swarmkit_run_start(self, run):
+        self.count = 0
+        self.series = run.output.group("forgetful").series("count", np.int64)
+
+    @swarmkit.hookimpl
+    def swarmkit_sample(self, run, step, measures):
+        self.count += 1
+        self.series.append(np.array([self.count]))
+
+
+class TooSmall(RectangularArena):
+    """Reports bounds a quarter of the arena it places robots in."""
+
+    name = "too-small"
+
+    def bounds(self):
+        xmin, ymin, xmax, ymax = super().bounds()
+        return xmin, ymin, xmin + (xmax - xmin) / 2, ymin + (ymax - ymin) / 2
+
+
+@attrs.frozen
+class OddBodyParams:
+    """A body whose rays need not be even."""
+
+    count: int = param(12, help="robots")
+    radius: float = param(6.0, help="radius", unit="px")
+    rays: int = param(7, help="rays")
+    ray_range: float = param(20.0, help="ray range", unit="px")
+
+
+class OddBody(swarmkit.Body):
+    """Seven rays."""
+
+    name = "odd-body"
+    Params = OddBodyParams
+
+
+class Backwards(Timestamps):
+    """A clock that counts down."""
+
+    name = "backwards"
+
+    def new_node(self, robot, step):
+        return -super().new_node(robot, step)
+
+
+class ZeroForNothing(Mean):
+    """0 for an empty history, where the contract says NaN."""
+
+    name = "zero-for-nothing"
+
+    def aggregate(self, histories):
+        return np.nan_to_num(super().aggregate(histories))
+
+
+class TalksToItself(Disc):
+    """Adds every robot to its own receivers."""
+
+    name = "talks-to-itself"
+
+    def pairs(self, world):
+        senders, receivers = super().pairs(world)
+        everyone = np.arange(world.n)
+        return np.r_[senders, everyone], np.r_[receivers, everyone]
+
+
+BROKEN = [
+    LeavesNaN, Overshoot, Loud, Impure, InPlace, Generous, SharedIds,
+    Forgetful, TooSmall, OddBody, Backwards, ZeroForNothing, TalksToItself,
+]  # fmt: skip
+
+
+class Plugin:
+    """Registers them all."""
+
+    @swarmkit.hookimpl
+    def swarmkit_register_components(self):
+        return BROKEN
