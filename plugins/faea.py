@@ -11,12 +11,21 @@ parent's current fitness. A founder's empty history aggregates to its
 current fitness (the code's first generation).
 
 Departures from the research code, all on purpose (notes §5.2): no NEAT
-speciation or champion cloning, p = 0.5 (the code's 0.4), roulette on A
-with total sum(A) (the code spins the marble over sum(F), a bug), every
-weight mutated (the code: with probability 0.6), sigma 0.2, no clipping.
+speciation, p = 0.5 (the code's 0.4), roulette on A with total sum(A) (the
+code spins the marble over sum(F), a bug), sigma 0.2, no clipping. The
+code's other choices are options, off by default because Alg. 8.1 does
+not have them: `elite = k` (the k best by current fitness are cloned
+unmutated, like the code's species champions), `survival_fraction` (only
+the best share of the population may be a parent, in both branches: the
+code's NEAT survival threshold, 0.2), `p_mutate` (a child selected on
+current fitness is mutated with this probability, else an exact clone: the
+code's 0.6) and the roulette's `transform` (rank or power, for the
+selection components).
 """
 
 from __future__ import annotations
+
+import math
 
 import attrs
 import numpy as np
@@ -27,6 +36,7 @@ from swarmkit import (
     Evaluations,
     Strategy,
     StrategyEvents,
+    at_least,
     between,
     component,
     hookimpl,
@@ -63,6 +73,32 @@ class FaeaParams:
         {"type": "gaussian", "sigma": 0.2, "boundary": "none"},
         help="mutation of children selected on current fitness",
     )
+    elite: int = param(
+        0,
+        help="the k best individuals by current fitness are cloned unmutated "
+        "into the next generation (0: none, Alg. 8.1; the code clones each "
+        "large species' champion)",
+        validator=at_least(0),
+    )
+    survival_fraction: float = param(
+        1.0,
+        help="share of the population, best first by current fitness, that may "
+        "be a parent in either branch (1: all, Alg. 8.1; the code's NEAT: 0.2)",
+        validator=lambda i, a, v: _share(v),
+    )
+    p_mutate: float = param(
+        1.0,
+        help="probability that a child selected on current fitness is mutated; "
+        "otherwise it is an exact clone (1: always, the thesis; the code: 0.6)",
+        validator=between(0, 1),
+    )
+
+
+def _share(value) -> None:
+    if not 0 < value <= 1:
+        from swarmkit.params import InvalidParam
+
+        raise InvalidParam("survival_fraction", f"must be in (0, 1]; got {value!r}")
 
 
 def extend_histories(histories, parents, parent_fitness) -> list[np.ndarray]:
@@ -122,10 +158,18 @@ class Faea(Strategy):
             fitness.copy(),
             step,
         )
-        on_history = self.rng.random(n) < self.params.history_probability
-        parents = self._parents(fitness, on_history)
-        children = self.genomes[parents].copy()
+        p = self.params
+        on_history = self.rng.random(n) < p.history_probability
+        pool = self._pool(fitness)
+        parents = self._parents(fitness, on_history, pool)
         mutate = ~on_history
+        if p.elite:
+            k = min(p.elite, n)
+            parents[:k] = np.argsort(-fitness, kind="stable")[:k]
+            mutate[:k] = False  # champions are cloned unmutated
+        if p.p_mutate < 1:
+            mutate &= self.rng.random(n) < p.p_mutate
+        children = self.genomes[parents].copy()
         if mutate.any():
             children[mutate] = self.variation.mutate(children[mutate])
         parent_fitness = fitness[parents]
@@ -147,14 +191,25 @@ class Faea(Strategy):
             births=births, evaluations=evaluations, loaded=np.arange(n)
         )
 
-    def _parents(self, fitness, on_history) -> np.ndarray:
+    def _pool(self, fitness) -> np.ndarray | None:
+        """The individuals that may be parents (None: all of them), in index
+        order: the best `survival_fraction` by current fitness."""
+        share = self.params.survival_fraction
+        if share >= 1:
+            return None
+        keep = max(1, math.ceil(share * self.n - 1e-9))
+        return np.sort(np.argsort(-fitness, kind="stable")[:keep])
+
+    def _parents(self, fitness, on_history, pool) -> np.ndarray:
         parents = np.empty(self.n, np.int64)
+        chosen = np.arange(self.n) if pool is None else pool
         if on_history.any():
-            values = aggregated(self.aggregate, self.histories, fitness)
+            values = aggregated(self.aggregate, self.histories, fitness)[chosen]
             for i in np.flatnonzero(on_history).tolist():
-                parents[i] = self.history_selection.select(values)
+                parents[i] = chosen[self.history_selection.select(values)]
+        current = fitness[chosen]
         for i in np.flatnonzero(~on_history).tolist():
-            parents[i] = self.selection.select(fitness)
+            parents[i] = chosen[self.selection.select(current)]
         return parents
 
 

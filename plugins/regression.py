@@ -201,6 +201,35 @@ def period_measures(target, best_1, best_2, threshold) -> dict[str, float]:
         out["returning_start_error"] = float(np.mean(returning_start))
     if other:
         out["untrained_target_error"] = float(np.concatenate(other).mean())
+    out.update(per_target_measures(target, best, threshold))
+    return out
+
+
+def per_target_measures(target, best, threshold) -> dict[str, float]:
+    """The thesis's within-run comparison (§8.3), for each target t
+    separately: generations to the threshold in t's first period and on
+    average in the periods that return to t, their difference (> 0: t is
+    re-learnt faster than it was first learnt), the best error at the start
+    of returning periods and over every period trained on t."""
+    out: dict[str, float] = {}
+    for t in (1, 2):
+        spans = [(a, b) for a, b in periods(target) if int(target[a]) == t]
+        if not spans:
+            continue
+        gens, starts, trained = [], [], []
+        for a, b in spans:
+            err = best[t - 1, a:b]
+            hit = np.flatnonzero(err <= threshold)
+            gens.append(float(hit[0] + 1) if len(hit) else float(b - a))
+            starts.append(float(err[0]))
+            trained.append(err)
+        out[f"first_gens_to_threshold_t{t}"] = gens[0]
+        out[f"trained_error_t{t}"] = float(np.concatenate(trained).mean())
+        if len(spans) > 1:
+            back = float(np.mean(gens[1:]))
+            out[f"returning_gens_to_threshold_t{t}"] = back
+            out[f"readaptation_gain_t{t}"] = gens[0] - back
+            out[f"returning_start_error_t{t}"] = float(np.mean(starts[1:]))
     return out
 
 

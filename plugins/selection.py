@@ -9,7 +9,11 @@ documented variant beyond the thesis, which writes floor: with the short
 lists of chapter 5 (|l| of 1.5 on average) floor makes weak pressures a
 random pick, ceil makes every pressure > 0 compare at least two entries
 when |l| >= 2.
-`roulette` is fitness-proportionate (FAEA, thesis Alg. 8.1).
+`roulette` is fitness-proportionate (FAEA, thesis Alg. 8.1); its
+`transform` = "rank" (weights 1..n by rank, ties averaged) or "power"
+(f^exponent) is a documented variant beyond the thesis, for fitness values
+so close together that the plain wheel is nearly uniform (2 - error in
+chapter 8 lies in about [1.2, 2]).
 """
 
 from __future__ import annotations
@@ -98,18 +102,54 @@ class Random(Selection):
         return 1
 
 
+@attrs.frozen
+class RouletteParams:
+    """Parameters of `roulette`."""
+
+    transform: Literal["none", "rank", "power"] = param(
+        "none",
+        help="what the wheel is proportional to: none = fitness (the thesis); "
+        "rank = 1 for the worst .. n for the best (ties averaged); power = "
+        "fitness ** exponent",
+    )
+    exponent: float = param(
+        2.0,
+        help="the exponent of transform = 'power'",
+        validator=lambda i, a, v: _positive_exponent(v),
+    )
+
+
+def _positive_exponent(value) -> None:
+    if not value > 0:
+        from swarmkit.params import InvalidParam
+
+        raise InvalidParam("exponent", f"must be > 0; got {value!r}")
+
+
 class Roulette(Selection):
-    """Fitness-proportionate: entry i with probability max(f_i, 0) / sum.
+    """Fitness-proportionate: entry i with probability max(w_i, 0) / sum,
+    w = the fitness (or its rank, or a power of it: `transform`).
 
     Negative fitness counts as 0; when no entry is positive the choice is
     uniform.
     """
 
     name = "roulette"
-    Params = NoParams
+    Params = RouletteParams
+
+    def weights(self, fitness: np.ndarray) -> np.ndarray:
+        """The wheel's sectors for `fitness` (before normalising)."""
+        f = np.nan_to_num(np.asarray(fitness, float), nan=0.0)
+        transform = self.params.transform
+        if transform == "rank":
+            from scipy.stats import rankdata
+
+            return rankdata(f)  # 1 = the worst; ties get their mean rank
+        w = np.maximum(f, 0.0)
+        return w**self.params.exponent if transform == "power" else w
 
     def select(self, fitness: np.ndarray) -> int:
-        w = np.maximum(np.nan_to_num(np.asarray(fitness, float), nan=0.0), 0.0)
+        w = self.weights(fitness)
         total = w.sum()
         if total <= 0:
             return int(self.rng.integers(len(w)))

@@ -15,8 +15,8 @@ from swarmkit import testing
 from swarmkit.params import build_params
 from swarmkit_plugins.aggregate import Max, Mean, RecencyParams, RecencyWeighted
 from swarmkit_plugins.network import random_structure, relax
-from swarmkit_plugins.regression import period_measures, periods
-from swarmkit_plugins.selection import Roulette
+from swarmkit_plugins.regression import per_target_measures, period_measures, periods
+from swarmkit_plugins.selection import Roulette, RouletteParams
 
 
 def regression_scenario(p: float, steps: int = 6, **changes) -> dict:
@@ -133,7 +133,7 @@ def test_recency_decay_is_validated():
 
 
 def test_roulette_is_fitness_proportionate():  # conformance: test_conformance
-    sel = Roulette(None, np.random.default_rng(4))
+    sel = Roulette(RouletteParams(), np.random.default_rng(4))
     picks = np.bincount(
         [sel.select(np.array([0.0, 1.0, 3.0, -2.0])) for _ in range(4000)]
     )
@@ -141,6 +141,88 @@ def test_roulette_is_fitness_proportionate():  # conformance: test_conformance
     assert picks[2] / picks[1] == pytest.approx(3.0, rel=0.15)
     uniform = np.bincount([sel.select(np.zeros(4)) for _ in range(4000)], minlength=4)
     assert uniform.min() > 850  # no positive entry: uniform
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    fitness=st.lists(st.floats(-3, 3), min_size=1, max_size=12).map(np.array),
+    exponent=st.floats(0.25, 4),
+)
+def test_roulette_transforms_weigh_by_rank_or_power(fitness, exponent):
+    rng = np.random.default_rng(0)
+    rank = Roulette(RouletteParams(transform="rank"), rng).weights(fitness)
+    order = np.argsort(fitness, kind="stable")
+    assert sorted(rank.tolist()) == pytest.approx(
+        sorted(__import__("scipy").stats.rankdata(fitness).tolist())
+    )
+    assert np.all(np.diff(rank[order]) >= 0)  # better never weighs less
+    assert rank.sum() == pytest.approx(len(fitness) * (len(fitness) + 1) / 2)
+    power = Roulette(RouletteParams(transform="power", exponent=exponent), rng)
+    np.testing.assert_allclose(
+        power.weights(fitness), np.maximum(fitness, 0) ** exponent
+    )
+    pick = power.select(fitness)
+    assert 0 <= pick < len(fitness)
+
+
+def test_a_rank_roulette_prefers_the_best_in_proportion():
+    sel = Roulette(RouletteParams(transform="rank"), np.random.default_rng(1))
+    fitness = np.array([1.9, 1.2, 1.5])  # ranks 3, 1, 2
+    picks = np.bincount([sel.select(fitness) for _ in range(6000)], minlength=3)
+    np.testing.assert_allclose(picks / 6000, [3 / 6, 1 / 6, 2 / 6], atol=0.03)
+
+
+def test_elitism_keeps_the_best_genome_unchanged():
+    run = testing.build_run(regression_scenario(0.0, evolution__elite=2))
+    strategy = run.strategy
+    before = strategy.genomes.copy()
+    rewards = np.linspace(1.0, 1.5, 12)
+    rewards[7], rewards[3] = 1.9, 1.8  # the two best
+    ids = strategy.ids.copy()
+    events = strategy.step(1, rewards, np.zeros(0, int), np.zeros(0, int))
+    parents = [p for (p,) in events.births.parents]
+    assert parents[:2] == [ids[7], ids[3]]
+    np.testing.assert_array_equal(strategy.genomes[0], before[7])
+    np.testing.assert_array_equal(strategy.genomes[1], before[3])
+    # with p = 0 every other child is mutated
+    assert not any(np.array_equal(strategy.genomes[i], before[j])
+                   for i in range(2, 12) for j in range(12))  # fmt: skip
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    share=st.floats(0.05, 1.0),
+    p=st.sampled_from([0.0, 0.5, 1.0]),
+    seed=st.integers(0, 1000),
+)
+def test_truncation_never_selects_below_the_cut(share, p, seed):
+    run = testing.build_run(regression_scenario(p, evolution__survival_fraction=share))
+    strategy = run.strategy
+    rewards = np.random.default_rng(seed).permutation(np.linspace(1.0, 2.0, 12))
+    ids = strategy.ids.copy()
+    events = strategy.step(1, rewards, np.zeros(0, int), np.zeros(0, int))
+    keep = max(1, math.ceil(share * 12 - 1e-9))
+    allowed = set(ids[np.argsort(-rewards)[:keep]].tolist())
+    assert {p for (p,) in events.births.parents} <= allowed
+
+
+def test_p_mutate_zero_clones_every_child(tmp_path):
+    run = testing.run_small(
+        regression_scenario(0.0, steps=3, evolution__p_mutate=0.0), tmp_path / "c.h5"
+    )
+    assert all(np.array_equal(p, c) for p, c in genomes_and_parents(run))
+    half = testing.run_small(
+        regression_scenario(0.0, steps=3, evolution__p_mutate=0.5), tmp_path / "d.h5"
+    )
+    same = [np.array_equal(p, c) for p, c in genomes_and_parents(half)]
+    assert 0.2 < np.mean(same) < 0.8  # about half are exact clones
+
+
+def test_the_default_options_are_alg_8_1():
+    run = testing.build_run(regression_scenario(0.5))
+    p = run.strategy.params
+    assert (p.elite, p.survival_fraction, p.p_mutate) == (0, 1.0, 1.0)
+    assert run.strategy.selection.params.transform == "none"
 
 
 def reference_outputs(structure, weights, x, iterations):
@@ -215,6 +297,29 @@ def test_period_measures_on_a_hand_built_run():
     assert m["untrained_target_error"] == pytest.approx(
         np.mean([0.5, 0.6, 0.7, 0.8, 0.4, 0.4, 0.4, 0.4])
     )
+
+
+def test_per_target_measures_compare_each_targets_first_and_returning_periods():
+    # t1, t2, t1, t2 of three generations each
+    target = np.array([1] * 3 + [2] * 3 + [1] * 3 + [2] * 3)
+    best = np.array(
+        [
+            [0.3, 0.2, 0.04] + [0.5] * 3 + [0.04, 0.01, 0.0] + [0.6] * 3,
+            [0.9] * 3 + [0.3, 0.3, 0.3] + [0.7] * 3 + [0.2, 0.1, 0.03],
+        ]
+    )
+    m = per_target_measures(target, best, 0.05)
+    assert m["first_gens_to_threshold_t1"] == 3
+    assert m["returning_gens_to_threshold_t1"] == 1
+    assert m["readaptation_gain_t1"] == 2  # re-learnt two generations sooner
+    assert m["first_gens_to_threshold_t2"] == 3  # never: the period's length
+    assert m["returning_gens_to_threshold_t2"] == 3
+    assert m["readaptation_gain_t2"] == 0
+    assert m["returning_start_error_t1"] == 0.04
+    assert m["trained_error_t2"] == pytest.approx(np.mean([0.3] * 3 + [0.2, 0.1, 0.03]))
+    # the same from period_measures, beside the cross-target measures
+    both = period_measures(target, best[0], best[1], 0.05)
+    assert both["readaptation_gain_t1"] == 2 and "untrained_target_error" in both
 
 
 def test_a_task_that_drives_the_controller_refuses_sensors(tmp_path):
