@@ -20,6 +20,8 @@ update per control step and keeps the state.
 
 from __future__ import annotations
 
+from typing import Literal
+
 import attrs
 import numba
 import numpy as np
@@ -185,6 +187,11 @@ class FixedTopologyParams:
         1.0, help="founders' weights are uniform in [-init_range, init_range]",
         validator=at_least(0),
     )  # fmt: skip
+    init_interval: Literal["symmetric", "positive"] = param(
+        "symmetric",
+        help="symmetric: founders' weights in [-init_range, init_range]; "
+        "positive: in [0, init_range) (the FAEA code's founders)",
+    )
 
 
 class FixedTopologyNetwork(Controller):
@@ -211,7 +218,8 @@ class FixedTopologyNetwork(Controller):
 
     def random_genomes(self, n: int) -> np.ndarray:
         r = self.params.init_range
-        return self.rng.uniform(-r, r, (n, self.genome_size))
+        low = 0.0 if self.params.init_interval == "positive" else -r
+        return self.rng.uniform(low, r, (n, self.genome_size))
 
     def load(self, robots, genomes) -> None:
         self.weights[robots] = genomes

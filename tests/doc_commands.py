@@ -72,6 +72,7 @@ SMALL_STEPS = {
     "odneat-navigation": 800,
     "odneat-collection": 800,
     "faea-regression": 8,  # generations: each evaluates 80 networks
+    "faea-regression-code-ea": 8,
     "faea-swarm-cyclic": 3000,
 }
 MAX_REPLICATES = 2

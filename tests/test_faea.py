@@ -391,3 +391,16 @@ def test_phylogeny_lineage_prints_the_faea_history(faea_run):
         if line[:8].strip().isdigit()
     ]
     assert [float(r[-1]) for r in rows[:-1]] == pytest.approx(hist[::-1], rel=1e-3)
+
+
+def test_founders_weights_may_be_positive_like_the_codes():
+    sym = testing.build_run(regression_scenario(0.5)).strategy.genomes
+    pos = testing.build_run(
+        regression_scenario(0.5, controller__init_interval="positive")
+    ).strategy.genomes
+    assert sym.min() < -0.5 and sym.max() > 0.5
+    assert (
+        pos.min() >= 0.0
+        and pos.max() < 1.0
+        and pos.mean() == pytest.approx(0.5, abs=0.1)
+    )
