@@ -163,6 +163,34 @@ class Regression(Task):
         )
 
     @classmethod
+    def condition_measures(cls, runs) -> dict[str, float]:
+        """The thesis's own comparison, within one condition's runs (§8.3):
+        for each target, the median re-adaptation gain (generations to the
+        threshold in its first period minus in its returning periods; > 0:
+        re-learnt faster) and a two-sided Wilcoxon signed-rank p of the
+        gains against 0 (paired: each run against itself)."""
+        from scipy.stats import wilcoxon
+
+        rows = [cls.run_measures(run) for run in runs]
+        out: dict[str, float] = {}
+        for t in (1, 2):
+            gains = np.array(
+                [
+                    m[f"readaptation_gain_t{t}"]
+                    for m in rows
+                    if f"readaptation_gain_t{t}" in m
+                ]
+            )
+            if len(gains) < 2:
+                continue
+            out[f"readaptation_gain_t{t}_median"] = float(np.median(gains))
+            nonzero = gains[gains != 0]
+            out[f"readaptation_gain_t{t}_wilcoxon_p"] = (
+                float(wilcoxon(nonzero).pvalue) if len(nonzero) else 1.0
+            )
+        return out
+
+    @classmethod
     def report_figures(cls, experiment, measures, out) -> list:
         """Thesis Fig. 8.2-8.3 analogues: best error per target per generation."""
         return _error_figures(experiment, out)

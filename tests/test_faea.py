@@ -404,3 +404,31 @@ def test_founders_weights_may_be_positive_like_the_codes():
         and pos.max() < 1.0
         and pos.mean() == pytest.approx(0.5, abs=0.1)
     )
+
+
+class FakeRun:
+    """What Regression.run_measures reads from a run."""
+
+    def __init__(self, target, best_1, best_2):
+        self._s = {"target": target, "best_error_1": best_1, "best_error_2": best_2}
+        self.scenario = {"task": {"threshold": 0.05}}
+
+    def samples(self):
+        return self._s
+
+
+def test_the_within_condition_test_pairs_each_runs_first_and_returning_periods():
+    from swarmkit_plugins.regression import Regression
+
+    target = np.array([1] * 4 + [2] * 4 + [1] * 4 + [2] * 4)
+    runs = []
+    for k in range(8):  # target 1: reached at generation 4 first, 1 + k % 2 after
+        back = [0.3] * (k % 2) + [0.04] + [0.3] * (3 - k % 2)
+        e1 = np.r_[[0.3, 0.2, 0.1, 0.04], [0.5] * 4, back, [0.5] * 4]
+        e2 = np.r_[[0.9] * 4, [0.3, 0.04, 0.01, 0.0], [0.7] * 4, [0.3, 0.04, 0.01, 0.0]]
+        runs.append(FakeRun(target, e1, e2))
+    m = Regression.condition_measures(runs)
+    assert m["readaptation_gain_t1_median"] == 2.5  # 4 - 1 and 4 - 2, half each
+    assert m["readaptation_gain_t1_wilcoxon_p"] < 0.01  # every run re-learns faster
+    assert m["readaptation_gain_t2_median"] == 0  # the same speed each time
+    assert m["readaptation_gain_t2_wilcoxon_p"] == 1.0
