@@ -7,8 +7,9 @@ uniform random selection, theta = 1 the best with random tie-breaks.
 `rounding` = "ceil" or "round" (halves up) instead of "floor" is a
 documented variant beyond the thesis, which writes floor: with the short
 lists of chapter 5 (|l| of 1.5 on average) floor makes weak pressures a
-random pick, ceil makes every pressure > 0 compare at least two entries
-when |l| >= 2.
+random pick: it compares two or more entries only when theta * |l| >= 2,
+ceil as soon as theta * |l| > 1 (theta = 0.5 from |l| = 3, theta = 0.25
+from |l| = 5).
 `roulette` is fitness-proportionate (FAEA, thesis Alg. 8.1); its
 `transform` = "rank" (weights 1..n by rank, ties averaged) or "power"
 (f^exponent) is a documented variant beyond the thesis, for fitness values
