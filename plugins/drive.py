@@ -16,7 +16,7 @@ import attrs
 import numba
 import numpy as np
 
-from swarmkit import Actuator, at_least, hookimpl, param
+from swarmkit import Actuator, Kernel, at_least, hookimpl, param
 
 
 @attrs.frozen
@@ -53,25 +53,34 @@ class DifferentialDrive(Actuator):
         world.max_turn = max(world.max_turn, self._turn)
 
     def apply(self, outputs: np.ndarray, world) -> None:
-        _commands(
-            outputs,
-            self.params.max_speed,
-            self._turn,
-            self.params.backward,
-            self.params.command == "wheels",
-            world.command_speed,
-            world.command_turn,
-        )
+        _commands(outputs, *self.kernel(world).args)
+
+    def kernel(self, world) -> Kernel:
+        p = self.params
+        return Kernel(
+            _command_robot,
+            (p.max_speed, self._turn, p.backward, p.command == "wheels",
+             world.command_speed, world.command_turn),
+        )  # fmt: skip
+
+
+@numba.njit(cache=True)
+def _command_robot(i, o, max_speed, max_turn, backward, wheels, speed, turn):
+    """Robot i's speed and turn commands from its two outputs `o`."""
+    a = o[0]
+    b = o[1]
+    v, w = ((a + b) / 2.0, (a - b) / 2.0) if wheels else (a, b)
+    speed[i] = (v if backward or v > 0.0 else 0.0) * max_speed
+    turn[i] = w * max_turn
 
 
 @numba.njit(cache=True)
 def _commands(outputs, max_speed, max_turn, backward, wheels, speed, turn):
     for i in range(outputs.shape[0]):
-        a = outputs[i, 0]
-        b = outputs[i, 1]
-        v, w = ((a + b) / 2.0, (a - b) / 2.0) if wheels else (a, b)
-        speed[i] = (v if backward or v > 0.0 else 0.0) * max_speed
-        turn[i] = w * max_turn
+        # fmt: off
+        _command_robot(i, outputs[i], max_speed, max_turn, backward, wheels,
+                       speed, turn)
+        # fmt: on
 
 
 @hookimpl

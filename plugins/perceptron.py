@@ -17,7 +17,7 @@ import attrs
 import numba
 import numpy as np
 
-from swarmkit import Controller, hookimpl, param
+from swarmkit import Controller, Kernel, hookimpl, param
 
 
 @attrs.frozen
@@ -99,40 +99,42 @@ class RecurrentPerceptron(Controller):
         self._prev[robots] = 0.0
 
     def forward(self, inputs: np.ndarray) -> np.ndarray:
-        _forward(
-            inputs,
-            self.params.bias,
-            self.params.recurrent,
-            self._prev,
-            self.weights,
-            self._out,
-        )
+        _forward(inputs, self._out, *self.kernel(None).args)
         return self._out
+
+    def kernel(self, world) -> Kernel:
+        p = self.params
+        return Kernel(_forward_robot, (p.bias, p.recurrent, self._prev, self.weights))
 
 
 @numba.njit(cache=True)
-def _forward(inputs, bias, recurrent, prev, weights, out):
-    """out[n] = tanh(weights[n] @ [inputs[n], 1, prev[n]]); prev <- out."""
-    n_robots, n_sensors = inputs.shape
-    n_out = out.shape[1]
-    for n in range(n_robots):
-        for j in range(n_out):
-            w = weights[n, j]
-            acc = 0.0
-            for i in range(n_sensors):
-                acc += inputs[n, i] * w[i]
-            col = n_sensors
-            if bias:
-                acc += w[col]
-                col += 1
-            if recurrent:
-                for r in range(n_out):
-                    acc += prev[n, r] * w[col + r]
-            # tanh via exp: same value to ~1e-16, 2-3x faster than libm's tanh
-            out[n, j] = 1.0 - 2.0 / (math.exp(2.0 * acc) + 1.0)
+def _forward_robot(n, x, y, bias, recurrent, prev, weights):
+    """y = tanh(weights[n] @ [x, 1, prev[n]]) for robot n; prev[n] <- y."""
+    n_sensors = x.shape[0]
+    n_out = y.shape[0]
+    for j in range(n_out):
+        w = weights[n, j]
+        acc = 0.0
+        for i in range(n_sensors):
+            acc += x[i] * w[i]
+        col = n_sensors
+        if bias:
+            acc += w[col]
+            col += 1
         if recurrent:
-            for j in range(n_out):
-                prev[n, j] = out[n, j]
+            for r in range(n_out):
+                acc += prev[n, r] * w[col + r]
+        # tanh via exp: same value to ~1e-16, 2-3x faster than libm's tanh
+        y[j] = 1.0 - 2.0 / (math.exp(2.0 * acc) + 1.0)
+    if recurrent:
+        for j in range(n_out):
+            prev[n, j] = y[j]
+
+
+@numba.njit(cache=True)
+def _forward(inputs, out, bias, recurrent, prev, weights):
+    for n in range(inputs.shape[0]):
+        _forward_robot(n, inputs[n], out[n], bias, recurrent, prev, weights)
 
 
 @hookimpl

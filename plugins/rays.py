@@ -17,7 +17,7 @@ import attrs
 import numba
 import numpy as np
 
-from swarmkit import Sensor, hookimpl, param
+from swarmkit import Kernel, Sensor, hookimpl, param
 from swarmkit.geometry import LAYER_ITEMS, LAYER_ROBOTS, LAYER_WALLS
 
 
@@ -41,30 +41,39 @@ class _RaySensor(Sensor):
         self._lut[list(self.layers)] = True
 
     def read(self, world, out) -> None:
-        _read(
-            world.ray_first_dist,
-            world.ray_first_layer,
-            self._lut,
-            1.0 / world.ray_range,
-            self.params.encoding == "proximity",
-            out,
+        _read(*self.kernel(world).args, out)
+
+    def kernel(self, world) -> Kernel:
+        return Kernel(
+            _read_robot,
+            (
+                world.ray_first_dist,
+                world.ray_first_layer,
+                self._lut,
+                1.0 / world.ray_range,
+                self.params.encoding == "proximity",
+            ),
         )
 
 
 @numba.njit(cache=True)
-def _read(first_dist, first_layer, layers, scale, proximity, out):
-    """Encode each ray's first hit if it belongs to one of `layers`.
+def _read_robot(i, out, first_dist, first_layer, layers, scale, proximity):
+    """Encode each of robot i's rays if its first hit is one of `layers`.
 
     A ray sees only the first thing it hits: it reads "nothing" when that is
     another layer's object, or when nothing is within range.
     """
-    n, n_rays = first_dist.shape
-    for i in range(n):
-        for k in range(n_rays):
-            layer = first_layer[i, k]
-            seen = layer >= 0 and layers[layer]
-            d = first_dist[i, k] * scale if seen else 1.0
-            out[i, k] = 1.0 - d if proximity else d
+    for k in range(first_dist.shape[1]):
+        layer = first_layer[i, k]
+        seen = layer >= 0 and layers[layer]
+        d = first_dist[i, k] * scale if seen else 1.0
+        out[k] = 1.0 - d if proximity else d
+
+
+@numba.njit(cache=True)
+def _read(first_dist, first_layer, layers, scale, proximity, out):
+    for i in range(first_dist.shape[0]):
+        _read_robot(i, out[i], first_dist, first_layer, layers, scale, proximity)
 
 
 class ObstacleRays(_RaySensor):

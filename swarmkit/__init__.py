@@ -39,6 +39,7 @@ from .errors import (
     ScenarioError,
     SwarmkitError,
 )
+from .kernels import Kernel
 from .params import ComponentSpec, at_least, between, component, param
 from .plugins import hookimpl
 from .world import ItemLayer, World
@@ -157,6 +158,7 @@ __all__ = [
     "Controller",
     "Evaluations",
     "ItemLayer",
+    "Kernel",
     "Marker",
     "NoParams",
     "Observer",

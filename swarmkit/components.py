@@ -21,6 +21,7 @@ import numpy as np
 
 if TYPE_CHECKING:
     from .engine import Run
+    from .kernels import Kernel
     from .world import World
 
 #: Every kind, with the scenario table that configures it.
@@ -198,6 +199,11 @@ class Sensor(Component):
         """Write the `(N, width)` readings for the current step into `out`."""
         raise NotImplementedError
 
+    def kernel(self, world: World) -> Kernel | None:
+        """`read` for one robot, to join the fused pass (`swarmkit.Kernel`),
+        or None (the default) to run `read` on the whole swarm."""
+        return None
+
 
 class Actuator(Component):
     """Applies `(N, width)` controller outputs (in [-1, 1]) to the robots."""
@@ -215,6 +221,11 @@ class Actuator(Component):
     def apply(self, outputs: np.ndarray, world: World) -> None:
         """Write commands for this step (e.g. `world.command_speed`)."""
         raise NotImplementedError
+
+    def kernel(self, world: World) -> Kernel | None:
+        """`apply` for one robot, to join the fused pass (`swarmkit.Kernel`),
+        or None (the default) to run `apply` on the whole swarm."""
+        return None
 
 
 class Controller(Component):
@@ -248,6 +259,12 @@ class Controller(Component):
     def forward(self, inputs: np.ndarray) -> np.ndarray:
         """One control step for every robot."""
         raise NotImplementedError
+
+    def kernel(self, world: World) -> Kernel | None:
+        """`forward` for one robot, to join the fused pass
+        (`swarmkit.Kernel`), or None (the default) to run `forward` on the
+        whole swarm."""
+        return None
 
     @classmethod
     def genome_graph(cls, values: np.ndarray, *, inputs=None, outputs=None,

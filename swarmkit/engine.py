@@ -16,6 +16,7 @@ import numpy as np
 
 from .components import StrategyEvents
 from .interrupts import InterruptState, deferred_signals
+from .kernels import ControlStep
 from .params import ComponentSpec
 from .plugins import register_observer
 from .scenario import Scenario
@@ -210,6 +211,10 @@ class Run:
             self._emit(founders)
         else:
             self._restore(self._resume)
+        # after any restore: kernels hold the components' current arrays
+        self._control = self._guard("control", ControlStep, self.world,
+            self.sensors, self.controller, self.actuators, self._inputs,
+            self._views, self._out_slices, n_outputs)  # fmt: skip
 
     def _check_checkpointable(self, role: str) -> None:
         try:
@@ -424,9 +429,7 @@ class Run:
                     self.pm.unregister(obs)
 
     def _loop(self) -> None:
-        world, sensors, views = self.world, self.sensors, self._views
-        inputs, controller = self._inputs, self.controller
-        actuators, out_slices = self.actuators, self._out_slices
+        world, control = self.world, self._control
         task, comm, strategy = self.task, self.communication, self.strategy
         respawn = world.item_respawn_delay > 0
         scheduler = self._scheduler
@@ -450,15 +453,8 @@ class Run:
                 role = "world"
                 if respawn:
                     world.respawn_items()
-                world.sense()
-                for i, sensor in enumerate(sensors):
-                    role = f"sensors[{i}]"
-                    sensor.read(world, views[i])
-                role = "controller"
-                outputs = controller.forward(inputs)
-                for i, actuator in enumerate(actuators):
-                    role = f"actuators[{i}]"
-                    actuator.apply(outputs[:, out_slices[i]], world)
+                role = "control"  # sensing, control, actuation: control.role
+                control.run()
                 active = strategy.active  # inactive robots stand still
                 role = "world"
                 world.move(active)
@@ -484,6 +480,7 @@ class Run:
                 ):  # after the sample: it describes the step just taken
                     role = "schedule"
                     self._apply_schedule()
+                    control.refresh()  # kernels carry parameters
                     next_change = scheduler.next_step
                     generations = strategy.generations_completed
                 if self.step >= next_call:
@@ -498,6 +495,8 @@ class Run:
         except (KeyboardInterrupt, ComponentFailed):
             raise
         except Exception as exc:
+            if role == "control":
+                role = control.role
             raise ComponentFailed(self._labels.get(role, role), exc, role) from exc
         finally:
             self.wall_time = time.perf_counter() - t0

@@ -43,6 +43,7 @@ import numpy as np
 
 from . import geometry as geo
 from .components import Component
+from .kernels import Kernel
 from .params import at_least, param
 
 LAYERS = ("walls", "robots", "items")
@@ -146,7 +147,14 @@ class World(Component):
         self.ray_first_layer = np.zeros((n_robots, self.n_rays), np.int8)
         self._seen_by = np.zeros(n_robots * self.n_rays, np.int64)
         self._seen = np.zeros(n_robots * self.n_rays, np.int64)
-        self._n_seen = 0
+        self._n_seen = np.zeros(1, np.int64)  # an array: the fused pass counts
+        # scratch of the per-robot ray cast (World.kernel)
+        self._ray_scratch = (
+            np.zeros(self.n_rays),
+            np.zeros(self.n_rays),
+            np.zeros((3, self.n_rays)),
+            np.zeros((3, self.n_rays), np.int64),
+        )
         self.item_pos = np.zeros((items.count, 2))
         self.item_active = np.zeros(items.count, bool)
         self.item_timer = np.zeros(items.count, np.int64)
@@ -178,6 +186,18 @@ class World(Component):
         self._w_start, self._w_list = geo.wall_cells(
             self._segments, self._x0, self._y0, self.cell, self._gx, self._gy, margin
         )
+        # the grids are filled in place every step, so the fused pass (which
+        # holds these arrays) always sees the current ones
+        cells = self._gx * self._gy + 1
+        self._r_start = np.zeros(cells, np.int64)
+        self._r_order = np.zeros(self.n, np.int64)
+        self._r_cells = np.zeros(self.n, np.int64)
+        #: [0] is True while the robot grid matches the positions
+        self._r_fresh = np.zeros(1, np.bool_)
+        m = len(self.item_pos)
+        self._i_start = np.zeros(cells, np.int64)
+        self._i_order = np.zeros(m, np.int64)
+        self._i_cells = np.zeros(m, np.int64)
         self.heading[:] = self.rng.uniform(-math.pi, math.pi, self.n)
         self._place_robots()
         self._robots_grid()
@@ -253,7 +273,7 @@ class World(Component):
 
     def _replace_items(self, items) -> None:
         """Place `items` (inactive now) anew, during a run."""
-        if self._r_start is None:
+        if not self._r_fresh[0]:
             self._robots_grid()  # robots moved since sensing
         robots = (self._all, self._r_start, self._r_order, np.zeros(0, np.int64))
         placed: list[int] = []
@@ -268,19 +288,16 @@ class World(Component):
         return self._x0, self._y0, self.cell, self._gx, self._gy
 
     def _robots_grid(self):
-        self._r_start, self._r_order = geo.build_grid(
-            self.pos, self._all, *self._grid_args()
-        )
+        geo.fill_grid(self.pos, self._all, *self._grid_args(), self._r_start,
+                      self._r_order, self._r_cells)  # fmt: skip
+        self._r_fresh[0] = True
 
     def _items_grid(self):
-        self._i_start, self._i_order = geo.build_grid(
-            self.item_pos, self.item_active, *self._grid_args()
-        )
+        geo.fill_grid(self.item_pos, self.item_active, *self._grid_args(),
+                      self._i_start, self._i_order, self._i_cells)  # fmt: skip
 
-    def sense(self) -> None:
-        """Cast every robot's rays against every layer (fills `ray_*`)."""
-        self._robots_grid()
-        self._n_seen = geo.cast_rays(
+    def _cast_args(self) -> tuple:
+        return (
             self.pos,
             self.heading,
             self.radius,
@@ -305,13 +322,37 @@ class World(Component):
             self._seen,
         )
 
+    def sense(self) -> None:
+        """Cast every robot's rays against every layer (fills `ray_*`)."""
+        self._robots_grid()
+        self._n_seen[0] = geo.cast_rays(*self._cast_args())
+
+    def kernel(self) -> Kernel | None:
+        """`sense()` for one robot, for the fused pass (`swarmkit.kernels`).
+
+        Its `before` builds the robot grid once per step. A world that
+        overrides `sense` gets None here (its `sense` then runs as a whole)
+        unless it overrides this method too.
+        """
+        if type(self).sense is not World.sense:
+            return None
+        grid = (self.pos, self._all, *self._grid_args(), self._r_start,
+                self._r_order, self._r_cells, self._r_fresh, self._n_seen)  # fmt: skip
+        return Kernel(
+            geo.cast_robot,
+            (*self._cast_args(), *self._ray_scratch, self._n_seen),
+            before=geo.sense_grid,
+            before_args=grid,
+        )
+
     def ray_contacts(self) -> tuple[np.ndarray, np.ndarray]:
         """(robots, robots they see): each ray whose first hit is a robot.
 
         Found by the ray cast of this step, so this costs nothing; a pair
         appears once per ray (twice if two rays of one robot hit the same).
         """
-        return self._seen_by[: self._n_seen], self._seen[: self._n_seen]
+        n = self._n_seen[0]
+        return self._seen_by[:n], self._seen[:n]
 
     def move(self, active: np.ndarray | None = None) -> None:
         """Apply `command_speed` / `command_turn` with collisions.
@@ -343,11 +384,11 @@ class World(Component):
             self.collided,
             self.on_item,
         )
-        self._r_start = None  # robots moved: the grid is stale
+        self._r_fresh[0] = False  # robots moved: the grid is stale
 
     def robot_pairs(self, radius: float) -> tuple[np.ndarray, np.ndarray]:
         """All ordered pairs (i, j), i != j, with centres closer than `radius`."""
-        if self._r_start is None:
+        if not self._r_fresh[0]:
             self._robots_grid()
         return geo.pairs_within(
             self.pos,

@@ -4,6 +4,7 @@ conformance check is there to catch (see test_conformance)."""
 from __future__ import annotations
 
 import attrs
+import numba
 import numpy as np
 
 import swarmkit
@@ -11,10 +12,12 @@ from swarmkit import param
 from swarmkit_plugins.aggregate import Mean
 from swarmkit_plugins.arena import RectangularArena
 from swarmkit_plugins.communication import Disc
+from swarmkit_plugins.drive import DifferentialDrive
 from swarmkit_plugins.markers import Timestamps
 from swarmkit_plugins.medea import TwoPhaseMedea
 from swarmkit_plugins.mutation import Gaussian
-from swarmkit_plugins.perceptron import RecurrentPerceptron
+from swarmkit_plugins.perceptron import RecurrentPerceptron, _forward_robot
+from swarmkit_plugins.rays import ObstacleRays, _read_robot
 
 
 class LeavesNaN(swarmkit.Sensor):
@@ -168,7 +171,61 @@ class TalksToItself(Disc):
         return np.r_[senders, everyone], np.r_[receivers, everyone]
 
 
+class KernelDisagrees(ObstacleRays):
+    """Its kernel reads 0.5 on one robot's first ray; its batch method does not."""
+
+    name = "kernel-disagrees"
+
+    def kernel(self, world):
+        return swarmkit.Kernel(_half_first_ray, super().kernel(world).args)
+
+
+@numba.njit
+def _half_first_ray(i, out, first_dist, first_layer, layers, scale, proximity):
+    _read_robot(i, out, first_dist, first_layer, layers, scale, proximity)
+    if i == 1:
+        out[0] = 0.5
+
+
+@numba.njit
+def _forward_doubled(n, x, y, bias, recurrent, prev, weights):
+    _forward_robot(n, x, y, bias, recurrent, prev, weights)
+    y[0] = 0.5 * y[0]
+
+
+class KernelHalves(RecurrentPerceptron):
+    """Its kernel halves the first output; `forward` does not."""
+
+    name = "kernel-halves"
+
+    def kernel(self, world):
+        return swarmkit.Kernel(_forward_doubled, super().kernel(world).args)
+
+
+@numba.njit
+def _no_turn(i, o, max_speed, max_turn, backward, wheels, speed, turn):
+    speed[i] = o[0] * max_speed
+    turn[i] = 0.0
+
+
+class KernelForgetsTurning(DifferentialDrive):
+    """Its kernel never turns; `apply` does."""
+
+    name = "kernel-forgets-turning"
+
+    def kernel(self, world):
+        return swarmkit.Kernel(_no_turn, super().kernel(world).args)
+
+
+#: components whose kernel disagrees with their batch method, by kind
+KERNEL_DISAGREES = {
+    "sensor": "kernel-disagrees",
+    "controller": "kernel-halves",
+    "actuator": "kernel-forgets-turning",
+}
+
 BROKEN = [
+    KernelDisagrees, KernelHalves, KernelForgetsTurning,
     LeavesNaN, Overshoot, Loud, Impure, InPlace, Generous, SharedIds,
     Forgetful, TooSmall, OddBody, Backwards, ZeroForNothing, TalksToItself,
 ]  # fmt: skip

@@ -157,6 +157,12 @@ def test_the_check_fails_a_component_that_breaks_its_contract(kind):
         CHECKS[kind](name, plugins=[broken.Plugin()])
 
 
+@pytest.mark.parametrize("kind", sorted(broken.KERNEL_DISAGREES))
+def test_the_check_fails_a_kernel_that_disagrees_with_its_batch_method(kind):
+    with pytest.raises(AssertionError, match="kernel's .* differ from its batch"):
+        CHECKS[kind](broken.KERNEL_DISAGREES[kind], plugins=[broken.Plugin()])
+
+
 def test_components_that_need_another_assembly_find_one_in_the_shipped_ones():
     needy = [b for b in BUILT_INS if not _fits_the_small_scenario(*b)]
     assert ("task", "collaborative-collection") in needy  # needs coloured items

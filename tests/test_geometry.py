@@ -9,16 +9,17 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from swarmkit import geometry as geo
+from swarmkit.kernels import Kernel, Stage, compose, pass_args
 
 SIDE = 200.0
 RADIUS, ITEM_R, RANGE = 6.0, 5.0, 20.0
 CELL = 2 * RADIUS + RANGE
 
 
-def _grid(points, mask=None):
+def _grid(points, mask=None, side=SIDE):
     mask = np.ones(len(points), bool) if mask is None else mask
     x0 = y0 = -CELL
-    gx = gy = int(math.ceil(SIDE / CELL)) + 2
+    gx = gy = int(math.ceil(side / CELL)) + 2
     start, order = geo.build_grid(points.reshape(-1, 2), mask, x0, y0, CELL, gx, gy)
     return start, order, (x0, y0, CELL, gx, gy)
 
@@ -28,10 +29,12 @@ points = st.lists(st.tuples(coords, coords), min_size=1, max_size=25)
 segments = st.lists(st.tuples(coords, coords, coords, coords), min_size=0, max_size=5)
 
 
-def _cast(pos, heading, items, segs):
+def _cast(pos, heading, items, segs, fused=False, side=SIDE):
+    """The ray cast of every robot: by `cast_rays`, or (fused) as the fused
+    pass runs it, `cast_robot` per robot after `sense_grid`."""
     segs = np.array(segs, np.float64).reshape(-1, 4)
-    r_start, r_order, g = _grid(pos)
-    i_start, i_order, _ = _grid(items)
+    r_start, r_order, g = _grid(pos, side=side)
+    i_start, i_order, _ = _grid(items, side=side)
     w_start, w_list = geo.wall_cells(segs, *g, RADIUS + RANGE)
     n = len(pos)
     dist = np.zeros((3, n, 8))
@@ -41,6 +44,9 @@ def _cast(pos, heading, items, segs):
     seen_by = np.zeros(n * 8, np.int64)
     seen = np.zeros(n * 8, np.int64)
     cos, sin = geo.ray_directions(8)
+    if fused:
+        return _cast_fused(pos, heading, items, segs, i_start, i_order, w_start,
+                           w_list, g, dist, hit, fd, fl, seen_by, seen)  # fmt: skip
     count = geo.cast_rays(
         pos,
         heading,
@@ -66,6 +72,30 @@ def _cast(pos, heading, items, segs):
         seen,
     )
     return dist, hit, fd, fl, seen_by[:count], seen[:count], segs
+
+
+def _cast_fused(pos, heading, items, segs, i_start, i_order, w_start, w_list, g,
+                dist, hit, fd, fl, seen_by, seen):  # fmt: skip
+    n = len(pos)
+    r_start = np.zeros(g[3] * g[4] + 1, np.int64)
+    r_order, r_cells = np.zeros(n, np.int64), np.zeros(n, np.int64)
+    fresh, count = np.zeros(1, np.bool_), np.full(1, 99, np.int64)
+    cos, sin = geo.ray_directions(8)
+    scratch = (np.zeros(8), np.zeros(8), np.zeros((3, 8)), np.zeros((3, 8), np.int64))
+    kernel = Kernel(
+        geo.cast_robot,
+        (pos, heading, RADIUS, cos, sin, RANGE, r_start, r_order, items, ITEM_R,
+         i_start, i_order, segs, w_start, w_list, *g, dist, hit, fd, fl,
+         seen_by, seen, *scratch, count),
+        before=geo.sense_grid,
+        before_args=(pos, np.ones(n, bool), *g, r_start, r_order, r_cells, fresh,
+                     count),
+    )  # fmt: skip
+    stage = Stage("world", (0, 0), kernel)
+    compose([stage])(n, np.zeros((n, 0)), np.zeros((n, 0)), *pass_args([stage]))
+    assert fresh[0]
+    m = count[0]
+    return dist, hit, fd, fl, seen_by[:m], seen[:m], segs
 
 
 @settings(max_examples=150, deadline=None)
@@ -94,6 +124,27 @@ def test_ray_cast_matches_brute_force(robots, items, segs, headings):
     assert sorted(zip(seen_by.tolist(), seen.tolist(), strict=True)) == sorted(
         (int(i), int(hit[1, i, k])) for i, k in rays
     )
+    # the fused pass casts the same rays, bit for bit
+    fused = _cast(pos, heading, item_pos, segs, fused=True)
+    for a, b in zip(fused, (dist, hit, fd, fl, seen_by, seen, segs), strict=True):
+        assert np.array_equal(a, b)
+
+
+@settings(max_examples=12, deadline=None)
+@given(st.integers(1, 10_000), st.integers(0, 2**32 - 1))
+def test_the_fused_ray_cast_is_the_batch_cast_up_to_ten_thousand_robots(n, seed):
+    # the thesis density (50 robots, 150 items in 1024 px squared), any N;
+    # bodies may overlap here: both paths must agree on any input
+    rng = np.random.default_rng(seed)
+    side = 1024 * math.sqrt(n / 50)
+    pos = rng.uniform(0, side, (n, 2))
+    heading = rng.uniform(-math.pi, math.pi, n)
+    items = rng.uniform(0, side, (3 * n, 2))
+    segs = rng.uniform(0, side, (max(1, n // 50), 4))
+    batch = _cast(pos, heading, items, segs, side=side)
+    fused = _cast(pos, heading, items, segs, fused=True, side=side)
+    for a, b in zip(fused, batch, strict=True):
+        assert np.array_equal(a, b)
 
 
 def _grazes(pos, heading, centres, item_r, robot_r, eps=1e-9) -> bool:

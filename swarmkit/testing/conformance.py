@@ -27,6 +27,7 @@ import h5py
 import numpy as np
 
 from ..errors import ScenarioError
+from ..kernels import Stage, compose, pass_args
 from ..params import build_params
 from ..runner import execute_at
 from ..scenario import load_scenario
@@ -166,6 +167,28 @@ def check_sensor(
         assert np.isfinite(out).all(), f"sensor {name}: left NaN or inf in its output"
         readings.append(out)
     assert np.array_equal(*readings), f"sensor {name}: same seed, different readings"
+    run = build_run(data, reg)
+    run.world.sense()
+    sensor = _built(run.sensors, reg.get("sensor", name).cls)
+    kernel = sensor.kernel(run.world)
+    if kernel is not None:
+        inputs = np.full((run.n_robots, sensor.width), np.nan)
+        _run_pass(Stage("sensor", (0, sensor.width), kernel), inputs, np.zeros((0, 0)))
+        _kernel_agrees(f"sensor {name}", "readings", readings[0], inputs)
+
+
+def _run_pass(stage: Stage, inputs: np.ndarray, outputs: np.ndarray) -> None:
+    """One fused pass of `stage` alone over every robot."""
+    compose([stage])(len(inputs) or len(outputs), inputs, outputs,
+                     *pass_args([stage]))  # fmt: skip
+
+
+def _kernel_agrees(label: str, what: str, batch: np.ndarray, fused: np.ndarray) -> None:
+    assert np.array_equal(batch, fused, equal_nan=True), (
+        f"{label}: its kernel's {what} differ from its batch method's (robots "
+        f"{np.flatnonzero((batch != fused).reshape(len(batch), -1).any(1))[:5]}"
+        "); a kernel must compute for robot i what the batch method computes"
+    )
 
 
 def check_actuator(
@@ -193,6 +216,22 @@ def check_actuator(
         assert np.shape(values) == (run.n_robots,), (
             f"actuator {name}: robot_state[{key!r}] is not one value per robot"
         )
+    run = build_run(data, reg)
+    actuator = _built(run.actuators, reg.get("actuator", name).cls)
+    kernel = actuator.kernel(run.world)
+    if kernel is not None:
+        _run_pass(Stage("actuator", (0, actuator.width), kernel),
+                  np.zeros((run.n_robots, 0)), outputs)  # fmt: skip
+        for what, value in _world_arrays(world).items():
+            _kernel_agrees(
+                f"actuator {name}", what, value, _world_arrays(run.world)[what]
+            )
+
+
+def _world_arrays(world) -> dict[str, np.ndarray]:
+    arrays = {k: v for k, v in vars(world).items() if isinstance(v, np.ndarray)}
+    arrays.update({f"robot_state[{k!r}]": v for k, v in world.robot_state.items()})
+    return arrays
 
 
 def check_controller(
@@ -216,6 +255,17 @@ def check_controller(
         )
         outs.append(np.array(out))
     assert np.array_equal(*outs), f"controller {name}: same genomes, other outputs"
+    # the kernel, twice from the same state as the batch method (recurrence)
+    batch = build_run(data, reg)
+    fused = build_run(data, reg)
+    kernel = fused.controller.kernel(fused.world)
+    if kernel is not None:
+        stage = Stage("controller", (0, fused.n_outputs), kernel)
+        for _ in range(2):
+            expected = np.array(batch.controller.forward(inputs))
+            got = np.full((fused.n_robots, fused.n_outputs), np.nan)
+            _run_pass(stage, np.ascontiguousarray(inputs), got)
+            _kernel_agrees(f"controller {name}", "outputs", expected, got)
 
 
 def check_task(

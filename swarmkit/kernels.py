@@ -1,0 +1,350 @@
+"""The kernel contract and the fused sensing-to-action pass.
+
+A sensor, controller or actuator may declare, besides its NumPy methods,
+what it computes for *one* robot: a numba-compiled function and the arrays
+and scalars it reads and writes (`Kernel`). The world declares its
+per-robot sensing (the ray cast) the same way. Each step the engine then
+runs the declared pieces of the assembled scenario in one loop over the
+robots — for robot i: cast its rays, every kernel sensor, the controller,
+every kernel actuator — compiled once per combination of kernels
+(`compose`), in a single numba call instead of one call per component.
+
+A component without a kernel keeps its batch method and splits the pass:
+a NumPy sensor runs after the pass that cast the rays, a NumPy controller
+between two passes, a NumPy actuator in its scenario position. So a
+third-party component written in plain NumPy costs only its own calls.
+
+The composed function is written as a small Python module into a cache
+folder (``$SWARMKIT_CACHE_DIR`` or ``~/.cache/swarmkit``) and compiled by
+numba with ``cache=True``, so a scenario's combination compiles once per
+machine; the module's name hashes the source files of every kernel, so an
+edited plugin never reuses stale machine code.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import importlib.util
+import inspect
+import os
+import sys
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import attrs
+import numpy as np
+
+#: The stage kinds of a pass, in the order a robot goes through them.
+STAGES = ("world", "sensor", "controller", "actuator")
+
+
+@attrs.frozen
+class Kernel:
+    """What a component computes for one robot, for the fused pass.
+
+    `function` is a `numba.njit` function defined at module level; the
+    engine calls it once per robot and step, with the robot index, its row
+    views, then `args`:
+
+    - world:      ``function(i, *args)``
+    - sensor:     ``function(i, out, *args)``: `out` is robot i's readings,
+      a 1-D view of the sensor's `width` columns of the input array;
+    - controller: ``function(i, inputs, outputs, *args)``: robot i's whole
+      input row and its output row;
+    - actuator:   ``function(i, outputs, *args)``: robot i's outputs for
+      this actuator (its `width` columns).
+
+    `args` are the arrays it reads or writes — the world's own arrays
+    (`world.ray_first_dist`, `world.command_speed`, ...) or the
+    component's — and scalars, fixed when `kernel()` is called (at set-up,
+    after a resume and after a scheduled parameter change): arrays must be
+    updated in place, never replaced, between those calls. A kernel must
+    compute what the component's batch method computes for that robot (the
+    conformance kit compares the two), and must not depend on the order in
+    which robots are visited, except the world's, which appends its
+    robot-robot contacts in index order.
+
+    `before`, if given, is a `numba.njit` function called once per pass,
+    before the first robot, as ``before(*before_args)`` (the world builds
+    its robot grid there).
+    """
+
+    function: Callable
+    args: tuple = ()
+    before: Callable | None = None
+    before_args: tuple = ()
+
+
+@attrs.frozen
+class Stage:
+    """One piece of a pass: its kind, its input or output columns, its kernel."""
+
+    kind: str
+    columns: tuple[int, int]
+    kernel: Kernel
+
+
+def compose(stages: list[Stage]) -> Callable:
+    """The numba function running `stages` for every robot, in one loop.
+
+    Its signature is ``(n, inputs, outputs, *args of every stage)``; the
+    function is shared by every pass with the same kernels and arities.
+    """
+    key = tuple(
+        (s.kind, s.columns, s.kernel.function, len(s.kernel.args),
+         s.kernel.before, len(s.kernel.before_args))
+        for s in stages
+    )  # fmt: skip
+    fn = _COMPOSED.get(key)
+    if fn is None:
+        fn = _COMPOSED[key] = _compile(stages)
+    return fn
+
+
+_COMPOSED: dict[tuple, Callable] = {}
+
+
+def pass_args(stages: list[Stage]) -> tuple:
+    """The flat argument tail of a composed pass (after n, inputs, outputs)."""
+    return tuple(a for s in stages for a in (*s.kernel.args, *s.kernel.before_args))
+
+
+def _source(stages: list[Stage]) -> tuple[str, dict[str, Callable]]:
+    names: dict[str, Callable] = {}
+    params: list[str] = []
+    before: list[str] = []
+    calls: list[str] = []
+    for k, stage in enumerate(stages):
+        name = f"k{k}"
+        names[name] = stage.kernel.function
+        args = [f"a{k}_{m}" for m in range(len(stage.kernel.args))]
+        params += args
+        if stage.kernel.before is not None:
+            names[f"b{k}"] = stage.kernel.before
+            b_args = [f"b{k}_{m}" for m in range(len(stage.kernel.before_args))]
+            before.append(f"    b{k}({', '.join(b_args)})\n")
+            params += b_args
+        a, b = stage.columns
+        head = {
+            "world": ["i"],
+            "sensor": ["i", f"inputs[i, {a}:{b}]"],
+            "controller": ["i", "inputs[i]", "outputs[i]"],
+            "actuator": ["i", f"outputs[i, {a}:{b}]"],
+        }[stage.kind]
+        calls.append(f"        {name}({', '.join(head + args)})")
+    signature = ", ".join(["n", "inputs", "outputs", *params])
+    body = "\n".join(calls)
+    head = "".join(before)
+    loop = f"def fused_pass({signature}):\n{head}    for i in range(n):\n{body}\n"
+    return loop, names
+
+
+def _compile(stages: list[Stage]) -> Callable:
+    loop, names = _source(stages)
+    imports = []
+    importable = True
+    for name, fn in names.items():
+        module, qualname = _where(fn)
+        if module is None:
+            importable = False
+            break
+        imports.append(f"from {module} import {qualname} as {name}")
+    if not importable:  # e.g. a kernel defined in a function: no disk cache
+        import numba
+
+        namespace: dict[str, Any] = dict(names)
+        exec(compile(loop, "<swarmkit fused pass>", "exec"), namespace)
+        return numba.njit(namespace["fused_pass"])
+    source = (
+        '"""A fused pass composed by swarmkit.kernels; regenerated on demand."""\n'
+        "import numba\n" + "\n".join(imports) + "\n\n\n@numba.njit(cache=True)\n" + loop
+    )
+    return _load(source, names).fused_pass
+
+
+def _where(fn: Callable) -> tuple[str | None, str]:
+    """(module, name) that imports `fn` back, or (None, "") if none does."""
+    py = getattr(fn, "py_func", fn)
+    module, qualname = getattr(py, "__module__", None), getattr(py, "__qualname__", "")
+    if not module or "." in qualname or "<" in qualname:
+        return None, ""
+    mod = sys.modules.get(module)
+    if mod is None or getattr(mod, qualname, None) is not fn:
+        return None, ""
+    return module, qualname
+
+
+def _fingerprint(source: str, names: dict[str, Callable]) -> str:
+    """A hash of the pass and of every file its kernels come from.
+
+    numba's cache does not notice when a function called from a cached one
+    changes, so the module's name changes instead: with any kernel's module
+    (and the geometry kernels they may call) or numba itself.
+    """
+    import numba
+
+    h = hashlib.sha256(source.encode())
+    h.update(numba.__version__.encode())
+    files = {Path(__file__).with_name("geometry.py")}
+    for fn in names.values():
+        with contextlib.suppress(TypeError, OSError):
+            files.add(Path(inspect.getfile(getattr(fn, "py_func", fn))))
+    for path in sorted(files):
+        try:
+            h.update(path.read_bytes())
+        except OSError:
+            h.update(str(path).encode())
+    return h.hexdigest()[:20]
+
+
+def cache_dir() -> Path:
+    """Where composed passes (and numba's cache of them) are kept."""
+    base = os.environ.get("SWARMKIT_CACHE_DIR")
+    if base:
+        return Path(base) / "fused"
+    xdg = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(xdg) / "swarmkit" / "fused"
+
+
+def _load(source: str, names: dict[str, Callable]):
+    name = f"swarmkit_fused_{_fingerprint(source, names)}"
+    if name in sys.modules:
+        return sys.modules[name]
+    path = _write(cache_dir(), name, source)
+    if path is None:  # no writable cache folder: a private one for this process
+        path = _write(Path(tempfile.mkdtemp(prefix="swarmkit-fused-")), name, source)
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def _write(folder: Path, name: str, source: str) -> Path | None:
+    path = folder / f"{name}.py"
+    try:
+        if path.exists() and path.read_text() == source:
+            return path  # keep its mtime: numba's cache index checks it
+        folder.mkdir(parents=True, exist_ok=True)
+        # written whole then renamed: parallel runs may compose the same pass
+        fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
+        with os.fdopen(fd, "w") as f:
+            f.write(source)
+        os.replace(tmp, path)
+        return path
+    except OSError:
+        return None
+
+
+def fused_enabled() -> bool:
+    """False when ``SWARMKIT_FUSED=0``: every component runs its batch
+    method (for comparing the two paths and for debugging a kernel)."""
+    return os.environ.get("SWARMKIT_FUSED", "1") != "0"
+
+
+class ControlStep:
+    """One step from sensing to actuator commands, fused where it can be.
+
+    The pieces, in the order a robot needs them — the world's ray cast,
+    the sensors (kernel sensors first: sensors are independent of one
+    another), the controller, the actuators in scenario order — are
+    grouped so that consecutive kernels share one pass and a component
+    without a kernel runs its batch method between passes. `role` names
+    the component running, for error messages.
+    """
+
+    def __init__(self, world, sensors, controller, actuators, inputs, views,
+                 out_slices, n_outputs: int):  # fmt: skip
+        self.world, self.sensors = world, sensors
+        self.controller, self.actuators = controller, actuators
+        self.inputs, self.views, self.out_slices = inputs, views, out_slices
+        self.n = inputs.shape[0]
+        #: the controller's outputs when its kernel writes them
+        self.outputs = np.zeros((self.n, n_outputs))
+        self.role = "world"
+        self.refresh()
+
+    def refresh(self) -> None:
+        """Ask every component for its kernel again and regroup the pieces
+        (after set-up, a resume and a scheduled parameter change)."""
+        fused = fused_enabled()
+        world = self.world
+        pieces: list[tuple[str, object, Stage | None]] = []
+        k = world.kernel() if fused else None
+        pieces.append(("world", world, k and Stage("world", (0, 0), k)))
+        edges = np.cumsum([0, *(s.width for s in self.sensors)])
+        sensed = []
+        for i, sensor in enumerate(self.sensors):
+            k = sensor.kernel(world) if fused else None
+            columns = (int(edges[i]), int(edges[i + 1]))
+            sensed.append((f"sensors[{i}]", sensor, k and Stage("sensor", columns, k)))
+        pieces += sorted(sensed, key=lambda p: p[2] is None)  # stable
+        k = self.controller.kernel(world) if fused else None
+        n_out = self.outputs.shape[1]
+        pieces.append(
+            ("controller", self.controller, k and Stage("controller", (0, n_out), k))
+        )
+        for i, actuator in enumerate(self.actuators):
+            k = actuator.kernel(world) if fused else None
+            s = self.out_slices[i]
+            columns = (s.start or 0, n_out if s.stop is None else s.stop)
+            pieces.append(
+                (f"actuators[{i}]", actuator, k and Stage("actuator", columns, k))
+            )
+        self._plan = _group(pieces, self)
+
+    def run(self) -> np.ndarray:
+        """The step's sensing, control and actuation; returns the outputs."""
+        outputs = self.outputs
+        for role, what, arg in self._plan:
+            self.role = role
+            if what == "pass":
+                fn, args = arg
+                fn(self.n, self.inputs, outputs, *args)
+            elif what == "sense":
+                self.world.sense()
+            elif what == "read":
+                sensor, view = arg
+                sensor.read(self.world, view)
+            elif what == "forward":
+                outputs = self.controller.forward(self.inputs)
+            else:
+                actuator, columns = arg
+                actuator.apply(outputs[:, columns], self.world)
+        return outputs
+
+
+def _group(pieces, step: ControlStep) -> list[tuple[str, str, object]]:
+    """The plan: runs of consecutive kernels become one composed pass."""
+    plan: list[tuple[str, str, object]] = []
+    run: list[tuple[str, str, Stage]] = []
+
+    def close():
+        if run:
+            stages = [stage for _, _, stage in run]
+            # a failure inside a pass names every component in it
+            names = ", ".join(f"{role} '{name}'" for role, name, _ in run)
+            role = f"the fused pass of {names}" if len(run) > 1 else run[0][0]
+            plan.append((role, "pass", (compose(stages), pass_args(stages))))
+            run.clear()
+
+    for role, component, stage in pieces:
+        if stage is not None:
+            run.append((role, component.name, stage))
+            continue
+        close()
+        if role == "world":
+            plan.append((role, "sense", None))
+        elif role.startswith("sensors"):
+            i = int(role[8:-1])
+            plan.append((role, "read", (component, step.views[i])))
+        elif role == "controller":
+            plan.append((role, "forward", None))
+        else:
+            i = int(role[10:-1])
+            plan.append((role, "apply", (component, step.out_slices[i])))
+    close()
+    return plan

@@ -1,0 +1,189 @@
+"""The kernel contract and the fused pass: the same run file as the batch
+methods, components without kernels in between, a third-party kernel."""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+import numba
+import numpy as np
+import pytest
+
+import swarmkit
+from swarmkit import testing
+from swarmkit.kernels import Kernel, Stage, compose
+
+SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
+
+
+def _shipped(name: str, steps: int, robots: int | None = None) -> dict:
+    data = tomllib.loads((SCENARIOS / f"{name}.toml").read_text())
+    data.pop("sweep", None)
+    data["scenario"]["steps"] = steps
+    if robots is not None:
+        data["robot"]["count"] = robots
+    return data
+
+
+def _both_paths(data, tmp_path, monkeypatch, registry=None):
+    """The run file's datasets with the fused pass and with batch methods."""
+    fused = testing.datasets(testing.run_small(data, tmp_path / "f.h5", registry).path)
+    monkeypatch.setenv("SWARMKIT_FUSED", "0")
+    batch = testing.datasets(testing.run_small(data, tmp_path / "b.h5", registry).path)
+    return fused, batch
+
+
+def _assert_same(fused: dict, batch: dict) -> None:
+    assert set(fused) == set(batch)
+
+    def same(a, b):
+        a, b = np.asarray(a), np.asarray(b)
+        return a.shape == b.shape and np.array_equal(
+            a, b, equal_nan=a.dtype.kind == "f"
+        )
+
+    differ = [k for k in fused if not same(fused[k], batch[k])]
+    assert not differ, differ
+
+
+@pytest.mark.parametrize(
+    ("name", "steps", "robots"),
+    [
+        ("selection-pressure", 3000, None),  # every piece has a kernel
+        ("collaborative-foraging", 600, 40),  # NumPy sensor and LED actuator
+        ("odneat-navigation", 600, 30),  # NumPy sensor and NEAT controller
+    ],
+)
+def test_the_fused_pass_writes_the_run_file_the_batch_methods_write(
+    name, steps, robots, tmp_path, monkeypatch
+):
+    data = _shipped(name, steps, robots)
+    data["scenario"]["sample_every"] = 100
+    _assert_same(*_both_paths(data, tmp_path, monkeypatch))
+
+
+def _plan(data) -> list[tuple[str, str]]:
+    run = testing.build_run(data)
+    return [(role, what) for role, what, _ in run._control._plan]
+
+
+def test_consecutive_kernels_share_a_pass_and_numpy_components_split_it():
+    ((role, what),) = _plan(_shipped("selection-pressure", 10))
+    assert what == "pass"
+    assert role == (
+        "the fused pass of world 'rectangular-arena', sensors[0] 'obstacle-rays', "
+        "sensors[1] 'item-rays', controller 'recurrent-perceptron', "
+        "actuators[0] 'differential-drive'"
+    )
+    mixed = _plan(_shipped("collaborative-foraging", 10, 20))
+    # foraging-inputs has no kernel; the perceptron and the drive do, the LED not
+    assert [what for _, what in mixed] == ["pass", "read", "pass", "apply"]
+    assert mixed[0][0] == "world"
+    assert "controller" in mixed[2][0] and "actuators[0]" in mixed[2][0]
+
+
+def test_without_fused_passes_every_component_runs_its_batch_method(monkeypatch):
+    monkeypatch.setenv("SWARMKIT_FUSED", "0")
+    assert [what for _, what in _plan(_shipped("selection-pressure", 10))] == [
+        "sense", "read", "read", "forward", "apply",
+    ]  # fmt: skip
+
+
+# -- a third-party sensor written to the kernel contract ---------------------
+
+
+@numba.njit
+def _heading_robot(i, out, heading):
+    out[0] = np.cos(heading[i])
+    out[1] = np.sin(heading[i])
+
+
+class Compass(swarmkit.Sensor):
+    """cos and sin of the heading, batch and per robot."""
+
+    name = "compass"
+
+    def setup(self, world):
+        self.width = 2
+
+    def read(self, world, out):
+        out[:, 0] = np.cos(world.heading)
+        out[:, 1] = np.sin(world.heading)
+
+    def kernel(self, world):
+        return Kernel(_heading_robot, (world.heading,))
+
+
+class NumpyCompass(Compass):
+    """The same readings without a kernel."""
+
+    name = "numpy-compass"
+
+    def kernel(self, world):
+        return None
+
+
+class Plugin:
+    @swarmkit.hookimpl
+    def swarmkit_register_components(self):
+        return [Compass, NumpyCompass]
+
+
+def _with_compass(kind: str) -> dict:
+    data = testing.small_scenario()
+    data["sensors"] = [*data["sensors"], {"type": kind}]
+    data["scenario"]["steps"] = 400
+    return data
+
+
+def test_a_third_party_kernel_joins_the_pass_and_matches_its_numpy_twin(
+    tmp_path, monkeypatch
+):
+    reg = testing.registry(Plugin())
+    fused = _with_compass("compass")
+    twin = _with_compass("numpy-compass")
+    run = testing.build_run(fused, reg)
+    assert [what for _, what, _ in run._control._plan] == ["pass"]
+    plan = [what for _, what, _ in testing.build_run(twin, reg)._control._plan]
+    assert plan == ["pass", "read", "pass"]
+    a = testing.datasets(testing.run_small(fused, tmp_path / "a.h5", reg).path)
+    b = testing.datasets(testing.run_small(twin, tmp_path / "b.h5", reg).path)
+    a.pop("scenario", None), b.pop("scenario", None)
+    _assert_same({k: v for k, v in a.items() if "plugins" not in k},
+                 {k: v for k, v in b.items() if "plugins" not in k})  # fmt: skip
+    testing.check_sensor("compass", plugins=[Plugin()])
+
+
+def test_a_kernel_defined_in_a_function_compiles_without_the_disk_cache():
+    @numba.njit
+    def double(i, out, values):
+        out[0] = 2.0 * values[i]
+
+    values = np.arange(5.0)
+    inputs = np.zeros((5, 1))
+    fn = compose([Stage("sensor", (0, 1), Kernel(double, (values,)))])
+    fn(5, inputs, np.zeros((5, 0)), values)
+    assert inputs[:, 0].tolist() == [0.0, 2.0, 4.0, 6.0, 8.0]
+
+
+@numba.njit
+def _count_robot(i, out, seen):
+    out[0] = i
+    seen[i] += 1
+
+
+def test_a_composed_pass_is_cached_on_disk_under_a_name_that_hashes_its_kernels(
+    tmp_path, monkeypatch
+):
+    from swarmkit import kernels
+
+    monkeypatch.setenv("SWARMKIT_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(kernels, "_COMPOSED", {})
+    seen = np.zeros(3, np.int64)
+    fn = compose([Stage("sensor", (0, 1), Kernel(_count_robot, (seen,)))])
+    (source,) = (tmp_path / "fused").glob("swarmkit_fused_*.py")
+    assert "from test_kernels import _count_robot" in source.read_text()
+    inputs = np.zeros((3, 1))
+    fn(3, inputs, np.zeros((3, 0)), seen)
+    assert inputs[:, 0].tolist() == [0.0, 1.0, 2.0] and seen.tolist() == [1, 1, 1]
