@@ -56,7 +56,7 @@ class _RaySensor(Sensor):
         )
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _read_robot(i, out, first_dist, first_layer, layers, scale, proximity):
     """Encode each of robot i's rays if its first hit is one of `layers`.
 

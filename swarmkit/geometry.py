@@ -78,12 +78,13 @@ def fill_grid(points, mask, x0, y0, cs, gx, gy, start, order, cells):
 
 
 @numba.njit(cache=True)
-def sense_grid(pos, mask, x0, y0, cs, gx, gy, start, order, cells, fresh, count):
-    """Before a ray cast: the robot grid (`fill_grid`), marked fresh, and
-    the contact count reset."""
+def sense(pos, mask, x0, y0, cs, gx, gy, start, order, cells, fresh, count, cast):
+    """A whole step's sensing: the robot grid (`fill_grid`), marked fresh,
+    then `cast_rays(*cast)`, its contact count in `count[0]` (the world's
+    kernel in the fused pass)."""
     fill_grid(pos, mask, x0, y0, cs, gx, gy, start, order, cells)
     fresh[0] = True
-    count[0] = 0
+    count[0] = cast_rays(*cast)
 
 
 def wall_cells(segments, x0, y0, cs, gx, gy, margin):
@@ -184,138 +185,86 @@ def cast_rays(
     The rays whose first hit is a robot are also listed as pairs
     (`seen_by[m]` cast the ray, `seen[m]` was hit), m < the returned count.
     """
-    n_rays = ray_cos.shape[0]
-    # per-robot scratch in L1; written out once per robot
-    ux = np.empty(n_rays)
-    uy = np.empty(n_rays)
-    ld = np.empty((3, n_rays))
-    lh = np.empty((3, n_rays), np.int64)
-    count = np.zeros(1, np.int64)
-    # fmt: off
-    for i in range(pos.shape[0]):
-        cast_robot(i, pos, heading, radius, ray_cos, ray_sin, ray_range,
-                   r_start, r_order, item_pos, item_radius, i_start, i_order,
-                   segments, w_start, w_list, x0, y0, cs, gx, gy,
-                   dist, hit, first_dist, first_layer, seen_by, seen,
-                   ux, uy, ld, lh, count)
-    # fmt: on
-    return count[0]
-
-
-@numba.njit(cache=True)
-def cast_robot(
-    i,
-    pos,
-    heading,
-    radius,
-    ray_cos,
-    ray_sin,
-    ray_range,
-    r_start,
-    r_order,
-    item_pos,
-    item_radius,
-    i_start,
-    i_order,
-    segments,
-    w_start,
-    w_list,
-    x0,
-    y0,
-    cs,
-    gx,
-    gy,
-    dist,
-    hit,
-    first_dist,
-    first_layer,
-    seen_by,
-    seen,
-    ux,
-    uy,
-    ld,
-    lh,
-    count,
-):
-    """Robot i's part of `cast_rays`: its rays against every layer.
-
-    `ux`, `uy` (R,), `ld` (3, R) and `lh` (3, R) are scratch; `count[0]` is
-    the number of robot-robot contacts listed so far, advanced here. The
-    world's per-robot kernel in the fused pass (`World.kernel`).
-    """
+    n = pos.shape[0]
     n_rays = ray_cos.shape[0]
     half = n_rays // 2
+    ux = np.empty(n_rays)
+    uy = np.empty(n_rays)
+    # per-robot scratch in L1; written out once per robot
+    ld = np.empty((3, n_rays))
+    lh = np.empty((3, n_rays), np.int64)
     reach_r2 = (2.0 * radius + ray_range) ** 2
     reach_i2 = (radius + ray_range + item_radius) ** 2
     rad_r2 = radius * radius
     rad_i2 = item_radius * item_radius
-    n_seen = count[0]
-    px = pos[i, 0]
-    py = pos[i, 1]
-    c = math.cos(heading[i])
-    s = math.sin(heading[i])
-    for k in range(n_rays):
-        ux[k] = c * ray_cos[k] - s * ray_sin[k]
-        uy[k] = s * ray_cos[k] + c * ray_sin[k]
-    ld[:] = ray_range
-    lh[:] = -1
-    cx, cy = _cell(px, py, x0, y0, cs, gx, gy)
-    cell = cy * gx + cx
-    for idx in range(w_start[cell], w_start[cell + 1]):
-        w = w_list[idx]
-        ax = segments[w, 0]
-        ay = segments[w, 1]
-        ex = segments[w, 2] - ax
-        ey = segments[w, 3] - ay
+    n_seen = 0
+    for i in range(n):
+        px = pos[i, 0]
+        py = pos[i, 1]
+        c = math.cos(heading[i])
+        s = math.sin(heading[i])
         for k in range(n_rays):
-            denom = ux[k] * ey - uy[k] * ex
-            if abs(denom) < 1e-12:
-                continue
-            wx = ax - (px + radius * ux[k])
-            wy = ay - (py + radius * uy[k])
-            t = (wx * ey - wy * ex) / denom
-            q = (wx * uy[k] - wy * ux[k]) / denom
-            if 0.0 <= q <= 1.0 and 0.0 <= t < ld[0, k]:
-                ld[0, k] = t
-                lh[0, k] = w
-    # the three cells of a grid row are contiguous in the sorted order,
-    # so each row is one loop (fewer unpredictable branches than 3 cells)
-    x_lo = max(cx - 1, 0)
-    x_hi = min(cx + 1, gx - 1)
-    # robots (layer 1) and items (layer 2) are written out separately on
-    # purpose: choosing arrays inside the loop costs a reference-count
-    # update per assignment, which dominated this kernel
-    for ny in range(max(cy - 1, 0), min(cy + 2, gy)):
-        row = ny * gx
-        for idx in range(r_start[row + x_lo], r_start[row + x_hi + 1]):
-            j = r_order[idx]
-            if j != i:
+            ux[k] = c * ray_cos[k] - s * ray_sin[k]
+            uy[k] = s * ray_cos[k] + c * ray_sin[k]
+        ld[:] = ray_range
+        lh[:] = -1
+        cx, cy = _cell(px, py, x0, y0, cs, gx, gy)
+        cell = cy * gx + cx
+        for idx in range(w_start[cell], w_start[cell + 1]):
+            w = w_list[idx]
+            ax = segments[w, 0]
+            ay = segments[w, 1]
+            ex = segments[w, 2] - ax
+            ey = segments[w, 3] - ay
+            for k in range(n_rays):
+                denom = ux[k] * ey - uy[k] * ex
+                if abs(denom) < 1e-12:
+                    continue
+                wx = ax - (px + radius * ux[k])
+                wy = ay - (py + radius * uy[k])
+                t = (wx * ey - wy * ex) / denom
+                q = (wx * uy[k] - wy * ux[k]) / denom
+                if 0.0 <= q <= 1.0 and 0.0 <= t < ld[0, k]:
+                    ld[0, k] = t
+                    lh[0, k] = w
+        # the three cells of a grid row are contiguous in the sorted order,
+        # so each row is one loop (fewer unpredictable branches than 3 cells)
+        x_lo = max(cx - 1, 0)
+        x_hi = min(cx + 1, gx - 1)
+        # robots (layer 1) and items (layer 2) are written out separately on
+        # purpose: choosing arrays inside the loop costs a reference-count
+        # update per assignment, which dominated this kernel
+        for ny in range(max(cy - 1, 0), min(cy + 2, gy)):
+            row = ny * gx
+            for idx in range(r_start[row + x_lo], r_start[row + x_hi + 1]):
+                j = r_order[idx]
+                if j != i:
+                    # fmt: off
+                    _disc(pos[j, 0] - px, pos[j, 1] - py, reach_r2, rad_r2, radius,
+                          ux, uy, half, ld, lh, 1, j)
+                    # fmt: on
+            for idx in range(i_start[row + x_lo], i_start[row + x_hi + 1]):
+                j = i_order[idx]
                 # fmt: off
-                _disc(pos[j, 0] - px, pos[j, 1] - py, reach_r2, rad_r2, radius,
-                      ux, uy, half, ld, lh, 1, j)
+                _disc(item_pos[j, 0] - px, item_pos[j, 1] - py, reach_i2, rad_i2,
+                      radius, ux, uy, half, ld, lh, 2, j)
                 # fmt: on
-        for idx in range(i_start[row + x_lo], i_start[row + x_hi + 1]):
-            j = i_order[idx]
-            # fmt: off
-            _disc(item_pos[j, 0] - px, item_pos[j, 1] - py, reach_i2, rad_i2,
-                  radius, ux, uy, half, ld, lh, 2, j)
-            # fmt: on
-    for k in range(n_rays):
-        best = ray_range
-        first = -1
-        for layer in range(3):
-            dist[layer, i, k] = ld[layer, k]
-            hit[layer, i, k] = lh[layer, k]
-            if lh[layer, k] >= 0 and ld[layer, k] < best:
-                best = ld[layer, k]
-                first = layer
-        first_dist[i, k] = best
-        first_layer[i, k] = first
-        if first == 1:
-            seen_by[n_seen] = i
-            seen[n_seen] = lh[1, k]
-            n_seen += 1
-    count[0] = n_seen
+        for k in range(n_rays):
+            best = ray_range
+            first = -1
+            for layer in range(3):
+                dist[layer, i, k] = ld[layer, k]
+                hit[layer, i, k] = lh[layer, k]
+                if lh[layer, k] >= 0 and ld[layer, k] < best:
+                    best = ld[layer, k]
+                    first = layer
+            first_dist[i, k] = best
+            first_layer[i, k] = first
+            if first == 1:
+                seen_by[n_seen] = i
+                seen[n_seen] = lh[1, k]
+                n_seen += 1
+    return n_seen
 
 
 @numba.njit(cache=True, inline="always")

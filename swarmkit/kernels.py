@@ -68,11 +68,11 @@ class Kernel:
     robot-robot contacts in index order.
 
     `before`, if given, is a `numba.njit` function called once per pass,
-    before the first robot, as ``before(*before_args)`` (the world builds
-    its robot grid there).
+    before the first robot, as ``before(*before_args)``; the world casts
+    every robot's rays there and has no per-robot `function`.
     """
 
-    function: Callable
+    function: Callable | None = None
     args: tuple = ()
     before: Callable | None = None
     before_args: tuple = ()
@@ -87,46 +87,66 @@ class Stage:
     kernel: Kernel
 
 
-def compose(stages: list[Stage]) -> Callable:
-    """The numba function running `stages` for every robot, in one loop.
+def compose(stages: list[Stage]) -> tuple[Callable, tuple]:
+    """The numba function running `stages` for every robot in one loop, and
+    the arguments to call it with after ``(n, inputs, outputs)``.
 
-    Its signature is ``(n, inputs, outputs, *args of every stage)``; the
-    function is shared by every pass with the same kernels and arities.
+    An array given to several stages is passed once (fewer arguments to
+    dispatch each step). The function is compiled once per combination of
+    kernels, arities and shared arrays, and shared by every pass with them.
     """
+    layout, args = _layout(stages)
     key = tuple(
-        (s.kind, s.columns, s.kernel.function, len(s.kernel.args),
-         s.kernel.before, len(s.kernel.before_args))
-        for s in stages
-    )  # fmt: skip
+        (s.kind, s.columns, s.kernel.function, s.kernel.before) for s in stages
+    ) + (layout,)
     fn = _COMPOSED.get(key)
     if fn is None:
-        fn = _COMPOSED[key] = _compile(stages)
-    return fn
+        fn = _COMPOSED[key] = _compile(stages, layout, len(args))
+    return fn, args
 
 
 _COMPOSED: dict[tuple, Callable] = {}
 
 
-def pass_args(stages: list[Stage]) -> tuple:
-    """The flat argument tail of a composed pass (after n, inputs, outputs)."""
-    return tuple(a for s in stages for a in (*s.kernel.args, *s.kernel.before_args))
+def _layout(stages: list[Stage]) -> tuple[tuple, tuple]:
+    """Per stage, the argument numbers of its args and before_args; and the
+    distinct arguments (arrays by identity, anything else each time)."""
+    index: dict[int, int] = {}
+    args: list = []
+
+    def number(value) -> int:
+        if isinstance(value, np.ndarray) and id(value) in index:
+            return index[id(value)]
+        args.append(value)
+        if isinstance(value, np.ndarray):
+            index[id(value)] = len(args) - 1
+        return len(args) - 1
+
+    layout = tuple(
+        (tuple(number(a) for a in s.kernel.args),
+         tuple(number(a) for a in s.kernel.before_args))
+        for s in stages
+    )  # fmt: skip
+    return layout, tuple(args)
 
 
-def _source(stages: list[Stage]) -> tuple[str, dict[str, Callable]]:
+#: calls with more arguments are compiled by CPython as f(*args), which
+#: numba cannot inline
+_MAX_INLINE_ARGS = 28
+
+
+def _source(stages: list[Stage], layout: tuple, n_args: int):
     names: dict[str, Callable] = {}
-    params: list[str] = []
     before: list[str] = []
     calls: list[str] = []
-    for k, stage in enumerate(stages):
-        name = f"k{k}"
-        names[name] = stage.kernel.function
-        args = [f"a{k}_{m}" for m in range(len(stage.kernel.args))]
-        params += args
+    inline: set[str] = set()
+    for k, (stage, (own, pre)) in enumerate(zip(stages, layout, strict=True)):
         if stage.kernel.before is not None:
             names[f"b{k}"] = stage.kernel.before
-            b_args = [f"b{k}_{m}" for m in range(len(stage.kernel.before_args))]
-            before.append(f"    b{k}({', '.join(b_args)})\n")
-            params += b_args
+            before.append(f"    b{k}({', '.join(f'a{m}' for m in pre)})\n")
+        if stage.kernel.function is None:
+            continue
+        names[f"k{k}"] = stage.kernel.function
         a, b = stage.columns
         head = {
             "world": ["i"],
@@ -134,16 +154,20 @@ def _source(stages: list[Stage]) -> tuple[str, dict[str, Callable]]:
             "controller": ["i", "inputs[i]", "outputs[i]"],
             "actuator": ["i", f"outputs[i, {a}:{b}]"],
         }[stage.kind]
-        calls.append(f"        {name}({', '.join(head + args)})")
-    signature = ", ".join(["n", "inputs", "outputs", *params])
-    body = "\n".join(calls)
-    head = "".join(before)
-    loop = f"def fused_pass({signature}):\n{head}    for i in range(n):\n{body}\n"
-    return loop, names
+        call = head + [f"a{m}" for m in own]
+        if len(call) <= _MAX_INLINE_ARGS:
+            inline.add(f"k{k}")
+        calls.append(f"        k{k}({', '.join(call)})")
+    params = ", ".join(["n", "inputs", "outputs", *(f"a{m}" for m in range(n_args))])
+    loop = "".join(before)
+    if calls:
+        loop += "    for i in range(n):\n" + "\n".join(calls) + "\n"
+    loop = loop or "    pass\n"
+    return f"def fused_pass({params}):\n{loop}", names, inline
 
 
-def _compile(stages: list[Stage]) -> Callable:
-    loop, names = _source(stages)
+def _compile(stages: list[Stage], layout: tuple, n_args: int) -> Callable:
+    loop, names, inline = _source(stages, layout, n_args)
     imports = []
     importable = True
     for name, fn in names.items():
@@ -152,6 +176,10 @@ def _compile(stages: list[Stage]) -> Callable:
             importable = False
             break
         imports.append(f"from {module} import {qualname} as {name}")
+        if name in inline:
+            # inlined into the pass (numba IR), so the per-robot call costs
+            # nothing and the compiler sees the whole loop
+            imports.append(f"{name} = numba.njit(inline='always')({name}.py_func)")
     if not importable:  # e.g. a kernel defined in a function: no disk cache
         import numba
 
@@ -295,11 +323,13 @@ class ControlStep:
                 (f"actuators[{i}]", actuator, k and Stage("actuator", columns, k))
             )
         self._plan = _group(pieces, self)
+        #: the roles in each fused pass, in step order
+        self.passes = [roles for _, what, _, roles in self._plan if what == "pass"]
 
     def run(self) -> np.ndarray:
         """The step's sensing, control and actuation; returns the outputs."""
         outputs = self.outputs
-        for role, what, arg in self._plan:
+        for role, what, arg, _ in self._plan:
             self.role = role
             if what == "pass":
                 fn, args = arg
@@ -317,9 +347,10 @@ class ControlStep:
         return outputs
 
 
-def _group(pieces, step: ControlStep) -> list[tuple[str, str, object]]:
-    """The plan: runs of consecutive kernels become one composed pass."""
-    plan: list[tuple[str, str, object]] = []
+def _group(pieces, step: ControlStep) -> list[tuple[str, str, object, list]]:
+    """The plan: runs of consecutive kernels become one composed pass.
+    Entries are (role for errors, what to run, its arguments, roles)."""
+    plan: list[tuple[str, str, object, list]] = []
     run: list[tuple[str, str, Stage]] = []
 
     def close():
@@ -328,7 +359,7 @@ def _group(pieces, step: ControlStep) -> list[tuple[str, str, object]]:
             # a failure inside a pass names every component in it
             names = ", ".join(f"{role} '{name}'" for role, name, _ in run)
             role = f"the fused pass of {names}" if len(run) > 1 else run[0][0]
-            plan.append((role, "pass", (compose(stages), pass_args(stages))))
+            plan.append((role, "pass", compose(stages), [r for r, _, _ in run]))
             run.clear()
 
     for role, component, stage in pieces:
@@ -337,14 +368,14 @@ def _group(pieces, step: ControlStep) -> list[tuple[str, str, object]]:
             continue
         close()
         if role == "world":
-            plan.append((role, "sense", None))
+            plan.append((role, "sense", None, [role]))
         elif role.startswith("sensors"):
             i = int(role[8:-1])
-            plan.append((role, "read", (component, step.views[i])))
+            plan.append((role, "read", (component, step.views[i]), [role]))
         elif role == "controller":
-            plan.append((role, "forward", None))
+            plan.append((role, "forward", None, [role]))
         else:
             i = int(role[10:-1])
-            plan.append((role, "apply", (component, step.out_slices[i])))
+            plan.append((role, "apply", (component, step.out_slices[i]), [role]))
     close()
     return plan

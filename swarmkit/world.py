@@ -148,13 +148,6 @@ class World(Component):
         self._seen_by = np.zeros(n_robots * self.n_rays, np.int64)
         self._seen = np.zeros(n_robots * self.n_rays, np.int64)
         self._n_seen = np.zeros(1, np.int64)  # an array: the fused pass counts
-        # scratch of the per-robot ray cast (World.kernel)
-        self._ray_scratch = (
-            np.zeros(self.n_rays),
-            np.zeros(self.n_rays),
-            np.zeros((3, self.n_rays)),
-            np.zeros((3, self.n_rays), np.int64),
-        )
         self.item_pos = np.zeros((items.count, 2))
         self.item_active = np.zeros(items.count, bool)
         self.item_timer = np.zeros(items.count, np.int64)
@@ -328,22 +321,21 @@ class World(Component):
         self._n_seen[0] = geo.cast_rays(*self._cast_args())
 
     def kernel(self) -> Kernel | None:
-        """`sense()` for one robot, for the fused pass (`swarmkit.kernels`).
-
-        Its `before` builds the robot grid once per step. A world that
-        overrides `sense` gets None here (its `sense` then runs as a whole)
-        unless it overrides this method too.
+        """`sense()` as the start of the fused pass (`swarmkit.kernels`):
+        its `before` builds the robot grid and casts every robot's rays. A
+        world that overrides `sense` gets None here (its `sense` then runs
+        on its own) unless it overrides this method too.
         """
         if type(self).sense is not World.sense:
             return None
-        grid = (self.pos, self._all, *self._grid_args(), self._r_start,
-                self._r_order, self._r_cells, self._r_fresh, self._n_seen)  # fmt: skip
+        # every robot's rays before the first robot's sensors: a robot's
+        # kernels may read what it saw, and the cast is one tight loop
         return Kernel(
-            geo.cast_robot,
-            (*self._cast_args(), *self._ray_scratch, self._n_seen),
-            before=geo.sense_grid,
-            before_args=grid,
-        )
+            before=geo.sense,
+            before_args=(self.pos, self._all, *self._grid_args(), self._r_start,
+                         self._r_order, self._r_cells, self._r_fresh,
+                         self._n_seen, self._cast_args()),
+        )  # fmt: skip
 
     def ray_contacts(self) -> tuple[np.ndarray, np.ndarray]:
         """(robots, robots they see): each ray whose first hit is a robot.

@@ -9,7 +9,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from swarmkit import geometry as geo
-from swarmkit.kernels import Kernel, Stage, compose, pass_args
+from swarmkit.kernels import Kernel, Stage, compose
 
 SIDE = 200.0
 RADIUS, ITEM_R, RANGE = 6.0, 5.0, 20.0
@@ -30,8 +30,8 @@ segments = st.lists(st.tuples(coords, coords, coords, coords), min_size=0, max_s
 
 
 def _cast(pos, heading, items, segs, fused=False, side=SIDE):
-    """The ray cast of every robot: by `cast_rays`, or (fused) as the fused
-    pass runs it, `cast_robot` per robot after `sense_grid`."""
+    """The ray cast of every robot: by `cast_rays` on a grid built here, or
+    (fused) as the fused pass runs it: the world's kernel, `geo.sense`."""
     segs = np.array(segs, np.float64).reshape(-1, 4)
     r_start, r_order, g = _grid(pos, side=side)
     i_start, i_order, _ = _grid(items, side=side)
@@ -81,18 +81,16 @@ def _cast_fused(pos, heading, items, segs, i_start, i_order, w_start, w_list, g,
     r_order, r_cells = np.zeros(n, np.int64), np.zeros(n, np.int64)
     fresh, count = np.zeros(1, np.bool_), np.full(1, 99, np.int64)
     cos, sin = geo.ray_directions(8)
-    scratch = (np.zeros(8), np.zeros(8), np.zeros((3, 8)), np.zeros((3, 8), np.int64))
+    cast = (pos, heading, RADIUS, cos, sin, RANGE, r_start, r_order, items, ITEM_R,
+            i_start, i_order, segs, w_start, w_list, *g, dist, hit, fd, fl,
+            seen_by, seen)  # fmt: skip
     kernel = Kernel(
-        geo.cast_robot,
-        (pos, heading, RADIUS, cos, sin, RANGE, r_start, r_order, items, ITEM_R,
-         i_start, i_order, segs, w_start, w_list, *g, dist, hit, fd, fl,
-         seen_by, seen, *scratch, count),
-        before=geo.sense_grid,
+        before=geo.sense,
         before_args=(pos, np.ones(n, bool), *g, r_start, r_order, r_cells, fresh,
-                     count),
+                     count, cast),
     )  # fmt: skip
-    stage = Stage("world", (0, 0), kernel)
-    compose([stage])(n, np.zeros((n, 0)), np.zeros((n, 0)), *pass_args([stage]))
+    fn, args = compose([Stage("world", (0, 0), kernel)])
+    fn(n, np.zeros((n, 0)), np.zeros((n, 0)), *args)
     assert fresh[0]
     m = count[0]
     return dist, hit, fd, fl, seen_by[:m], seen[:m], segs

@@ -65,7 +65,7 @@ def test_the_fused_pass_writes_the_run_file_the_batch_methods_write(
 
 def _plan(data) -> list[tuple[str, str]]:
     run = testing.build_run(data)
-    return [(role, what) for role, what, _ in run._control._plan]
+    return [(role, what) for role, what, _, _ in run._control._plan]
 
 
 def test_consecutive_kernels_share_a_pass_and_numpy_components_split_it():
@@ -143,10 +143,14 @@ def test_a_third_party_kernel_joins_the_pass_and_matches_its_numpy_twin(
     reg = testing.registry(Plugin())
     fused = _with_compass("compass")
     twin = _with_compass("numpy-compass")
-    run = testing.build_run(fused, reg)
-    assert [what for _, what, _ in run._control._plan] == ["pass"]
-    plan = [what for _, what, _ in testing.build_run(twin, reg)._control._plan]
-    assert plan == ["pass", "read", "pass"]
+    sensors = ["sensors[0]", "sensors[1]", "sensors[2]"]
+    assert testing.fused_passes(fused, reg) == [
+        ["world", *sensors, "controller", "actuators[0]"]
+    ]
+    assert testing.fused_passes(twin, reg) == [
+        ["world", *sensors[:2]],
+        ["controller", "actuators[0]"],
+    ]
     a = testing.datasets(testing.run_small(fused, tmp_path / "a.h5", reg).path)
     b = testing.datasets(testing.run_small(twin, tmp_path / "b.h5", reg).path)
     a.pop("scenario", None), b.pop("scenario", None)
@@ -162,8 +166,8 @@ def test_a_kernel_defined_in_a_function_compiles_without_the_disk_cache():
 
     values = np.arange(5.0)
     inputs = np.zeros((5, 1))
-    fn = compose([Stage("sensor", (0, 1), Kernel(double, (values,)))])
-    fn(5, inputs, np.zeros((5, 0)), values)
+    fn, args = compose([Stage("sensor", (0, 1), Kernel(double, (values,)))])
+    fn(5, inputs, np.zeros((5, 0)), *args)
     assert inputs[:, 0].tolist() == [0.0, 2.0, 4.0, 6.0, 8.0]
 
 
@@ -181,9 +185,9 @@ def test_a_composed_pass_is_cached_on_disk_under_a_name_that_hashes_its_kernels(
     monkeypatch.setenv("SWARMKIT_CACHE_DIR", str(tmp_path))
     monkeypatch.setattr(kernels, "_COMPOSED", {})
     seen = np.zeros(3, np.int64)
-    fn = compose([Stage("sensor", (0, 1), Kernel(_count_robot, (seen,)))])
+    fn, args = compose([Stage("sensor", (0, 1), Kernel(_count_robot, (seen,)))])
     (source,) = (tmp_path / "fused").glob("swarmkit_fused_*.py")
     assert "from test_kernels import _count_robot" in source.read_text()
     inputs = np.zeros((3, 1))
-    fn(3, inputs, np.zeros((3, 0)), seen)
+    fn(3, inputs, np.zeros((3, 0)), *args)
     assert inputs[:, 0].tolist() == [0.0, 1.0, 2.0] and seen.tolist() == [1, 1, 1]

@@ -27,7 +27,7 @@ import h5py
 import numpy as np
 
 from ..errors import ScenarioError
-from ..kernels import Stage, compose, pass_args
+from ..kernels import Stage, compose
 from ..params import build_params
 from ..runner import execute_at
 from ..scenario import load_scenario
@@ -179,8 +179,8 @@ def check_sensor(
 
 def _run_pass(stage: Stage, inputs: np.ndarray, outputs: np.ndarray) -> None:
     """One fused pass of `stage` alone over every robot."""
-    compose([stage])(len(inputs) or len(outputs), inputs, outputs,
-                     *pass_args([stage]))  # fmt: skip
+    fn, args = compose([stage])
+    fn(len(inputs) or len(outputs), inputs, outputs, *args)
 
 
 def _kernel_agrees(label: str, what: str, batch: np.ndarray, fused: np.ndarray) -> None:

@@ -90,6 +90,14 @@ def build_run(scenario: dict, registry: Registry | None = None, observers=()) ->
     return run
 
 
+def fused_passes(scenario: dict, registry: Registry | None = None) -> list[list[str]]:
+    """The roles (``"world"``, ``"sensors[0]"``, ``"controller"``, ...) that
+    each fused pass of `scenario` runs, in step order: a component whose
+    kernel joined a pass is listed in it; one running its batch method is
+    in none."""
+    return build_run(scenario, registry)._control.passes
+
+
 def run_small(scenario: dict, path, registry: Registry | None = None) -> RunData:
     """Run `scenario` into the HDF5 file `path`; return its `RunData`."""
     path = Path(path)

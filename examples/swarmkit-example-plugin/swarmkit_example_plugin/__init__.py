@@ -1,12 +1,17 @@
 """An example swarmkit plugin: a rank-based selection and a light sensor.
 
 Everything here uses only `swarmkit`'s public namespace; swarmkit finds the
-module through the `swarmkit.plugins` entry point in pyproject.toml.
+module through the `swarmkit.plugins` entry point in pyproject.toml. The
+light sensor is written to the kernel contract (`swarmkit.Kernel`): it
+joins the engine's fused pass, and its batch `read` runs the same kernel.
 """
 
 from __future__ import annotations
 
+import math
+
 import attrs
+import numba
 import numpy as np
 
 import swarmkit
@@ -71,15 +76,33 @@ class LightSensor(Sensor):
     def setup(self, world) -> None:
         self.width = 3 if self.params.bearing else 1
 
-    def read(self, world, out) -> None:
+    def kernel(self, world) -> swarmkit.Kernel:
+        # the world's arrays are updated in place, so holding them is safe
         p = self.params
-        dx = p.x - world.pos[:, 0]
-        dy = p.y - world.pos[:, 1]
-        out[:, 0] = 1.0 / (1.0 + (dx * dx + dy * dy) / (p.scale * p.scale))
-        if p.bearing:
-            angle = np.arctan2(dy, dx) - world.heading
-            out[:, 1] = np.cos(angle)
-            out[:, 2] = np.sin(angle)
+        return swarmkit.Kernel(
+            _light_robot, (world.pos, world.heading, p.x, p.y, p.scale, p.bearing)
+        )
+
+    def read(self, world, out) -> None:
+        _light(out, *self.kernel(world).args)
+
+
+@numba.njit(cache=True, inline="always")
+def _light_robot(i, out, pos, heading, x, y, scale, bearing):
+    """Robot i's readings: intensity, then cos and sin of the bearing."""
+    dx = x - pos[i, 0]
+    dy = y - pos[i, 1]
+    out[0] = 1.0 / (1.0 + (dx * dx + dy * dy) / (scale * scale))
+    if bearing:
+        angle = math.atan2(dy, dx) - heading[i]
+        out[1] = math.cos(angle)
+        out[2] = math.sin(angle)
+
+
+@numba.njit(cache=True)
+def _light(out, pos, heading, x, y, scale, bearing):
+    for i in range(pos.shape[0]):
+        _light_robot(i, out[i], pos, heading, x, y, scale, bearing)
 
 
 @swarmkit.hookimpl

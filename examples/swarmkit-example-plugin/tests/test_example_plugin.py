@@ -16,6 +16,14 @@ def test_the_light_sensor_conforms():
     testing.check_sensor("light", {"x": 100, "y": 100}, plugins=[example])
 
 
+def test_the_light_sensor_joins_the_fused_pass():
+    scenario = testing.small_scenario()
+    scenario["sensors"].append({"type": "light", "x": 100, "y": 100})
+    light = f"sensors[{len(scenario['sensors']) - 1}]"
+    passes = testing.fused_passes(scenario, registry=testing.registry(example))
+    assert any(light in roles for roles in passes), passes
+
+
 def test_a_small_run_with_both(tmp_path):
     scenario = testing.small_scenario()
     scenario["evolution"]["selection"] = {"type": "rank"}
