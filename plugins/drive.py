@@ -64,7 +64,7 @@ class DifferentialDrive(Actuator):
         )  # fmt: skip
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _command_robot(i, o, max_speed, max_turn, backward, wheels, speed, turn):
     """Robot i's speed and turn commands from its two outputs `o`."""
     a = o[0]

@@ -16,12 +16,14 @@ items' grid).
 
 from __future__ import annotations
 
+import math
 from typing import Literal
 
 import attrs
+import numba
 import numpy as np
 
-from swarmkit import Actuator, at_least, hookimpl, param
+from swarmkit import Actuator, Kernel, at_least, hookimpl, param
 
 NULL_COLOUR = -1
 
@@ -54,6 +56,15 @@ class LedColour(Actuator):
         # Roborobo's initial LED (128, 128, 0) is c = 0, the middle bin
         world.robot_state["led"] = np.full(world.n, k // 2, np.int64)
 
+    def kernel(self, world) -> Kernel | None:
+        """Per robot for `tanh-bins`; argmax draws tie-breaks from the
+        component's generator for the whole swarm, so it stays a batch."""
+        if self.params.encoding != "tanh-bins":
+            return None
+        p = self.params
+        top = NULL_COLOUR if p.legacy_null_colour else p.colours - 1
+        return Kernel(_bin_robot, (p.colours, top, world.robot_state["led"]))
+
     def apply(self, outputs: np.ndarray, world) -> None:
         world.robot_state["led"][:] = colour_index(
             outputs,
@@ -79,6 +90,13 @@ def colour_index(outputs, colours, encoding="tanh-bins", legacy_null=False, rng=
     k = np.floor((outputs[:, 0] + 1.0) * (colours / 2)).astype(np.int64)
     top = NULL_COLOUR if legacy_null else colours - 1
     return np.where(k >= colours, top, np.maximum(k, 0))
+
+
+@numba.njit(cache=True)
+def _bin_robot(i, o, colours, top, led):
+    """Robot i's colour index from its tanh output (as `colour_index`)."""
+    k = math.floor((o[0] + 1.0) * (colours / 2))
+    led[i] = top if k >= colours else max(k, 0)
 
 
 def colour_value(index, colours):

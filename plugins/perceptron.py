@@ -107,7 +107,7 @@ class RecurrentPerceptron(Controller):
         return Kernel(_forward_robot, (p.bias, p.recurrent, self._prev, self.weights))
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _forward_robot(n, x, y, bias, recurrent, prev, weights):
     """y = tanh(weights[n] @ [x, 1, prev[n]]) for robot n; prev[n] <- y."""
     n_sensors = x.shape[0]

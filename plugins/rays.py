@@ -56,7 +56,7 @@ class _RaySensor(Sensor):
         )
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _read_robot(i, out, first_dist, first_layer, layers, scale, proximity):
     """Encode each of robot i's rays if its first hit is one of `layers`.
 
@@ -161,46 +161,54 @@ class ForagingInputs(Sensor):
         self.width = 4 * world.n_rays + 3
         self._values = 2.0 * np.arange(world.item_colours) / world.item_colours - 1.0
 
+    def kernel(self, world) -> Kernel:
+        return Kernel(
+            _foraging_robot,
+            (world.ray_first_dist, world.ray_first_layer, world.ray_hit,
+             world.item_colour, self._values, world.ray_range, world.speed,
+             world.command_turn, max(world.max_speed, 1e-12),
+             max(world.max_turn, 1e-12), self.params.legacy_layout),
+        )  # fmt: skip
+
     def read(self, world, out) -> None:
-        colour = np.where(
-            world.ray_first_layer == LAYER_ITEMS,
-            self._values[world.item_colour[world.ray_hit[LAYER_ITEMS]]],
-            0.0,
-        )
-        v = world.speed / max(world.max_speed, 1e-12)
-        w = world.command_turn / max(world.max_turn, 1e-12)
-        _foraging_inputs(
-            world.ray_first_dist / world.ray_range,
-            world.ray_first_layer,
-            colour,
-            v,
-            w,
-            self.params.legacy_layout,
-            out,
-        )
+        _foraging_inputs(out, *self.kernel(world).args)
 
 
 @numba.njit(cache=True)
-def _foraging_inputs(d, first_layer, colour, v, w, legacy, out):
-    n, n_rays = d.shape
-    for i in range(n):
-        for j in range(out.shape[1]):
-            out[i, j] = 0.0
-        m = 0
-        for k in range(n_rays):
-            layer = first_layer[i, k]
-            p = 1.0 - d[i, k]
-            out[i, m] = p if layer == LAYER_WALLS else 0.0
-            out[i, m + 1] = p if layer == LAYER_ITEMS else 0.0
-            m += 2
-            if layer == LAYER_ITEMS or not legacy:
-                out[i, m] = colour[i, k]
-                m += 1
-            out[i, m] = p if layer == LAYER_ROBOTS else 0.0
+def _foraging_robot(i, out, first_dist, first_layer, hit, item_colour, values,
+                    ray_range, speed, turn, max_speed, max_turn, legacy):  # fmt: skip
+    """Robot i's 35 inputs (see `ForagingInputs`)."""
+    for j in range(out.shape[0]):
+        out[j] = 0.0
+    m = 0
+    for k in range(first_dist.shape[1]):
+        layer = first_layer[i, k]
+        p = 1.0 - first_dist[i, k] / ray_range
+        out[m] = p if layer == LAYER_WALLS else 0.0
+        out[m + 1] = p if layer == LAYER_ITEMS else 0.0
+        m += 2
+        if layer == LAYER_ITEMS:
+            out[m] = values[item_colour[hit[LAYER_ITEMS, i, k]]]
             m += 1
-        out[i, m] = 1.0
-        out[i, m + 1] = v[i] + w[i]
-        out[i, m + 2] = v[i] - w[i]
+        elif not legacy:
+            out[m] = 0.0
+            m += 1
+        out[m] = p if layer == LAYER_ROBOTS else 0.0
+        m += 1
+    v = speed[i] / max_speed
+    w = turn[i] / max_turn
+    out[m] = 1.0
+    out[m + 1] = v + w
+    out[m + 2] = v - w
+
+
+@numba.njit(cache=True)
+def _foraging_inputs(out, first_dist, first_layer, hit, item_colour, values,
+                     ray_range, speed, turn, max_speed, max_turn, legacy):  # fmt: skip
+    for i in range(out.shape[0]):
+        _foraging_robot(i, out[i], first_dist, first_layer, hit, item_colour,
+                        values, ray_range, speed, turn, max_speed, max_turn,
+                        legacy)  # fmt: skip
 
 
 @hookimpl

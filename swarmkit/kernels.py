@@ -176,10 +176,7 @@ def _compile(stages: list[Stage], layout: tuple, n_args: int) -> Callable:
             importable = False
             break
         imports.append(f"from {module} import {qualname} as {name}")
-        if name in inline:
-            # inlined into the pass (numba IR), so the per-robot call costs
-            # nothing and the compiler sees the whole loop
-            imports.append(f"{name} = numba.njit(inline='always')({name}.py_func)")
+
     if not importable:  # e.g. a kernel defined in a function: no disk cache
         import numba
 

@@ -51,7 +51,7 @@ def _assert_same(fused: dict, batch: dict) -> None:
     ("name", "steps", "robots"),
     [
         ("selection-pressure", 3000, None),  # every piece has a kernel
-        ("collaborative-foraging", 600, 40),  # NumPy sensor and LED actuator
+        ("collaborative-foraging", 600, 40),  # 35 inputs, LED, colour rule
         ("odneat-navigation", 600, 30),  # NumPy sensor and NEAT controller
     ],
 )
@@ -76,11 +76,14 @@ def test_consecutive_kernels_share_a_pass_and_numpy_components_split_it():
         "sensors[1] 'item-rays', controller 'recurrent-perceptron', "
         "actuators[0] 'differential-drive'"
     )
-    mixed = _plan(_shipped("collaborative-foraging", 10, 20))
-    # foraging-inputs has no kernel; the perceptron and the drive do, the LED not
-    assert [what for _, what in mixed] == ["pass", "read", "pass", "apply"]
-    assert mixed[0][0] == "world"
-    assert "controller" in mixed[2][0] and "actuators[0]" in mixed[2][0]
+    assert testing.fused_passes(_shipped("collaborative-foraging", 10, 20)) == [
+        ["world", "sensors[0]", "controller", "actuators[0]", "actuators[1]"]
+    ]
+    # odNEAT's energy sensor and NEAT networks have no kernel: they run
+    # between passes, the drive after the network
+    mixed = _plan(_shipped("odneat-navigation", 10, 20))
+    assert [what for _, what in mixed] == ["pass", "read", "forward", "pass"]
+    assert mixed[1][0] == "sensors[1]" and mixed[3][0] == "actuators[0]"
 
 
 def test_without_fused_passes_every_component_runs_its_batch_method(monkeypatch):

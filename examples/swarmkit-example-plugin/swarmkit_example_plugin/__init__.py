@@ -87,7 +87,7 @@ class LightSensor(Sensor):
         _light(out, *self.kernel(world).args)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _light_robot(i, out, pos, heading, x, y, scale, bearing):
     """Robot i's readings: intensity, then cos and sin of the bearing."""
     dx = x - pos[i, 0]
