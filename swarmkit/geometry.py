@@ -51,28 +51,28 @@ def fill_grid(points, mask, x0, y0, cs, gx, gy, start, order, cells):
     valid length of `order`)."""
     n = points.shape[0]
     n_cells = gx * gy
-    start[:] = 0
+    # two passes over the cells, not three: at N = 100,000 the grid has
+    # millions of cells and this loop is a large share of the step
+    start[:n_cells] = 0
     total = 0
     for i in range(n):
         if mask[i]:
             cx, cy = _cell(points[i, 0], points[i, 1], x0, y0, cs, gx, gy)
             c = cy * gx + cx
             cells[i] = c
-            start[c + 1] += 1
+            start[c] += 1
             total += 1
         else:
             cells[i] = -1
-    for c in range(n_cells):
-        start[c + 1] += start[c]
-    # fill from the back so each cell keeps index order; afterwards
-    # start[c + 1] holds cell c's first slot, so shift down by one
+    for c in range(1, n_cells):
+        start[c] += start[c - 1]  # now the end of cell c
+    # fill from the back so each cell keeps index order; each cell's end
+    # moves down to its start
     for i in range(n - 1, -1, -1):
         c = cells[i]
         if c >= 0:
-            start[c + 1] -= 1
-            order[start[c + 1]] = i
-    for c in range(n_cells):
-        start[c] = start[c + 1]
+            start[c] -= 1
+            order[start[c]] = i
     start[n_cells] = total
     return total
 
