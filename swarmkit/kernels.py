@@ -320,11 +320,21 @@ class ControlStep:
                 (f"actuators[{i}]", actuator, k and Stage("actuator", columns, k))
             )
         self._plan = _group(pieces, self)
+        if len(self._plan) == 1 and self._plan[0][1] == "pass":
+            fn, args = self._plan[0][2]
+            self.role = self._plan[0][0]
+            self._single = (fn, (self.n, self.inputs, self.outputs, *args))
+        else:
+            self._single = None
         #: the roles in each fused pass, in step order
         self.passes = [roles for _, what, _, roles in self._plan if what == "pass"]
 
     def run(self) -> np.ndarray:
         """The step's sensing, control and actuation; returns the outputs."""
+        if self._single is not None:  # every piece has a kernel: one call
+            fn, args = self._single
+            fn(*args)
+            return self.outputs
         outputs = self.outputs
         for role, what, arg, _ in self._plan:
             self.role = role

@@ -96,6 +96,9 @@ class World(Component):
 
     kind = "world"
     max_placement_tries = 1000
+    #: the move kernel's arguments, built at reset from arrays that are
+    #: only ever updated in place
+    transient = frozenset({"_move_head", "_move_tail"})
 
     # -- what an arena plugin provides ------------------------------------
     def segments(self) -> np.ndarray:
@@ -191,6 +194,15 @@ class World(Component):
         self._i_start = np.zeros(cells, np.int64)
         self._i_order = np.zeros(m, np.int64)
         self._i_cells = np.zeros(m, np.int64)
+        self._move_head = (self.pos, self.heading, self.command_speed,
+                           self.command_turn)  # fmt: skip
+        self._move_tail = (
+            self.radius, self._r_start, self._r_order, self.item_pos,
+            self.item_active, self.item_radius if self.item_solid else 0.0,
+            self.item_footprint, self._i_start, self._i_order, self._segments,
+            self._w_start, self._w_list, *self._grid_args(), self.speed,
+            self.collided, self.on_item,
+        )  # fmt: skip
         self.heading[:] = self.rng.uniform(-math.pi, math.pi, self.n)
         self._place_robots()
         self._robots_grid()
@@ -353,29 +365,8 @@ class World(Component):
         Also finds, for each robot, the item whose footprint holds its centre
         after the move (`on_item`, -1 if none).
         """
-        geo.move_robots(
-            self.pos,
-            self.heading,
-            self.command_speed,
-            self.command_turn,
-            self._all if active is None else active,
-            self.radius,
-            self._r_start,
-            self._r_order,
-            self.item_pos,
-            self.item_active,
-            self.item_radius if self.item_solid else 0.0,
-            self.item_footprint,
-            self._i_start,
-            self._i_order,
-            self._segments,
-            self._w_start,
-            self._w_list,
-            *self._grid_args(),
-            self.speed,
-            self.collided,
-            self.on_item,
-        )
+        mask = self._all if active is None else active
+        geo.move_robots(*self._move_head, mask, *self._move_tail)
         self._r_fresh[0] = False  # robots moved: the grid is stale
 
     def robot_pairs(self, radius: float) -> tuple[np.ndarray, np.ndarray]:
