@@ -6,6 +6,7 @@ from __future__ import annotations
 import tomllib
 from pathlib import Path
 
+import attrs
 import numba
 import numpy as np
 import pytest
@@ -160,6 +161,65 @@ def test_a_third_party_kernel_joins_the_pass_and_matches_its_numpy_twin(
     _assert_same({k: v for k, v in a.items() if "plugins" not in k},
                  {k: v for k, v in b.items() if "plugins" not in k})  # fmt: skip
     testing.check_sensor("compass", plugins=[Plugin()])
+
+
+@attrs.frozen
+class GainParams:
+    gain: float = swarmkit.param(1.0, help="multiplies the readings")
+
+
+@numba.njit
+def _gain_robot(i, out, heading, gain):
+    out[0] = gain * np.cos(heading[i])
+
+
+class GainCompass(swarmkit.Sensor):
+    """A kernel sensor whose parameter a schedule may change."""
+
+    name = "gain-compass"
+    Params = GainParams
+    live_params = frozenset({"gain"})
+
+    def setup(self, world):
+        self.width = 1
+
+    def read(self, world, out):
+        out[:, 0] = self.params.gain * np.cos(world.heading)
+
+    def kernel(self, world):
+        return Kernel(_gain_robot, (world.heading, self.params.gain))
+
+
+class GainPlugin:
+    @swarmkit.hookimpl
+    def swarmkit_register_components(self):
+        return [GainCompass]
+
+
+def test_a_scheduled_parameter_change_reaches_the_kernel(tmp_path, monkeypatch):
+    reg = testing.registry(GainPlugin())
+    data = testing.small_scenario()
+    data["sensors"] = [*data["sensors"], {"type": "gain-compass"}]
+    data["scenario"]["steps"] = 300
+    data["scenario"]["sample_every"] = 10
+    data["schedule"] = [{"at": [100], "set": {"sensors.2.gain": 0.0}}]
+    with_change = _both_paths(data, tmp_path, monkeypatch, reg)
+    _assert_same(*with_change)
+    monkeypatch.delenv("SWARMKIT_FUSED")
+    data["schedule"] = []
+    without = testing.datasets(testing.run_small(data, tmp_path / "n.h5", reg).path)
+    # the robots drive differently once the readings are 0
+    poses = "plugins/record/pose"
+    assert not np.array_equal(without[poses], with_change[0][poses])
+    # the engine asks for the kernel again after the change
+    changed = {**data, "schedule": [{"at": [1], "set": {"sensors.2.gain": 0.0}}]}
+    run = testing.build_run(changed, reg)
+    ((_, _, (_, before), _),) = run._control._plan
+    run._reconfigure(run.scenario.schedule[0].changes[0], 0)
+    run._control.refresh()
+    ((_, _, (_, after), _),) = run._control._plan
+    gains = [[a for a in args if type(a) is float] for args in (before, after)]
+    assert 1.0 in gains[0] and 0.0 not in gains[0] and 0.0 in gains[1]
 
 
 def test_a_kernel_defined_in_a_function_compiles_without_the_disk_cache():
