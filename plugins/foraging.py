@@ -13,6 +13,7 @@ values to build a cyclic environment (beyond the thesis, §8.4).
 from __future__ import annotations
 
 import attrs
+import numba
 import numpy as np
 
 from swarmkit import Task, at_least, between, hookimpl, param
@@ -38,6 +39,8 @@ class ItemCollection(Task):
     }
     Params = ItemCollectionParams
     live_params = frozenset({"colour_rewards"})
+    #: per-step scratch of `_take_items` (all False / overwritten between steps)
+    transient = frozenset({"_taken", "_takers", "_taken_items"})
 
     def setup(self, world) -> None:
         if len(world.item_pos) == 0:
@@ -56,13 +59,19 @@ class ItemCollection(Task):
         self._rewarded = np.zeros(0, np.int64)
         self.total = 0
         self._since_sample = 0
+        self._taken = np.zeros(len(world.item_pos), np.bool_)
+        self._takers = np.zeros(world.n, np.int64)
+        self._taken_items = np.zeros(world.n, np.int64)
 
     def step(self, world, active: np.ndarray) -> np.ndarray:
-        self._rewards[self._rewarded] = 0.0  # cheaper than clearing all
-        robots, items = world.item_contacts(active)
-        if len(items):
-            items, first = np.unique(items, return_index=True)
-            self._rewarded = robots[first]  # the lowest index on each item
+        if len(self._rewarded):
+            self._rewards[self._rewarded] = 0.0  # cheaper than clearing all
+        # one call: contacts of active robots, the lowest index on each item
+        m = _take_items(world.on_item, active, self._taken, self._takers,
+                        self._taken_items)  # fmt: skip
+        if m:
+            items = self._taken_items[:m].copy()  # ascending
+            self._rewarded = self._takers[:m].copy()
             if self._values is None:
                 self._rewards[self._rewarded] = 1.0
             else:
@@ -75,8 +84,8 @@ class ItemCollection(Task):
             world.remove_items(items)
             self.total += len(items)
             self._since_sample += len(items)
-        else:
-            self._rewarded = robots
+        elif len(self._rewarded):
+            self._rewarded = self._rewarded[:0]
         return self._rewards
 
     def reconfigure(self, params) -> None:
@@ -114,6 +123,30 @@ class ItemCollection(Task):
 
     def summary(self) -> dict[str, float]:
         return {"items collected": float(self.total)}
+
+
+@numba.njit(cache=True)
+def _take_items(on_item, active, taken, takers, items):
+    """Which active robots take which items this step: for every item under
+    an active robot's centre, the lowest such robot index. Writes the m
+    (item, robot) pairs in ascending item order into `items[:m]` and
+    `takers[:m]` and returns m; `taken` (per item) is all False again after.
+    """
+    m = 0
+    for i in range(on_item.shape[0]):
+        j = on_item[i]
+        if j >= 0 and active[i] and not taken[j]:
+            taken[j] = True
+            items[m] = j
+            takers[m] = i
+            m += 1
+    if m > 1:
+        order = np.argsort(items[:m])
+        items[:m] = items[:m][order]
+        takers[:m] = takers[:m][order]
+    for k in range(m):
+        taken[items[k]] = False
+    return m
 
 
 @attrs.frozen
