@@ -3,9 +3,10 @@
 A sensor, controller or actuator may declare, besides its NumPy methods,
 what it computes for *one* robot: a numba-compiled function and the arrays
 and scalars it reads and writes (`Kernel`). The world declares its
-per-robot sensing (the ray cast) the same way. Each step the engine then
-runs the declared pieces of the assembled scenario in one loop over the
-robots — for robot i: cast its rays, every kernel sensor, the controller,
+sensing the same way, as what runs before the first robot (the grid and
+every robot's ray cast). Each step the engine then runs the declared
+pieces of the assembled scenario as one compiled pass — the world's
+sensing, then for each robot i every kernel sensor, the controller and
 every kernel actuator — compiled once per combination of kernels
 (`compose`), in a single numba call instead of one call per component.
 
@@ -49,7 +50,8 @@ class Kernel:
     engine calls it once per robot and step, with the robot index, its row
     views, then `args`:
 
-    - world:      ``function(i, *args)``
+    - world:      ``function(i, *args)`` (the built-in world has none: its
+      sensing is all in `before`)
     - sensor:     ``function(i, out, *args)``: `out` is robot i's readings,
       a 1-D view of the sensor's `width` columns of the input array;
     - controller: ``function(i, inputs, outputs, *args)``: robot i's whole
@@ -130,16 +132,10 @@ def _layout(stages: list[Stage]) -> tuple[tuple, tuple]:
     return layout, tuple(args)
 
 
-#: calls with more arguments are compiled by CPython as f(*args), which
-#: numba cannot inline
-_MAX_INLINE_ARGS = 28
-
-
 def _source(stages: list[Stage], layout: tuple, n_args: int):
     names: dict[str, Callable] = {}
     before: list[str] = []
     calls: list[str] = []
-    inline: set[str] = set()
     for k, (stage, (own, pre)) in enumerate(zip(stages, layout, strict=True)):
         if stage.kernel.before is not None:
             names[f"b{k}"] = stage.kernel.before
@@ -155,19 +151,17 @@ def _source(stages: list[Stage], layout: tuple, n_args: int):
             "actuator": ["i", f"outputs[i, {a}:{b}]"],
         }[stage.kind]
         call = head + [f"a{m}" for m in own]
-        if len(call) <= _MAX_INLINE_ARGS:
-            inline.add(f"k{k}")
         calls.append(f"        k{k}({', '.join(call)})")
     params = ", ".join(["n", "inputs", "outputs", *(f"a{m}" for m in range(n_args))])
     loop = "".join(before)
     if calls:
         loop += "    for i in range(n):\n" + "\n".join(calls) + "\n"
     loop = loop or "    pass\n"
-    return f"def fused_pass({params}):\n{loop}", names, inline
+    return f"def fused_pass({params}):\n{loop}", names
 
 
 def _compile(stages: list[Stage], layout: tuple, n_args: int) -> Callable:
-    loop, names, inline = _source(stages, layout, n_args)
+    loop, names = _source(stages, layout, n_args)
     imports = []
     importable = True
     for name, fn in names.items():
