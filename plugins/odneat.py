@@ -66,6 +66,10 @@ class NeatNetworkParams:
     )  # fmt: skip
 
 
+#: genome ids are below 2**40 (a run would need a trillion births to reach it)
+_KEY_BITS = 40
+
+
 class NeatNetwork(Controller):
     """NEAT genomes compiled to padded dense weight matrices, one per robot.
 
@@ -324,7 +328,8 @@ class OdNeat(Strategy):
         self.broadcast_p = np.array([self._broadcast_probability(r) for r in range(n)])
         self.active = np.ones(n, bool)
         self.generations_completed = 0
-        self._distances: dict[tuple[int, int], float] = {}
+        #: distance of each genome pair, keyed (smaller id << _KEY_BITS) | larger
+        self._distances: dict[int, float] = {}
         self.world.robot_state["energy"] = self.energy.copy()
         c.load(np.arange(n), founders)
         births = Births.founders(self.ids, (neat.encode(g) for g in founders))
@@ -360,9 +365,10 @@ class OdNeat(Strategy):
     def _sample_fitness(self) -> None:
         self.samples += 1
         self.fitness += (self.energy - self.fitness) / self.samples
+        ids, fitness = self.ids.tolist(), self.fitness.tolist()
         for r, robot in enumerate(self.robots):
-            robot.population[int(self.ids[r])][0] = float(self.fitness[r])
-            self.broadcast_p[r] = self._broadcast_probability(r)
+            robot.population[ids[r]][0] = fitness[r]
+        self.broadcast_p[:] = [self._broadcast_probability(r) for r in range(self.n)]
 
     def _deliver(self, senders, receivers) -> None:
         self.marker.receive(receivers, senders)
@@ -379,7 +385,7 @@ class OdNeat(Strategy):
     # -- local population ----------------------------------------------------------
     def distance(self, a: int, b: int) -> float:
         """Genotypic distance of two stored genomes (cached: genomes never change)."""
-        key = (a, b) if a < b else (b, a)
+        key = (a << _KEY_BITS) | b if a < b else (b << _KEY_BITS) | a
         d = self._distances.get(key)
         if d is None:
             p = self.params
@@ -392,11 +398,17 @@ class OdNeat(Strategy):
 
     def _tabu_approves(self, r: int, gid: int) -> bool:
         p = self.params
+        threshold, timeout = p.tabu_threshold, p.tabu_timeout
+        cached = self._distances.get  # the common case, without a call
         approved, kept = True, []
         for entry in self.robots[r].tabu:
-            if self.distance(entry[0], gid) < p.tabu_threshold:
+            a = entry[0]
+            d = cached((a << _KEY_BITS) | gid if a < gid else (gid << _KEY_BITS) | a)
+            if d is None:
+                d = self.distance(a, gid)
+            if d < threshold:
                 approved = False
-                entry[1] = p.tabu_timeout
+                entry[1] = timeout
             else:
                 entry[1] -= 1
             if entry[1] > 0:
@@ -566,8 +578,11 @@ class OdNeat(Strategy):
             live.update(robot.population)
             live.update(g for g, _ in robot.tabu)
         self.store = {g: v for g, v in self.store.items() if g in live}
+        low = (1 << _KEY_BITS) - 1
         self._distances = {
-            k: v for k, v in self._distances.items() if k[0] in live and k[1] in live
+            k: v
+            for k, v in self._distances.items()
+            if k >> _KEY_BITS in live and k & low in live
         }
 
     # -- measures ------------------------------------------------------------------
