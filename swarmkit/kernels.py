@@ -224,7 +224,12 @@ def cache_dir() -> Path:
     base = os.environ.get("SWARMKIT_CACHE_DIR")
     if base:
         return Path(base) / "fused"
-    xdg = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    if not xdg:
+        try:
+            xdg = str(Path.home() / ".cache")
+        except RuntimeError:  # no home directory: a shared temporary one
+            xdg = tempfile.gettempdir()
     return Path(xdg) / "swarmkit" / "fused"
 
 
