@@ -296,29 +296,32 @@ class ControlStep:
         (after set-up, a resume and a scheduled parameter change)."""
         fused = fused_enabled()
         world = self.world
-        pieces: list[tuple[str, object, Stage | None]] = []
-        k = world.kernel() if fused else None
-        pieces.append(("world", world, k and Stage("world", (0, 0), k)))
+
+        def piece(role, component, kind, columns, batch):
+            """(role, name, its stage or None, what runs without a kernel)"""
+            k = None
+            if fused:  # the world's kernel is its own: no world argument
+                k = world.kernel() if kind == "world" else component.kernel(world)
+            stage = Stage(kind, columns, k) if k is not None else None
+            return role, component.name, stage, batch
+
+        pieces = [piece("world", world, "world", (0, 0), ("sense", None))]
         edges = np.cumsum([0, *(s.width for s in self.sensors)])
-        sensed = []
-        for i, sensor in enumerate(self.sensors):
-            k = sensor.kernel(world) if fused else None
-            columns = (int(edges[i]), int(edges[i + 1]))
-            sensed.append((f"sensors[{i}]", sensor, k and Stage("sensor", columns, k)))
+        sensed = [
+            piece(f"sensors[{i}]", sensor, "sensor",
+                  (int(edges[i]), int(edges[i + 1])), ("read", (sensor, self.views[i])))
+            for i, sensor in enumerate(self.sensors)
+        ]  # fmt: skip
         pieces += sorted(sensed, key=lambda p: p[2] is None)  # stable
-        k = self.controller.kernel(world) if fused else None
         n_out = self.outputs.shape[1]
-        pieces.append(
-            ("controller", self.controller, k and Stage("controller", (0, n_out), k))
-        )
+        pieces.append(piece("controller", self.controller, "controller",
+                            (0, n_out), ("forward", None)))  # fmt: skip
         for i, actuator in enumerate(self.actuators):
-            k = actuator.kernel(world) if fused else None
             s = self.out_slices[i]
             columns = (s.start or 0, n_out if s.stop is None else s.stop)
-            pieces.append(
-                (f"actuators[{i}]", actuator, k and Stage("actuator", columns, k))
-            )
-        self._plan = _group(pieces, self)
+            pieces.append(piece(f"actuators[{i}]", actuator, "actuator", columns,
+                                ("apply", (actuator, s))))  # fmt: skip
+        self._plan = _group(pieces)
         if len(self._plan) == 1 and self._plan[0][1] == "pass":
             fn, args = self._plan[0][2]
             self.role = self._plan[0][0]
@@ -353,7 +356,7 @@ class ControlStep:
         return outputs
 
 
-def _group(pieces, step: ControlStep) -> list[tuple[str, str, object, list]]:
+def _group(pieces) -> list[tuple[str, str, object, list]]:
     """The plan: runs of consecutive kernels become one composed pass.
     Entries are (role for errors, what to run, its arguments, roles)."""
     plan: list[tuple[str, str, object, list]] = []
@@ -368,20 +371,11 @@ def _group(pieces, step: ControlStep) -> list[tuple[str, str, object, list]]:
             plan.append((role, "pass", compose(stages), [r for r, _, _ in run]))
             run.clear()
 
-    for role, component, stage in pieces:
+    for role, name, stage, (what, arg) in pieces:
         if stage is not None:
-            run.append((role, component.name, stage))
-            continue
-        close()
-        if role == "world":
-            plan.append((role, "sense", None, [role]))
-        elif role.startswith("sensors"):
-            i = int(role[8:-1])
-            plan.append((role, "read", (component, step.views[i]), [role]))
-        elif role == "controller":
-            plan.append((role, "forward", None, [role]))
+            run.append((role, name, stage))
         else:
-            i = int(role[10:-1])
-            plan.append((role, "apply", (component, step.out_slices[i]), [role]))
+            close()
+            plan.append((role, what, arg, [role]))
     close()
     return plan

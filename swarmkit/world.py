@@ -327,10 +327,14 @@ class World(Component):
             self._seen,
         )
 
+    def _sense_args(self) -> tuple:
+        return (self.pos, self._all, *self._grid_args(), self._r_start,
+                self._r_order, self._r_cells, self._r_fresh, self._n_seen,
+                self._cast_args())  # fmt: skip
+
     def sense(self) -> None:
         """Cast every robot's rays against every layer (fills `ray_*`)."""
-        self._robots_grid()
-        self._n_seen[0] = geo.cast_rays(*self._cast_args())
+        geo.sense(*self._sense_args())
 
     def kernel(self) -> Kernel | None:
         """`sense()` as the start of the fused pass (`swarmkit.kernels`):
@@ -342,12 +346,7 @@ class World(Component):
             return None
         # every robot's rays before the first robot's sensors: a robot's
         # kernels may read what it saw, and the cast is one tight loop
-        return Kernel(
-            before=geo.sense,
-            before_args=(self.pos, self._all, *self._grid_args(), self._r_start,
-                         self._r_order, self._r_cells, self._r_fresh,
-                         self._n_seen, self._cast_args()),
-        )  # fmt: skip
+        return Kernel(before=geo.sense, before_args=self._sense_args())
 
     def ray_contacts(self) -> tuple[np.ndarray, np.ndarray]:
         """(robots, robots they see): each ray whose first hit is a robot.
