@@ -16,7 +16,8 @@ between two passes, a NumPy actuator in its scenario position. So a
 third-party component written in plain NumPy costs only its own calls.
 
 The composed function is written as a small Python module into a cache
-folder (``$SWARMKIT_CACHE_DIR`` or ``~/.cache/swarmkit``) and compiled by
+folder (``$SWARMKIT_CACHE_DIR/fused``, else ``fused`` under
+``$XDG_CACHE_HOME/swarmkit`` or ``~/.cache/swarmkit``) and compiled by
 numba with ``cache=True``, so a scenario's combination compiles once per
 machine; the module's name hashes the source files of every kernel, so an
 edited plugin never reuses stale machine code.
@@ -66,8 +67,7 @@ class Kernel:
     updated in place, never replaced, between those calls. A kernel must
     compute what the component's batch method computes for that robot (the
     conformance kit compares the two), and must not depend on the order in
-    which robots are visited, except the world's, which appends its
-    robot-robot contacts in index order.
+    which robots are visited.
 
     `before`, if given, is a `numba.njit` function called once per pass,
     before the first robot, as ``before(*before_args)``; the world casts
