@@ -109,26 +109,95 @@ class RecurrentPerceptron(Controller):
 
 @numba.njit(cache=True)
 def _forward_robot(n, x, y, bias, recurrent, prev, weights):
-    """y = tanh(weights[n] @ [x, 1, prev[n]]) for robot n; prev[n] <- y."""
-    n_sensors = x.shape[0]
+    """y = tanh(weights[n] @ [x, 1, prev[n]]) for robot n; prev[n] <- y.
+
+    Outputs are computed two at a time: two independent sums in one loop
+    run about twice as fast as one after the other (each sum alone waits
+    on its previous addition), and each keeps its own order of additions,
+    so the values are the same as one output at a time. Two outputs (a
+    differential drive alone) is the common case and is written out: no
+    row views, no inner calls (in the fused pass that halves its cost).
+    """
     n_out = y.shape[0]
-    for j in range(n_out):
-        w = weights[n, j]
-        acc = 0.0
-        for i in range(n_sensors):
-            acc += x[i] * w[i]
-        col = n_sensors
-        if bias:
-            acc += w[col]
-            col += 1
-        if recurrent:
-            for r in range(n_out):
-                acc += prev[n, r] * w[col + r]
-        # tanh via exp: same value to ~1e-16, 2-3x faster than libm's tanh
-        y[j] = 1.0 - 2.0 / (math.exp(2.0 * acc) + 1.0)
+    if n_out != 2:
+        _forward_any(n, x, y, bias, recurrent, prev, weights)
+        return
+    m = x.shape[0]
+    a0 = 0.0
+    a1 = 0.0
+    for i in range(m):
+        a0 += x[i] * weights[n, 0, i]
+        a1 += x[i] * weights[n, 1, i]
+    col = m
+    if bias:
+        a0 += weights[n, 0, col]
+        a1 += weights[n, 1, col]
+        col += 1
+    if recurrent:
+        for r in range(2):
+            a0 += prev[n, r] * weights[n, 0, col + r]
+            a1 += prev[n, r] * weights[n, 1, col + r]
+    # tanh via exp: same value to ~1e-16, 2-3x faster than libm's tanh
+    o0 = 1.0 - 2.0 / (math.exp(2.0 * a0) + 1.0)
+    o1 = 1.0 - 2.0 / (math.exp(2.0 * a1) + 1.0)
+    y[0] = o0
+    y[1] = o1
+    if recurrent:
+        prev[n, 0] = o0
+        prev[n, 1] = o1
+
+
+@numba.njit(cache=True)
+def _forward_any(n, x, y, bias, recurrent, prev, weights):
+    n_out = y.shape[0]
+    for j in range(0, n_out - 1, 2):
+        y[j], y[j + 1] = _pair(x, weights[n, j], weights[n, j + 1], bias,
+                               recurrent, prev[n])  # fmt: skip
+    if n_out % 2:
+        y[n_out - 1] = _single(x, weights[n, n_out - 1], bias, recurrent, prev[n])
     if recurrent:
         for j in range(n_out):
             prev[n, j] = y[j]
+
+
+@numba.njit(cache=True, inline="always")
+def _tanh(a):
+    # via exp: same value to ~1e-16, 2-3x faster than libm's tanh
+    return 1.0 - 2.0 / (math.exp(2.0 * a) + 1.0)
+
+
+@numba.njit(cache=True, inline="always")
+def _pair(x, w0, w1, bias, recurrent, prev):
+    a0 = 0.0
+    a1 = 0.0
+    for i in range(x.shape[0]):
+        a0 += x[i] * w0[i]
+        a1 += x[i] * w1[i]
+    col = x.shape[0]
+    if bias:
+        a0 += w0[col]
+        a1 += w1[col]
+        col += 1
+    if recurrent:
+        for r in range(prev.shape[0]):
+            a0 += prev[r] * w0[col + r]
+            a1 += prev[r] * w1[col + r]
+    return _tanh(a0), _tanh(a1)
+
+
+@numba.njit(cache=True, inline="always")
+def _single(x, w, bias, recurrent, prev):
+    acc = 0.0
+    for i in range(x.shape[0]):
+        acc += x[i] * w[i]
+    col = x.shape[0]
+    if bias:
+        acc += w[col]
+        col += 1
+    if recurrent:
+        for r in range(prev.shape[0]):
+            acc += prev[r] * w[col + r]
+    return _tanh(acc)
 
 
 @numba.njit(cache=True)

@@ -78,13 +78,17 @@ def fill_grid(points, mask, x0, y0, cs, gx, gy, start, order, cells):
 
 
 @numba.njit(cache=True)
-def sense(pos, mask, x0, y0, cs, gx, gy, start, order, cells, fresh, count, cast):
-    """A whole step's sensing: the robot grid (`fill_grid`), marked fresh,
-    then `cast_rays(*cast)`, its contact count in `count[0]` (the world's
-    kernel in the fused pass)."""
+def sense(pos, mask, x0, y0, cs, gx, gy, start, order, cells, fresh, near_fresh,
+          count, cast):  # fmt: skip
+    """A whole step's sensing: the robot grid (`fill_grid`), then
+    `cast_rays(*cast)`, its contact count in `count[0]` (the world's kernel
+    in the fused pass). Sets `fresh[0]` (the grid matches the positions)
+    and `near_fresh[0]` (so do the cast's `near` counts: `move_robots` may
+    use them)."""
     fill_grid(pos, mask, x0, y0, cs, gx, gy, start, order, cells)
     fresh[0] = True
     count[0] = cast_rays(*cast)
+    near_fresh[0] = True
 
 
 def wall_cells(segments, x0, y0, cs, gx, gy, margin):
@@ -172,6 +176,7 @@ def cast_rays(
     first_layer,
     seen_by,
     seen,
+    near,
 ):
     """Cast every robot's rays against walls, robots and items.
 
@@ -184,6 +189,9 @@ def cast_rays(
     `first_layer[robot, ray]` (layer index, -1 when nothing is hit).
     The rays whose first hit is a robot are also listed as pairs
     (`seen_by[m]` cast the ray, `seen[m]` was hit), m < the returned count.
+    `near[robot]` counts the other robots within 2 * radius + ray_range and
+    the items within radius + ray_range + item_radius of its centre (what
+    `move_robots` may skip looking for).
     """
     n = pos.shape[0]
     n_rays = ray_cos.shape[0]
@@ -197,6 +205,9 @@ def cast_rays(
     reach_i2 = (radius + ray_range + item_radius) ** 2
     rad_r2 = radius * radius
     rad_i2 = item_radius * item_radius
+    # a wall farther than radius + ray_range from the centre cannot be hit;
+    # the slack keeps rounding from ever skipping a wall the rays would hit
+    reach_w2 = ((radius + ray_range) * (1.0 + 1e-9) + 1e-6) ** 2
     n_seen = 0
     for i in range(n):
         px = pos[i, 0]
@@ -212,6 +223,8 @@ def cast_rays(
         cell = cy * gx + cx
         for idx in range(w_start[cell], w_start[cell + 1]):
             w = w_list[idx]
+            if _seg_dist2(px, py, segments, w) > reach_w2:
+                continue
             ax = segments[w, 0]
             ay = segments[w, 1]
             ex = segments[w, 2] - ax
@@ -234,21 +247,25 @@ def cast_rays(
         # robots (layer 1) and items (layer 2) are written out separately on
         # purpose: choosing arrays inside the loop costs a reference-count
         # update per assignment, which dominated this kernel
+        near_r = 0
+        near_i = 0
         for ny in range(max(cy - 1, 0), min(cy + 2, gy)):
             row = ny * gx
             for idx in range(r_start[row + x_lo], r_start[row + x_hi + 1]):
                 j = r_order[idx]
                 if j != i:
                     # fmt: off
-                    _disc(pos[j, 0] - px, pos[j, 1] - py, reach_r2, rad_r2, radius,
-                          ux, uy, half, ld, lh, 1, j)
+                    near_r += _disc(pos[j, 0] - px, pos[j, 1] - py, reach_r2, rad_r2,
+                                    radius, ux, uy, half, ld, lh, 1, j)
                     # fmt: on
             for idx in range(i_start[row + x_lo], i_start[row + x_hi + 1]):
                 j = i_order[idx]
                 # fmt: off
-                _disc(item_pos[j, 0] - px, item_pos[j, 1] - py, reach_i2, rad_i2,
-                      radius, ux, uy, half, ld, lh, 2, j)
+                near_i += _disc(item_pos[j, 0] - px, item_pos[j, 1] - py, reach_i2,
+                                rad_i2, radius, ux, uy, half, ld, lh, 2, j)
                 # fmt: on
+        near[i, 0] = near_r
+        near[i, 1] = near_i
         for k in range(n_rays):
             best = ray_range
             first = -1
@@ -269,10 +286,11 @@ def cast_rays(
 
 @numba.njit(cache=True, inline="always")
 def _disc(wx, wy, reach2, rr, radius, ux, uy, half, ld, lh, layer, j):
-    """Intersect the rays with one disc at offset (wx, wy), radius sqrt(rr)."""
+    """Intersect the rays with one disc at offset (wx, wy), radius sqrt(rr);
+    1 if the disc is within reach (reach2 is squared), else 0."""
     d2 = wx * wx + wy * wy
     if d2 > reach2:
-        return
+        return 0
     for k in range(half):
         t = wx * ux[k] + wy * uy[k]
         perp2 = d2 - t * t
@@ -289,6 +307,7 @@ def _disc(wx, wy, reach2, rr, radius, ux, uy, half, ld, lh, layer, j):
             if d < ld[layer, k + half]:
                 ld[layer, k + half] = d
                 lh[layer, k + half] = j
+    return 1
 
 
 @numba.njit(cache=True)
@@ -318,6 +337,10 @@ def move_robots(
     actual_speed,
     collided,
     on_item,
+    near,
+    near_fresh,
+    robot_reach,
+    item_reach,
 ):
     """Turn, then move every robot in index order, resolving collisions.
 
@@ -331,6 +354,11 @@ def move_robots(
 
     The grids are those of the step's start; cells must be at least
     2 * radius + 2 * max speed wide, so a robot that moved is still found.
+
+    With `near_fresh` True, `near` is the ray cast's count at these
+    positions of the robots within `robot_reach` and the items within
+    `item_reach` of each robot (`cast_rays`): a robot with none near skips
+    looking for what it could not reach this step (same result, less work).
     """
     n = pos.shape[0]
     two_pi = 2.0 * math.pi
@@ -339,9 +367,26 @@ def move_robots(
     ri = (radius + item_radius) ** 2 if item_radius > 0.0 else -1.0
     r2 = radius * radius
     fp2 = item_footprint * item_footprint
+    # Robot i can touch robot j this step only if their start positions are
+    # closer than 2 r + |v_i| + |v_j|, and an item only within
+    # max(r + item radius, footprint) + |v_i|: with nothing that near at
+    # the start (the cast counted), the grid scans can find nothing.
+    use_near = near_fresh[0]
+    v_max = 0.0
+    if use_near:
+        for j in range(n):
+            v_max = max(v_max, abs(speed[j]))
+    item_touch = max(radius + item_radius if item_radius > 0.0 else 0.0,
+                     item_footprint)  # fmt: skip
+    slack = 1e-6 * (1.0 + robot_reach + item_reach)  # rounding never matters
     for i in range(n):
         actual_speed[i] = 0.0
         collided[i] = False
+        v_i = abs(speed[i])
+        scan_r = not (use_near and near[i, 0] == 0
+                      and 2.0 * radius + v_i + v_max + slack < robot_reach)  # fmt: skip
+        scan_i = not (use_near and near[i, 1] == 0
+                      and item_touch + v_i + slack < item_reach)  # fmt: skip
         if active[i]:  # inactive robots stand still
             h = heading[i] + turn[i]
             while h >= math.pi:
@@ -366,22 +411,25 @@ def move_robots(
                 x_lo = max(cx - 1, 0)
                 x_hi = min(cx + 1, gx - 1)
                 ny = max(cy - 1, 0)
-                while not blocked and ny < min(cy + 2, gy):
+                y_end = min(cy + 2, gy) if (scan_r or scan_i) else ny
+                while not blocked and ny < y_end:
                     row = ny * gx
-                    for idx in range(r_start[row + x_lo], r_start[row + x_hi + 1]):
-                        j = r_order[idx]
-                        dx = pos[j, 0] - x
-                        dy = pos[j, 1] - y
-                        if j != i and dx * dx + dy * dy < rr:
-                            blocked = True
-                            break
-                    for idx in range(i_start[row + x_lo], i_start[row + x_hi + 1]):
-                        j = i_order[idx]
-                        dx = item_pos[j, 0] - x
-                        dy = item_pos[j, 1] - y
-                        if item_active[j] and dx * dx + dy * dy < ri:
-                            blocked = True
-                            break
+                    if scan_r:
+                        for idx in range(r_start[row + x_lo], r_start[row + x_hi + 1]):
+                            j = r_order[idx]
+                            dx = pos[j, 0] - x
+                            dy = pos[j, 1] - y
+                            if j != i and dx * dx + dy * dy < rr:
+                                blocked = True
+                                break
+                    if scan_i:
+                        for idx in range(i_start[row + x_lo], i_start[row + x_hi + 1]):
+                            j = i_order[idx]
+                            dx = item_pos[j, 0] - x
+                            dy = item_pos[j, 1] - y
+                            if item_active[j] and dx * dx + dy * dy < ri:
+                                blocked = True
+                                break
                     ny += 1
                 if not blocked:
                     pos[i, 0] = x
@@ -393,6 +441,9 @@ def move_robots(
                     v = v - math.copysign(1.0, v)
                 else:
                     break
+        if not scan_i:
+            on_item[i] = -1
+            continue
         _footprint(
             i,
             pos,

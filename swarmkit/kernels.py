@@ -161,6 +161,9 @@ def _source(stages: list[Stage], layout: tuple, n_args: int):
 
 
 def _compile(stages: list[Stage], layout: tuple, n_args: int) -> Callable:
+    # Per-robot kernels are compiled into the loop itself (numba's
+    # inline="always"): a call per robot and kernel with row views costs
+    # tens of nanoseconds, more than a small kernel's own work.
     loop, names = _source(stages, layout, n_args)
     imports = []
     importable = True
@@ -169,12 +172,19 @@ def _compile(stages: list[Stage], layout: tuple, n_args: int) -> Callable:
         if module is None:
             importable = False
             break
-        imports.append(f"from {module} import {qualname} as {name}")
+        if name.startswith("k") and hasattr(fn, "py_func"):
+            imports.append(f"from {module} import {qualname} as _{name}")
+            imports.append(f'{name} = numba.njit(inline="always")(_{name}.py_func)')
+        else:
+            imports.append(f"from {module} import {qualname} as {name}")
 
     if not importable:  # e.g. a kernel defined in a function: no disk cache
         import numba
 
-        namespace: dict[str, Any] = dict(names)
+        namespace: dict[str, Any] = {
+            name: _inlined(fn) if name.startswith("k") else fn
+            for name, fn in names.items()
+        }
         exec(compile(loop, "<swarmkit fused pass>", "exec"), namespace)
         return numba.njit(namespace["fused_pass"])
     source = (
@@ -182,6 +192,14 @@ def _compile(stages: list[Stage], layout: tuple, n_args: int) -> Callable:
         "import numba\n" + "\n".join(imports) + "\n\n\n@numba.njit(cache=True)\n" + loop
     )
     return _load(source, names).fused_pass
+
+
+def _inlined(fn: Callable) -> Callable:
+    """`fn` compiled to be inlined where it is called (when it is numba's)."""
+    import numba
+
+    py = getattr(fn, "py_func", None)
+    return fn if py is None else numba.njit(inline="always")(py)
 
 
 def _where(fn: Callable) -> tuple[str | None, str]:

@@ -98,7 +98,7 @@ class World(Component):
     max_placement_tries = 1000
     #: the move kernel's arguments, built at reset from arrays that are
     #: only ever updated in place
-    transient = frozenset({"_move_head", "_move_tail"})
+    transient = frozenset({"_move_head", "_move_tail", "_near", "_near_fresh"})
 
     # -- what an arena plugin provides ------------------------------------
     def segments(self) -> np.ndarray:
@@ -151,6 +151,8 @@ class World(Component):
         self._seen_by = np.zeros(n_robots * self.n_rays, np.int64)
         self._seen = np.zeros(n_robots * self.n_rays, np.int64)
         self._n_seen = np.zeros(1, np.int64)  # an array: the fused pass counts
+        #: per robot: other robots and items the cast found within reach
+        self._near = np.zeros((n_robots, 2), np.int64)
         self.item_pos = np.zeros((items.count, 2))
         self.item_active = np.zeros(items.count, bool)
         self.item_timer = np.zeros(items.count, np.int64)
@@ -190,6 +192,10 @@ class World(Component):
         self._r_cells = np.zeros(self.n, np.int64)
         #: [0] is True while the robot grid matches the positions
         self._r_fresh = np.zeros(1, np.bool_)
+        #: [0] is True while the cast's `_near` counts match the positions
+        #: (set by sensing, cleared by moves; not saved: a resumed run senses
+        #: before it moves)
+        self._near_fresh = np.zeros(1, np.bool_)
         m = len(self.item_pos)
         self._i_start = np.zeros(cells, np.int64)
         self._i_order = np.zeros(m, np.int64)
@@ -201,7 +207,9 @@ class World(Component):
             self.item_active, self.item_radius if self.item_solid else 0.0,
             self.item_footprint, self._i_start, self._i_order, self._segments,
             self._w_start, self._w_list, *self._grid_args(), self.speed,
-            self.collided, self.on_item,
+            self.collided, self.on_item, self._near, self._near_fresh,
+            2.0 * self.radius + self.ray_range,
+            self.radius + self.ray_range + self.item_radius,
         )  # fmt: skip
         self.heading[:] = self.rng.uniform(-math.pi, math.pi, self.n)
         self._place_robots()
@@ -325,12 +333,13 @@ class World(Component):
             self.ray_first_layer,
             self._seen_by,
             self._seen,
+            self._near,
         )
 
     def _sense_args(self) -> tuple:
         return (self.pos, self._all, *self._grid_args(), self._r_start,
-                self._r_order, self._r_cells, self._r_fresh, self._n_seen,
-                self._cast_args())  # fmt: skip
+                self._r_order, self._r_cells, self._r_fresh, self._near_fresh,
+                self._n_seen, self._cast_args())  # fmt: skip
 
     def sense(self) -> None:
         """Cast every robot's rays against every layer (fills `ray_*`)."""
@@ -367,6 +376,7 @@ class World(Component):
         mask = self._all if active is None else active
         geo.move_robots(*self._move_head, mask, *self._move_tail)
         self._r_fresh[0] = False  # robots moved: the grid is stale
+        self._near_fresh[0] = False
 
     def robot_pairs(self, radius: float) -> tuple[np.ndarray, np.ndarray]:
         """All ordered pairs (i, j), i != j, with centres closer than `radius`."""

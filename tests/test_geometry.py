@@ -29,7 +29,7 @@ points = st.lists(st.tuples(coords, coords), min_size=1, max_size=25)
 segments = st.lists(st.tuples(coords, coords, coords, coords), min_size=0, max_size=5)
 
 
-def _cast(pos, heading, items, segs, fused=False, side=SIDE):
+def _cast(pos, heading, items, segs, fused=False, side=SIDE, near_counts=False):
     """The ray cast of every robot: by `cast_rays` on a grid built here, or
     (fused) as the fused pass runs it: the world's kernel, `geo.sense`."""
     segs = np.array(segs, np.float64).reshape(-1, 4)
@@ -43,10 +43,12 @@ def _cast(pos, heading, items, segs, fused=False, side=SIDE):
     fl = np.zeros((n, 8), np.int8)
     seen_by = np.zeros(n * 8, np.int64)
     seen = np.zeros(n * 8, np.int64)
+    near = np.zeros((n, 2), np.int64)
     cos, sin = geo.ray_directions(8)
     if fused:
-        return _cast_fused(pos, heading, items, segs, i_start, i_order, w_start,
-                           w_list, g, dist, hit, fd, fl, seen_by, seen)  # fmt: skip
+        return _cast_fused(pos, heading, items, segs, i_start, i_order,
+                           w_start, w_list, g, dist, hit, fd, fl, seen_by, seen,
+                           near)  # fmt: skip
     count = geo.cast_rays(
         pos,
         heading,
@@ -70,28 +72,32 @@ def _cast(pos, heading, items, segs, fused=False, side=SIDE):
         fl,
         seen_by,
         seen,
+        near,
     )
+    if near_counts:
+        return dist, hit, fd, fl, seen_by[:count], seen[:count], segs, near
     return dist, hit, fd, fl, seen_by[:count], seen[:count], segs
 
 
 def _cast_fused(pos, heading, items, segs, i_start, i_order, w_start, w_list, g,
-                dist, hit, fd, fl, seen_by, seen):  # fmt: skip
+                dist, hit, fd, fl, seen_by, seen, near):  # fmt: skip
     n = len(pos)
     r_start = np.zeros(g[3] * g[4] + 1, np.int64)
     r_order, r_cells = np.zeros(n, np.int64), np.zeros(n, np.int64)
     fresh, count = np.zeros(1, np.bool_), np.full(1, 99, np.int64)
+    near_fresh = np.zeros(1, np.bool_)
     cos, sin = geo.ray_directions(8)
     cast = (pos, heading, RADIUS, cos, sin, RANGE, r_start, r_order, items, ITEM_R,
             i_start, i_order, segs, w_start, w_list, *g, dist, hit, fd, fl,
-            seen_by, seen)  # fmt: skip
+            seen_by, seen, near)  # fmt: skip
     kernel = Kernel(
         before=geo.sense,
         before_args=(pos, np.ones(n, bool), *g, r_start, r_order, r_cells, fresh,
-                     count, cast),
+                     near_fresh, count, cast),
     )  # fmt: skip
     fn, args = compose([Stage("world", (0, 0), kernel)])
     fn(n, np.zeros((n, 0)), np.zeros((n, 0)), *args)
-    assert fresh[0]
+    assert fresh[0] and near_fresh[0]
     m = count[0]
     return dist, hit, fd, fl, seen_by[:m], seen[:m], segs
 
@@ -168,7 +174,9 @@ def test_ray_hits_wall_at_known_distance():
     assert (fd[0, 1:] == RANGE).all()
 
 
-def _move(pos, heading, speed, turn, items, segs):
+def _move(pos, heading, speed, turn, items, segs, near=None, item_r=ITEM_R):
+    """`move_robots` on grids built here; with `near` (the cast's counts at
+    these positions) the move may use them, as after a step's sensing."""
     segs = np.array(segs, np.float64).reshape(-1, 4)
     r_start, r_order, g = _grid(pos)
     i_start, i_order, _ = _grid(items)
@@ -187,7 +195,7 @@ def _move(pos, heading, speed, turn, items, segs):
         r_order,
         items,
         np.ones(len(items), bool),
-        ITEM_R,
+        item_r,
         12.0,
         i_start,
         i_order,
@@ -198,6 +206,10 @@ def _move(pos, heading, speed, turn, items, segs):
         actual,
         collided,
         on_item,
+        np.zeros((n, 2), np.int64) if near is None else near,
+        np.array([near is not None]),
+        2 * RADIUS + RANGE,
+        RADIUS + RANGE + ITEM_R,
     )
     return actual, collided, on_item
 
@@ -257,6 +269,60 @@ def test_moves_never_create_overlaps(raw, speeds, turns, raw_items):
     for i in range(n):
         near = np.flatnonzero(dr[i] < 12.0)
         assert (on_item[i] in near) if len(near) else on_item[i] == -1
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    points,
+    points,
+    segments,
+    st.lists(st.floats(-12, 12), min_size=25),
+    st.lists(st.floats(-0.5, 0.5), min_size=25),
+    st.booleans(),
+)
+def test_a_move_after_sensing_skips_only_what_it_could_not_reach(
+    raw, raw_items, segs, speeds, turns, solid
+):
+    # speeds up to 12 px/step: some robots are too fast for the cast's
+    # counts to vouch for them and must scan the grid as before
+    pos = _non_overlapping(raw, 2 * RADIUS)
+    items = _apart(_non_overlapping(raw_items, 2 * 12.0), pos, RADIUS + ITEM_R)
+    n = len(pos)
+    heading = np.array(turns[:n]) * 6
+    *_, near = _cast(pos, heading, items, segs, near_counts=True)
+    item_r = ITEM_R if solid else 0.0
+    out = []
+    for counts in (None, near):
+        p, h = pos.copy(), heading.copy()
+        moved = _move(p, h, np.array(speeds[:n]), np.array(turns[:n]), items,
+                      segs, counts, item_r)  # fmt: skip
+        out.append((p, h, *moved))
+    for full, skipping in zip(*out, strict=True):
+        np.testing.assert_array_equal(full, skipping)
+    # the counts are what they say: other robots and items within reach
+    d = _dist(pos, pos)
+    np.fill_diagonal(d, np.inf)
+    assert (near[:, 0] == (d <= 2 * RADIUS + RANGE).sum(1)).all()
+    assert (near[:, 1] == (_dist(pos, items) <= RADIUS + RANGE + ITEM_R).sum(1)).all()
+
+
+def test_robots_out_of_the_casts_reach_still_collide_when_fast():
+    # 34 px apart (the cast counts robots within 32), driving at each other
+    # at 12 px/step: the second robot must still see the first and stop;
+    # a robot at 25 px/step must still find the item it would run onto
+    pos = np.array([[50.0, 100.0], [84.0, 100.0], [150.0, 60.0]])
+    heading = np.array([0.0, math.pi, 0.0])
+    items = np.array([[182.0, 60.0]])  # 32 px ahead of robot 2: out of reach
+    *_, near = _cast(pos, heading, items, [], near_counts=True)
+    assert near.tolist() == [[0, 0], [0, 0], [0, 0]]
+    speed = np.array([12.0, 12.0, 25.0])
+    for counts in (None, near):
+        p = pos.copy()
+        actual, collided, on_item = _move(p, heading.copy(), speed, np.zeros(3),
+                                          items, [], counts)  # fmt: skip
+        assert np.hypot(*(p[0] - p[1])) >= 2 * RADIUS
+        assert collided.tolist() == [False, True, True]
+        assert actual[2] == 0.0 and on_item[2] == -1  # 7 px, then 8: blocked
 
 
 @settings(max_examples=100, deadline=None)

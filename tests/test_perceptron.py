@@ -33,17 +33,26 @@ def reference(genome, inputs_seq, n_out=2):
 
 @settings(max_examples=60, deadline=None)
 @given(
-    hnp.arrays(np.float64, (3, 38), elements=st.floats(-5, 5)),
+    st.integers(1, 4).flatmap(
+        lambda n_out: st.tuples(
+            st.just(n_out),
+            hnp.arrays(
+                np.float64, (3, (16 + 1 + n_out) * n_out), elements=st.floats(-5, 5)
+            ),
+        )
+    ),  # fmt: skip
     hnp.arrays(np.float64, (4, 3, 16), elements=st.floats(0, 1)),
 )
-def test_batched_forward_equals_per_robot_reference(genomes, inputs):
+def test_batched_forward_equals_per_robot_reference(layout, inputs):
+    # two outputs take a written-out path, any other count the general one
+    n_out, genomes = layout
     net = RecurrentPerceptron(PerceptronParams(), np.random.default_rng(0))
-    net.setup(3, 16, 2)
+    net.setup(3, 16, n_out)
     net.load(np.arange(3), genomes)
-    batched = np.array([net.forward(x).copy() for x in inputs])  # (steps, robots, 2)
+    batched = np.array([net.forward(x).copy() for x in inputs])  # (steps, robots, out)
     for r in range(3):
         np.testing.assert_allclose(
-            batched[:, r], reference(genomes[r], inputs[:, r]), atol=1e-12
+            batched[:, r], reference(genomes[r], inputs[:, r], n_out), atol=1e-12
         )
 
 
