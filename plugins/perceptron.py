@@ -119,6 +119,9 @@ def _forward_robot(n, x, y, bias, recurrent, prev, weights):
     row views, no inner calls (in the fused pass that halves its cost).
     """
     n_out = y.shape[0]
+    if n_out == 3:
+        _three(n, x, y, bias, recurrent, prev, weights)
+        return
     if n_out != 2:
         _forward_any(n, x, y, bias, recurrent, prev, weights)
         return
@@ -145,6 +148,41 @@ def _forward_robot(n, x, y, bias, recurrent, prev, weights):
     if recurrent:
         prev[n, 0] = o0
         prev[n, 1] = o1
+
+
+@numba.njit(cache=True)
+def _three(n, x, y, bias, recurrent, prev, weights):
+    """`_forward_robot` for three outputs (a drive and an LED), written out."""
+    m = x.shape[0]
+    a0 = 0.0
+    a1 = 0.0
+    a2 = 0.0
+    for i in range(m):
+        xi = x[i]
+        a0 += xi * weights[n, 0, i]
+        a1 += xi * weights[n, 1, i]
+        a2 += xi * weights[n, 2, i]
+    col = m
+    if bias:
+        a0 += weights[n, 0, col]
+        a1 += weights[n, 1, col]
+        a2 += weights[n, 2, col]
+        col += 1
+    if recurrent:
+        for r in range(3):
+            a0 += prev[n, r] * weights[n, 0, col + r]
+            a1 += prev[n, r] * weights[n, 1, col + r]
+            a2 += prev[n, r] * weights[n, 2, col + r]
+    o0 = _tanh(a0)
+    o1 = _tanh(a1)
+    o2 = _tanh(a2)
+    y[0] = o0
+    y[1] = o1
+    y[2] = o2
+    if recurrent:
+        prev[n, 0] = o0
+        prev[n, 1] = o1
+        prev[n, 2] = o2
 
 
 @numba.njit(cache=True)
