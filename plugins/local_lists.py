@@ -44,6 +44,8 @@ class LocalLists:
         self.extra: list[dict[int, tuple[float, np.ndarray]]] = [{} for _ in range(n)]
         self.genome: dict[int, np.ndarray] = {}  # genomes of current entries
         self.capacity = capacity
+        self._new_r = np.empty(0, np.int64)  # `deliver`'s scratch
+        self._new_s = np.empty(0, np.int64)
 
     def receive(self, receivers, senders, gids, fitness, genomes) -> None:
         """Store (gid, fitness) sent by `senders` to `receivers` (arrays)."""
@@ -51,8 +53,33 @@ class LocalLists:
             self.sender, self.gid, self.fitness, self.fill,
             receivers, senders, gids, fitness,
         )  # fmt: skip
+        self._receive_new(receivers[new], senders[new], gids[new], fitness[new],
+                          genomes)  # fmt: skip
+
+    def deliver(self, senders, receivers, broadcasting, storing, ids, fitness,
+                genomes) -> None:  # fmt: skip
+        """`receive` of what each broadcasting sender's genome (`ids`,
+        `fitness`, `genomes` per robot) tells each storing receiver: one
+        pass filters the pairs and refreshes the entries already held, so a
+        step where robots only hear again what they hold costs one call."""
+        n = senders.shape[0]
+        if len(self._new_r) < n:
+            self._new_r = np.empty(2 * n, np.int64)
+            self._new_s = np.empty(2 * n, np.int64)
+        m = _deliver(
+            senders, receivers, broadcasting, storing, ids, fitness,
+            self.sender, self.gid, self.fitness, self.fill, self._new_r, self._new_s,
+        )  # fmt: skip
+        if m:
+            sent = self._new_s[:m]
+            self._receive_new(self._new_r[:m], sent, ids[sent], fitness[sent],
+                              genomes)  # fmt: skip
+
+    def _receive_new(self, receivers, senders, gids, fitness, genomes) -> None:
+        """The pairs the slot pass did not refresh, in order: refreshes of
+        overflow entries, then new entries (the capacity rule applies)."""
         rest = []
-        for m in new.tolist():  # refreshes of overflow entries, as the pass did
+        for m in range(len(receivers)):
             r, s = int(receivers[m]), int(senders[m])
             held = self.overflow[r].get(s)
             if held is not None and held[0] == gids[m]:
@@ -231,6 +258,32 @@ def _slot_of(sender, fill, r, s):
         if sender[r, k] == s:
             return k
     return -1
+
+
+@numba.njit(cache=True)
+def _deliver(senders, receivers, broadcasting, storing, ids, fitness, sender, gid,
+             fit, fill, new_r, new_s):  # fmt: skip
+    """The pairs whose sender broadcasts and receiver stores, refreshed in
+    the slots when held (as `_refresh`); the others go to new_r/new_s, in
+    order, and their number is returned."""
+    m = 0
+    for p in range(senders.shape[0]):
+        s = senders[p]
+        r = receivers[p]
+        if not (broadcasting[s] and storing[r]):
+            continue
+        held = False
+        for k in range(fill[r]):
+            if sender[r, k] == s:
+                if gid[r, k] == ids[s]:
+                    fit[r, k] = fitness[s]
+                    held = True
+                break
+        if not held:
+            new_r[m] = r
+            new_s[m] = s
+            m += 1
+    return m
 
 
 @numba.njit(cache=True)

@@ -42,7 +42,6 @@ from __future__ import annotations
 from typing import Literal
 
 import attrs
-import numba
 import numpy as np
 
 from swarmkit import (
@@ -246,16 +245,8 @@ class EmbodiedEvolution(Strategy):
         # the task rewards active (evaluating) robots only
         self.fitness += rewards
         if len(senders):
-            ok = _deliverable(senders, receivers, self.broadcasting, self.storing)
-            if len(ok):
-                sent = senders[ok]
-                self.lists.receive(
-                    receivers[ok],
-                    sent,
-                    self.ids[sent],
-                    self.fitness[sent],
-                    self.genomes,
-                )
+            self.lists.deliver(senders, receivers, self.broadcasting, self.storing,
+                               self.ids, self.fitness, self.genomes)  # fmt: skip
         if step < self._next_due:
             return _NOTHING
         due = np.flatnonzero(self.deadline <= step)
@@ -441,18 +432,6 @@ def _selections(run) -> np.ndarray | None:
     if rows.ndim != 2 or rows.shape[1] != len(SELECTION_COLUMNS):
         raise ValueError(f"/plugins/{OUTPUT_GROUP}/selections has shape {rows.shape}")
     return rows
-
-
-@numba.njit(cache=True)
-def _deliverable(senders, receivers, broadcasting, storing):
-    """Indices of the pairs whose sender broadcasts and receiver stores."""
-    ok = np.empty(senders.shape[0], np.int64)
-    m = 0
-    for p in range(senders.shape[0]):
-        if broadcasting[senders[p]] and storing[receivers[p]]:
-            ok[m] = p
-            m += 1
-    return ok[:m]
 
 
 class VanillaEE(EmbodiedEvolution):

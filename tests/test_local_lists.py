@@ -88,3 +88,42 @@ def test_memory_is_linear_in_the_swarm_size():
         assert held[-1] == LocalLists.memory_estimate(n)
     assert held[2] / held[0] == 100  # the N x N layout: 10,000
     assert held[2] < 100 * 2**20  # under 100 MiB at N = 100,000
+
+
+@st.composite
+def broadcasts(draw):
+    """Steps of a swarm: each robot's genome version and fitness, who
+    broadcasts and who stores, and the contact pairs (receiver, sender)."""
+    n = draw(st.integers(2, 7))
+    robot = st.integers(0, n - 1)
+    flags = st.lists(st.booleans(), min_size=n, max_size=n)
+    step = st.tuples(
+        st.lists(st.integers(0, 2), min_size=n, max_size=n),
+        st.lists(st.sampled_from([0.0, 1.0, 2.5]), min_size=n, max_size=n),
+        flags,
+        flags,
+        st.lists(st.tuples(robot, robot), max_size=12),
+    )
+    slots, capacity = draw(st.integers(1, 3)), draw(st.integers(1, 6))
+    return n, slots, capacity, draw(st.lists(step, min_size=1, max_size=15))
+
+
+@settings(max_examples=120, deadline=None)
+@given(broadcasts())
+def test_delivering_a_step_is_filtering_then_receiving(history):
+    # deliver(): the strategy's one-pass path (filter, refresh, then the
+    # rest), against the plain filter-and-receive on the N x N oracle
+    n, slots, capacity, steps = history
+    new, old = LocalLists(n, capacity, slots=slots), NxNLocalLists(n, capacity)
+    genomes = [np.full(2, float(s)) for s in range(n)]
+    for versions, fitness, broadcasting, storing, pairs in steps:
+        ids = 10 * np.arange(n) + np.array(versions)
+        fitness = np.array(fitness)
+        broadcasting, storing = np.array(broadcasting), np.array(storing)
+        receivers = np.array([p[0] for p in pairs], np.int64)
+        senders = np.array([p[1] for p in pairs], np.int64)
+        new.deliver(senders, receivers, broadcasting, storing, ids, fitness, genomes)
+        ok = broadcasting[senders] & storing[receivers] if len(pairs) else []
+        sent = senders[ok]
+        old.receive(receivers[ok], sent, ids[sent], fitness[sent], genomes)
+        same_lists(new, old, n)
