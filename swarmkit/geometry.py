@@ -636,6 +636,52 @@ def first_free_indexed(
 
 
 @numba.njit(cache=True)
+def place_items(
+    items, q, t, draws, b, n_batches, batch, placed, n_placed, clearance,
+    robots, robot_mask, robot_radius, r_start, r_order, r_recent,
+    item_pos, item_active, i_start, i_order,
+    segments, w_start, w_list, wall_margin,
+    x0, y0, cs, gx, gy,
+):  # fmt: skip
+    """Place `items[q:]` in order, each at the first free candidate of the
+    next batches of `draws` (`batch` rows each, from batch `b` on; at most
+    `n_batches` per item, `t` of them already used by `items[q]`): the
+    same positions as `first_free_indexed` item by item, the items placed
+    here counting as obstacles for the next (`placed[:n_placed]`). An item
+    without a free candidate stays inactive. Returns (q, t, b, n_placed)
+    where it stopped: q == len(items) when done, else the draws ran out.
+    """
+    n_drawn = draws.shape[0] // batch
+    while q < items.shape[0]:
+        j = items[q]
+        while t < n_batches:
+            if b == n_drawn:
+                return q, t, b, n_placed
+            candidates = draws[b * batch : (b + 1) * batch]
+            b += 1
+            t += 1
+            # fmt: off
+            c = first_free_indexed(
+                candidates, clearance,
+                robots, robot_mask, robot_radius, r_start, r_order, r_recent,
+                item_pos, item_active, clearance, i_start, i_order,
+                placed[:n_placed], segments, w_start, w_list, wall_margin,
+                x0, y0, cs, gx, gy,
+            )
+            # fmt: on
+            if c >= 0:
+                item_pos[j, 0] = candidates[c, 0]
+                item_pos[j, 1] = candidates[c, 1]
+                item_active[j] = True
+                placed[n_placed] = j
+                n_placed += 1
+                break
+        q += 1
+        t = 0
+    return q, t, b, n_placed
+
+
+@numba.njit(cache=True)
 def _overlaps_linked(x, y, reach2, points, head, nxt, k, x0, y0, cs, gx, gy):
     """Whether a point of the cell lists within k cells lies closer than
     sqrt(reach2) to (x, y)."""

@@ -98,7 +98,9 @@ class World(Component):
     max_placement_tries = 1000
     #: the move kernel's arguments, built at reset from arrays that are
     #: only ever updated in place
-    transient = frozenset({"_move_head", "_move_tail", "_near", "_near_fresh"})
+    transient = frozenset(
+        {"_move_head", "_move_tail", "_near", "_near_fresh", "_no_recent"}
+    )
 
     # -- what an arena plugin provides ------------------------------------
     def segments(self) -> np.ndarray:
@@ -196,6 +198,7 @@ class World(Component):
         #: (set by sensing, cleared by moves; not saved: a resumed run senses
         #: before it moves)
         self._near_fresh = np.zeros(1, np.bool_)
+        self._no_recent = np.zeros(0, np.int64)  # placements: no robot placed since
         m = len(self.item_pos)
         self._i_start = np.zeros(cells, np.int64)
         self._i_order = np.zeros(m, np.int64)
@@ -285,16 +288,36 @@ class World(Component):
         return True
 
     def _replace_items(self, items) -> None:
-        """Place `items` (inactive now) anew, during a run."""
+        """Place `items` (inactive now) anew, during a run.
+
+        Each item takes the first free candidate of the next batch of
+        `sample_points`, batch after batch, as `_place_item` would; the
+        batches are drawn one per item left (each item takes at least one,
+        so the generator is never ahead of that order) and searched in one
+        numba call.
+        """
+        items = np.asarray(items, np.int64)
+        if len(items) == 0:
+            return
         if not self._r_fresh[0]:
             self._robots_grid()  # robots moved since sensing
-        robots = (self._all, self._r_start, self._r_order, np.zeros(0, np.int64))
-        placed: list[int] = []
-        for j in items:
-            recent = np.array(placed, np.int64)
-            index = (self.item_active, self._i_start, self._i_order, recent)
-            if self._place_item(int(j), robots, index):
-                placed.append(int(j))
+        batch = self.placement_batch
+        n_batches = len(range(0, self.max_placement_tries, batch))
+        placed = np.empty(len(items), np.int64)
+        q = t = n_placed = 0
+        while q < len(items):
+            draws = np.concatenate([
+                np.ascontiguousarray(self.sample_points(batch, self.rng), np.float64)
+                for _ in range(len(items) - q)
+            ])  # fmt: skip
+            q, t, _, n_placed = geo.place_items(
+                items, q, t, draws, 0, n_batches, batch, placed, n_placed,
+                max(self.item_radius, self.item_footprint),
+                self.pos, self._all, self.radius, self._r_start, self._r_order,
+                self._no_recent, self.item_pos, self.item_active, self._i_start,
+                self._i_order, self._segments, self._w_start, self._w_list,
+                self._wall_margin, *self._grid_args(),
+            )  # fmt: skip
 
     # -- per-step queries --------------------------------------------------
     def _grid_args(self):

@@ -443,3 +443,45 @@ def test_the_little_environment_layout_has_thick_walls_and_a_frame():
         assert np.allclose(d, width)  # half the width x 2, each side
         length = np.hypot(x2 - x1, y2 - y1) * 2
         assert np.isclose(np.hypot(*(sides[0, 2:] - sides[0, :2])), length)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 12), st.integers(1, 4))
+def test_replacing_collected_items_in_one_call_is_placing_them_one_by_one(
+    seed, k, batch
+):
+    # a crowded arena (small batches, few tries) so batches fail and some
+    # items find no place: the same places, and the generator in step
+    from swarmkit import testing
+
+    scenario = testing.small_scenario(
+        robot__count=10, world__items__count=22, scenario__seed=seed % 1000
+    )
+    world = testing.build_run(scenario).world
+    world.placement_batch = batch
+    world.max_placement_tries = 3 * batch
+    rng = np.random.default_rng(seed)
+    world.pos += rng.uniform(-3, 3, world.pos.shape)  # robots moved: stale grid
+    world._r_fresh[0] = False
+    taken = rng.choice(len(world.item_pos), size=k, replace=False)
+    world.item_active[taken] = False
+    before = (world.item_pos.copy(), world.item_active.copy(),
+              world.rng.bit_generator.state)  # fmt: skip
+
+    world._replace_items(taken)
+    batched = (world.item_pos.copy(), world.item_active.copy(),
+               world.rng.bit_generator.state)  # fmt: skip
+
+    world.item_pos[:], world.item_active[:] = before[0], before[1]
+    world.rng.bit_generator.state = before[2]
+    world._robots_grid()
+    robots = (world._all, world._r_start, world._r_order, np.zeros(0, np.int64))
+    placed = []
+    for j in taken:  # the placement of one item at a time, as it was
+        index = (world.item_active, world._i_start, world._i_order,
+                 np.array(placed, np.int64))  # fmt: skip
+        if world._place_item(int(j), robots, index):
+            placed.append(int(j))
+    assert np.array_equal(world.item_pos, batched[0])
+    assert np.array_equal(world.item_active, batched[1])
+    assert world.rng.bit_generator.state == batched[2]
