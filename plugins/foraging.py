@@ -126,6 +126,55 @@ class ItemCollection(Task):
 
 
 @numba.njit(cache=True)
+def _collaborative(on_item, active, led, colour, min_robots, present, matching,
+                   taken, rewards):  # fmt: skip
+    """One step of the collaborative rule over the active robots' footprint
+    contacts. Returns (contacts, possible, m, winners): with fewer contacts
+    than `min_robots` nothing else is computed or written; else `possible`
+    items have two or more robots on them, the m items with at least
+    `min_robots` robots of their colour are collected (`taken[:m]`,
+    ascending), and each of those `winners` robots gets `rewards[i]` =
+    1 / (robots of the colour on its item). `present` and `matching` are
+    scratch (per item, zero between calls).
+    """
+    contacts = 0
+    for i in range(on_item.shape[0]):
+        if on_item[i] >= 0 and active[i]:
+            contacts += 1
+    if contacts < min_robots:
+        return contacts, 0, 0, 0
+    for i in range(on_item.shape[0]):
+        j = on_item[i]
+        if j >= 0 and active[i]:
+            present[j] += 1
+            if led[i] == colour[j]:
+                matching[j] += 1
+    possible = 0
+    m = 0
+    for j in range(present.shape[0]):
+        if present[j] >= 2:
+            possible += 1
+        if matching[j] >= min_robots:
+            taken[m] = j
+            m += 1
+    winners = 0
+    if m:
+        for i in range(on_item.shape[0]):
+            j = on_item[i]
+            if (
+                j >= 0
+                and active[i]
+                and led[i] == colour[j]
+                and matching[j] >= min_robots
+            ):
+                rewards[i] = 1.0 / matching[j]
+                winners += 1
+    present[:] = 0
+    matching[:] = 0
+    return contacts, possible, m, winners
+
+
+@numba.njit(cache=True)
 def _take_items(on_item, active, taken, takers, items):
     """Which active robots take which items this step: for every item under
     an active robot's centre, the lowest such robot index. Writes the m
@@ -198,6 +247,7 @@ class CollaborativeCollection(Task):
         },  # fmt: skip
     }
     Params = CollaborativeParams
+    transient = frozenset({"_present", "_matching", "_taken"})  # scratch
 
     def setup(self, world) -> None:
         if len(world.item_pos) == 0:
@@ -209,6 +259,11 @@ class CollaborativeCollection(Task):
         self._rewards = np.zeros(world.n)
         self.total = 0
         self._reset_window()
+        # `_collaborative`'s scratch: robots per item, matching robots per
+        # item, the items collected
+        self._present = np.zeros(self.n_items, np.int64)
+        self._matching = np.zeros(self.n_items, np.int64)
+        self._taken = np.zeros(self.n_items, np.int64)
 
     def _reset_window(self) -> None:
         self._collected = 0
@@ -221,25 +276,25 @@ class CollaborativeCollection(Task):
     def step(self, world, active: np.ndarray) -> np.ndarray:
         self._rewards[:] = 0.0
         self._steps += 1
-        robots, items = world.item_contacts(active)
-        if len(items) < self.params.min_robots:
+        # fmt: off
+        contacts, possible, m, winners = _collaborative(
+            world.on_item, active, world.robot_state["led"], world.item_colour,
+            self.params.min_robots, self._present, self._matching, self._taken,
+            self._rewards,
+        )
+        # fmt: on
+        if contacts < self.params.min_robots:
             return self._rewards
-        present = np.bincount(items, minlength=self.n_items)
-        possible = int(np.count_nonzero(present >= 2))
-        match = world.robot_state["led"][robots] == world.item_colour[items]
-        n = np.bincount(items[match], minlength=self.n_items)
-        collected = np.flatnonzero(n >= self.params.min_robots)
         self._possible += possible / self.n_items
-        if len(collected):
-            winners = match & (n[items] >= self.params.min_robots)
-            self._rewards[robots[winners]] = 1.0 / n[items[winners]]
+        if m:
+            collected = self._taken[:m].copy()
             self._by_colour += np.bincount(
                 world.item_colour[collected], minlength=self.colours
             )
-            self._rewarded_robots += int(np.count_nonzero(winners))
-            self._collected += len(collected)
-            self.total += len(collected)
-            self._efficiency += len(collected) / max(possible, 1)
+            self._rewarded_robots += winners
+            self._collected += m
+            self.total += m
+            self._efficiency += m / max(possible, 1)
             world.remove_items(collected)
         return self._rewards
 

@@ -49,7 +49,8 @@ class Kernel:
 
     `function` is a `numba.njit` function defined at module level; the
     engine calls it once per robot and step, with the robot index, its row
-    views, then `args`:
+    views, then `args` (its Python function is compiled into the pass's
+    loop, inlined, so the call itself costs nothing):
 
     - world:      ``function(i, *args)`` (the built-in world has none: its
       sensing is all in `before`)

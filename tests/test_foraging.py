@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import swarmkit
 from swarmkit import testing
@@ -252,3 +254,51 @@ def test_colour_rewards_must_match_the_colours(tmp_path):
     data = testing.small_scenario(task__colour_rewards=[1.0, 0.0, 2.0])
     with pytest.raises(swarmkit.RunFailed, match="3 values but the world has 1"):
         swarmkit.run(data, out=tmp_path)
+
+
+def _rule_in_numpy(on_item, active, led, colour, min_robots, n_items):
+    """The collaborative rule as first written (NumPy over the contacts):
+    (rewards, collected, possible) or None below `min_robots` contacts."""
+    robots = np.flatnonzero((on_item >= 0) & active)
+    items = on_item[robots]
+    if len(items) < min_robots:
+        return None
+    present = np.bincount(items, minlength=n_items)
+    match = led[robots] == colour[items]
+    n = np.bincount(items[match], minlength=n_items)
+    collected = np.flatnonzero(n >= min_robots)
+    rewards = np.zeros(len(on_item))
+    winners = match & (n[items] >= min_robots)
+    rewards[robots[winners]] = 1.0 / n[items[winners]]
+    return rewards, collected, int(np.count_nonzero(present >= 2))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(1, 12), st.integers(1, 6), st.integers(1, 4), st.data())
+def test_the_compiled_rule_is_the_numpy_rule(n_robots, n_items, min_robots, data):
+    from swarmkit_plugins.foraging import _collaborative
+
+    def ints(lo, hi, size):
+        return np.array(data.draw(st.lists(st.integers(lo, hi), min_size=size,
+                                           max_size=size)))  # fmt: skip
+
+    on_item, led, colour = (
+        ints(-1, n_items - 1, n_robots),
+        ints(0, 2, n_robots),
+        ints(0, 2, n_items),
+    )
+    active = ints(0, 1, n_robots).astype(bool)
+    present, matching = np.zeros(n_items, np.int64), np.zeros(n_items, np.int64)
+    taken, rewards = np.zeros(n_items, np.int64), np.zeros(n_robots)
+    contacts, possible, m, winners = _collaborative(
+        on_item, active, led, colour, min_robots, present, matching, taken, rewards
+    )
+    want = _rule_in_numpy(on_item, active, led, colour, min_robots, n_items)
+    assert contacts == np.count_nonzero((on_item >= 0) & active)
+    assert not present.any() and not matching.any()  # scratch left clean
+    if want is None:
+        assert contacts < min_robots and not rewards.any()
+        return
+    assert np.array_equal(rewards, want[0])
+    assert taken[:m].tolist() == want[1].tolist()
+    assert possible == want[2] and winners == np.count_nonzero(want[0])
