@@ -97,6 +97,7 @@ class RectangularArena(World):
 
     name = "rectangular-arena"
     Params = RectangularArenaParams
+    transient = frozenset({"_placement_box"})
 
     def segments(self) -> np.ndarray:
         """The four borders, then the scenario's wall segments."""
@@ -113,10 +114,21 @@ class RectangularArena(World):
 
     def sample_points(self, k: int, rng: np.random.Generator) -> np.ndarray:
         """Uniform in the rectangle shrunk by `margin`."""
-        m = self.params.margin
-        lo = np.array([m, m])
-        hi = np.array([self.params.width - m, self.params.height - m])
-        return lo + rng.random((k, 2)) * (hi - lo)
+        lo, span = self._box()
+        points = rng.random((k, 2))
+        points *= span
+        points += lo  # lo + u * (hi - lo), as two in-place operations
+        return points
+
+    def _box(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi - lo) of the placement rectangle (kept: called per item)."""
+        box = self.__dict__.get("_placement_box")
+        if box is None:
+            m = self.params.margin
+            lo = np.array([m, m])
+            hi = np.array([self.params.width - m, self.params.height - m])
+            box = self._placement_box = (lo, hi - lo)
+        return box
 
     def placement_area(self, clearance: float) -> float:
         """The rectangle less the border band a disc cannot enter."""

@@ -99,7 +99,14 @@ class World(Component):
     #: the move kernel's arguments, built at reset from arrays that are
     #: only ever updated in place
     transient = frozenset(
-        {"_move_head", "_move_tail", "_near", "_near_fresh", "_no_recent"}
+        {
+            "_move_head",
+            "_move_tail",
+            "_place_tail",
+            "_near",
+            "_near_fresh",
+            "_no_recent",
+        }
     )
 
     # -- what an arena plugin provides ------------------------------------
@@ -214,6 +221,13 @@ class World(Component):
             2.0 * self.radius + self.ray_range,
             self.radius + self.ray_range + self.item_radius,
         )  # fmt: skip
+        self._place_tail = (
+            max(self.item_radius, self.item_footprint), self.pos, self._all,
+            self.radius, self._r_start, self._r_order, self._no_recent,
+            self.item_pos, self.item_active, self._i_start, self._i_order,
+            self._segments, self._w_start, self._w_list, self._wall_margin,
+            *self._grid_args(),
+        )  # fmt: skip
         self.heading[:] = self.rng.uniform(-math.pi, math.pi, self.n)
         self._place_robots()
         self._robots_grid()
@@ -306,17 +320,13 @@ class World(Component):
         placed = np.empty(len(items), np.int64)
         q = t = n_placed = 0
         while q < len(items):
-            draws = np.concatenate([
-                np.ascontiguousarray(self.sample_points(batch, self.rng), np.float64)
-                for _ in range(len(items) - q)
-            ])  # fmt: skip
+            draws = [self.sample_points(batch, self.rng) for _ in range(len(items) - q)]
+            draws = np.ascontiguousarray(
+                draws[0] if len(draws) == 1 else np.concatenate(draws), np.float64
+            )
             q, t, _, n_placed = geo.place_items(
                 items, q, t, draws, 0, n_batches, batch, placed, n_placed,
-                max(self.item_radius, self.item_footprint),
-                self.pos, self._all, self.radius, self._r_start, self._r_order,
-                self._no_recent, self.item_pos, self.item_active, self._i_start,
-                self._i_order, self._segments, self._w_start, self._w_list,
-                self._wall_margin, *self._grid_args(),
+                *self._place_tail,
             )  # fmt: skip
 
     # -- per-step queries --------------------------------------------------
