@@ -313,8 +313,10 @@ class EmbodiedEvolution(Strategy):
             return None
         chosen = np.array(chosen)
         children = np.stack([g for _, g, _ in parents])
-        mutate = ~np.array(copied)
-        if mutate.any():
+        if not any(copied):  # the common case: every child is mutated
+            children = self.variation.mutate(children)
+        elif not all(copied):
+            mutate = ~np.array(copied)
             children[mutate] = self.variation.mutate(children[mutate])
         ids = self.run.new_genome_ids(len(chosen))
         parent_fitness = np.array([f for _, _, f in parents])
@@ -339,17 +341,16 @@ class EmbodiedEvolution(Strategy):
     def _record_selections(self, rows: list[tuple]) -> None:
         if not rows:
             return
-        table = np.array(rows, np.int64)
-        self._selected += len(table)
-        self._selected_sizes += int(table[:, 3].sum())
-        self._selected_two += int(np.count_nonzero(table[:, 4] >= 2))
+        self._selected += len(rows)
+        self._selected_sizes += sum(row[3] for row in rows)
+        self._selected_two += sum(row[4] >= 2 for row in rows)
         output = getattr(self.run, "output", None)
         if output is not None:  # a run with a file
             output.group(OUTPUT_GROUP).series(
                 "selections", np.int64, (len(SELECTION_COLUMNS),),
-                meaning="one row per selection: " + ", ".join(SELECTION_COLUMNS),
+                meaning=_SELECTION_MEANING,
                 unit="step, index, generation, genomes, entries",
-            ).append(table)  # fmt: skip
+            ).append(np.array(rows, np.int64))  # fmt: skip
 
     def sample(self) -> dict[str, float]:
         """The local-list size at the selections since the last sample."""
@@ -421,6 +422,9 @@ class EmbodiedEvolution(Strategy):
             for extra in self.lists.extra:
                 live |= set(extra)
             self.histories = {g: v for g, v in h.items() if g in live}
+
+
+_SELECTION_MEANING = "one row per selection: " + ", ".join(SELECTION_COLUMNS)
 
 
 def _selections(run) -> np.ndarray | None:
