@@ -50,7 +50,8 @@ class Kernel:
     `function` is a `numba.njit` function defined at module level; the
     engine calls it once per robot and step, with the robot index, its row
     views, then `args` (its Python function is compiled into the pass's
-    loop, inlined, so the call itself costs nothing):
+    loop, inlined, so the call itself costs nothing; a function numba
+    cannot inline is called instead):
 
     - world:      ``function(i, *args)`` (the built-in world has none: its
       sensing is all in `before`)
@@ -134,6 +135,8 @@ def _layout(stages: list[Stage]) -> tuple[tuple, tuple]:
 
 
 def _source(stages: list[Stage], layout: tuple, n_args: int):
+    """The pass's source (`fused_pass` calling the inlined kernels, and
+    `fused_pass_calls`, the same loop calling them) and the names it uses."""
     names: dict[str, Callable] = {}
     before: list[str] = []
     calls: list[str] = []
@@ -152,20 +155,24 @@ def _source(stages: list[Stage], layout: tuple, n_args: int):
             "actuator": ["i", f"outputs[i, {a}:{b}]"],
         }[stage.kind]
         call = head + [f"a{m}" for m in own]
-        calls.append(f"        k{k}({', '.join(call)})")
+        calls.append(f"        {{k}}{k}({', '.join(call)})")
     params = ", ".join(["n", "inputs", "outputs", *(f"a{m}" for m in range(n_args))])
     loop = "".join(before)
     if calls:
         loop += "    for i in range(n):\n" + "\n".join(calls) + "\n"
     loop = loop or "    pass\n"
-    return f"def fused_pass({params}):\n{loop}", names
+    inlined = f"def fused_pass({params}):\n" + loop.replace("{k}", "k")
+    called = f"def fused_pass_calls({params}):\n" + loop.replace("{k}", "_k")
+    return inlined, called, names
 
 
 def _compile(stages: list[Stage], layout: tuple, n_args: int) -> Callable:
     # Per-robot kernels are compiled into the loop itself (numba's
     # inline="always"): a call per robot and kernel with row views costs
-    # tens of nanoseconds, more than a small kernel's own work.
-    loop, names = _source(stages, layout, n_args)
+    # tens of nanoseconds, more than a small kernel's own work. Numba
+    # cannot inline every function (literal_unroll, objmode): the same loop
+    # with calls is kept for those (`compiled_for`).
+    inlined, called, names = _source(stages, layout, n_args)
     imports = []
     importable = True
     for name, fn in names.items():
@@ -173,34 +180,65 @@ def _compile(stages: list[Stage], layout: tuple, n_args: int) -> Callable:
         if module is None:
             importable = False
             break
-        if name.startswith("k") and hasattr(fn, "py_func"):
+        if name.startswith("k"):
             imports.append(f"from {module} import {qualname} as _{name}")
-            imports.append(f'{name} = numba.njit(inline="always")(_{name}.py_func)')
+            imports.append(f"{name} = _inline(_{name})")
         else:
             imports.append(f"from {module} import {qualname} as {name}")
 
     if not importable:  # e.g. a kernel defined in a function: no disk cache
         import numba
 
-        namespace: dict[str, Any] = {
-            name: _inlined(fn) if name.startswith("k") else fn
-            for name, fn in names.items()
-        }
-        exec(compile(loop, "<swarmkit fused pass>", "exec"), namespace)
-        return numba.njit(namespace["fused_pass"])
+        namespace: dict[str, Any] = {}
+        for name, fn in names.items():
+            namespace[name] = _inline(fn) if name.startswith("k") else fn
+            namespace[f"_{name}"] = fn
+        exec(compile(inlined + called, "<swarmkit fused pass>", "exec"), namespace)
+        fn = numba.njit(namespace["fused_pass"])
+        _CALLS[fn] = numba.njit(namespace["fused_pass_calls"])
+        return fn
     source = (
         '"""A fused pass composed by swarmkit.kernels; regenerated on demand."""\n'
-        "import numba\n" + "\n".join(imports) + "\n\n\n@numba.njit(cache=True)\n" + loop
+        "import numba\nfrom swarmkit.kernels import _inline\n"
+        + "\n".join(imports)
+        + "\n\n\n@numba.njit(cache=True)\n"
+        + inlined
+        + "\n\n@numba.njit(cache=True)\n"
+        + called
     )
-    return _load(source, names).fused_pass
+    module = _load(source, names)
+    _CALLS[module.fused_pass] = module.fused_pass_calls
+    return module.fused_pass
 
 
-def _inlined(fn: Callable) -> Callable:
+#: each composed pass -> the same pass calling its kernels (not inlined)
+_CALLS: dict[Callable, Callable] = {}
+
+
+def _inline(fn: Callable) -> Callable:
     """`fn` compiled to be inlined where it is called (when it is numba's)."""
     import numba
 
     py = getattr(fn, "py_func", None)
     return fn if py is None else numba.njit(inline="always")(py)
+
+
+def compiled_for(fn: Callable, call_args: tuple) -> Callable:
+    """`fn` (from `compose`) compiled for `call_args` — or, if numba cannot
+    inline one of its kernels, the same pass calling them, compiled."""
+    calls = _CALLS.get(fn)
+    if calls is None:
+        return fn
+    import numba
+    from numba.core.errors import NumbaError
+
+    signature = tuple(numba.typeof(a) for a in call_args)
+    try:
+        fn.compile(signature)
+        return fn
+    except NumbaError:
+        calls.compile(signature)
+        return calls
 
 
 def _where(fn: Callable) -> tuple[str | None, str]:
@@ -340,7 +378,13 @@ class ControlStep:
             columns = (s.start or 0, n_out if s.stop is None else s.stop)
             pieces.append(piece(f"actuators[{i}]", actuator, "actuator", columns,
                                 ("apply", (actuator, s))))  # fmt: skip
-        self._plan = _group(pieces)
+        self._plan = []
+        for role, what, arg, roles in _group(pieces):
+            if what == "pass":  # compiled now: a kernel numba cannot inline is called
+                fn, args = arg
+                call = (self.n, self.inputs, self.outputs, *args)
+                arg = (compiled_for(fn, call), args)
+            self._plan.append((role, what, arg, roles))
         if len(self._plan) == 1 and self._plan[0][1] == "pass":
             fn, args = self._plan[0][2]
             self.role = self._plan[0][0]

@@ -10,6 +10,7 @@ import attrs
 import numba
 import numpy as np
 import pytest
+from numba import literal_unroll
 
 import swarmkit
 from swarmkit import testing
@@ -232,6 +233,59 @@ def test_a_kernel_defined_in_a_function_compiles_without_the_disk_cache():
     fn, args = compose([Stage("sensor", (0, 1), Kernel(double, (values,)))])
     fn(5, inputs, np.zeros((5, 0)), *args)
     assert inputs[:, 0].tolist() == [0.0, 2.0, 4.0, 6.0, 8.0]
+
+
+@numba.njit
+def _weighted_robot(i, out, heading, weights):
+    # literal_unroll over a mixed tuple: numba cannot inline this function
+    total = 0.0
+    for w in literal_unroll(weights):
+        total += w * heading[i]
+    out[0] = total
+
+
+class Weighted(swarmkit.Sensor):
+    """The heading times 1 + 2 + 0.5 (a tuple of an int and floats)."""
+
+    name = "weighted"
+
+    def setup(self, world):
+        self.width = 1
+
+    def read(self, world, out):
+        for i in range(len(out)):
+            _weighted_robot(i, out[i], world.heading, (1, 2.0, 0.5))
+
+    def kernel(self, world):
+        return Kernel(_weighted_robot, (world.heading, (1, 2.0, 0.5)))
+
+
+class WeightedPlugin:
+    @swarmkit.hookimpl
+    def swarmkit_register_components(self):
+        return [Weighted]
+
+
+def test_a_kernel_numba_cannot_inline_is_called_from_the_pass(tmp_path, monkeypatch):
+    from swarmkit.kernels import compiled_for
+
+    heading = np.array([0.5, -1.0, 2.0])
+    kernel = Kernel(_weighted_robot, (heading, (1, 2.0, 0.5)))
+    fn, args = compose([Stage("sensor", (0, 1), kernel)])
+    inputs = np.zeros((3, 1))
+    call = (3, inputs, np.zeros((3, 0)), *args)
+    chosen = compiled_for(fn, call)
+    assert chosen is not fn and chosen.py_func.__name__ == "fused_pass_calls"
+    chosen(*call)
+    assert inputs[:, 0].tolist() == (3.5 * heading).tolist()
+    # in a run: the whole scenario still shares one pass, same file as batch
+    reg = testing.registry(WeightedPlugin())
+    data = _with_compass("weighted")
+    sensors = ["sensors[0]", "sensors[1]", "sensors[2]"]
+    assert testing.fused_passes(data, reg) == [
+        ["world", *sensors, "controller", "actuators[0]"]
+    ]
+    _assert_same(*_both_paths(data, tmp_path, monkeypatch, reg))
 
 
 @numba.njit
