@@ -96,8 +96,9 @@ class World(Component):
 
     kind = "world"
     max_placement_tries = 1000
-    #: the move kernel's arguments, built at reset from arrays that are
-    #: only ever updated in place
+    #: the move and placement kernels' arguments (built at reset from
+    #: arrays only ever updated in place) and the ray cast's per-step
+    #: counts: rebuilt, not saved
     transient = frozenset(
         {
             "_move_head",

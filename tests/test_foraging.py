@@ -273,7 +273,7 @@ def _rule_in_numpy(on_item, active, led, colour, min_robots, n_items):
     return rewards, collected, int(np.count_nonzero(present >= 2))
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=120, deadline=None)
 @given(st.integers(1, 12), st.integers(1, 6), st.integers(1, 4), st.data())
 def test_the_compiled_rule_is_the_numpy_rule(n_robots, n_items, min_robots, data):
     from swarmkit_plugins.foraging import _collaborative

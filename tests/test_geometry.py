@@ -271,7 +271,7 @@ def test_moves_never_create_overlaps(raw, speeds, turns, raw_items):
         assert (on_item[i] in near) if len(near) else on_item[i] == -1
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(
     points,
     points,

@@ -140,7 +140,9 @@ def test_the_parents_death_stops_its_workers_within_seconds(tmp_path):
     assert _gone_within(pids, 15), "orphaned workers kept running"
     statuses = _agree(tmp_path / "e")
     assert statuses == ["interrupted", "interrupted"]
-    again = run_experiment(load_scenario(data), out=tmp_path / "e", replicates=1)
+    again = run_experiment(
+        load_scenario(data), out=tmp_path / "e", replicates=1, jobs=2
+    )  # both resumed at once: this test is long enough
     assert (again.complete, again.resumed) == (2, 2)
 
 
