@@ -260,6 +260,20 @@ def _slot_of(sender, fill, r, s):
     return -1
 
 
+@numba.njit(cache=True, inline="always")
+def _refresh_held(sender, gid, fit, fill, r, s, g, f):
+    """If robot r's slots hold sender s's genome g, set its fitness to f
+    and return True; False when s is not in the slots or sent another
+    genome (Python then decides)."""
+    for k in range(fill[r]):
+        if sender[r, k] == s:
+            if gid[r, k] == g:
+                fit[r, k] = f
+                return True
+            return False
+    return False
+
+
 @numba.njit(cache=True)
 def _deliver(senders, receivers, broadcasting, storing, ids, fitness, sender, gid,
              fit, fill, new_r, new_s):  # fmt: skip
@@ -272,14 +286,7 @@ def _deliver(senders, receivers, broadcasting, storing, ids, fitness, sender, gi
         r = receivers[p]
         if not (broadcasting[s] and storing[r]):
             continue
-        held = False
-        for k in range(fill[r]):
-            if sender[r, k] == s:
-                if gid[r, k] == ids[s]:
-                    fit[r, k] = fitness[s]
-                    held = True
-                break
-        if not held:
+        if not _refresh_held(sender, gid, fit, fill, r, s, ids[s], fitness[s]):
             new_r[m] = r
             new_s[m] = s
             m += 1
@@ -293,15 +300,8 @@ def _refresh(sender, gid, fit, fill, receivers, senders, gids, fitness):
     m = 0
     for p in range(receivers.shape[0]):
         r = receivers[p]
-        s = senders[p]
-        held = False
-        for k in range(fill[r]):
-            if sender[r, k] == s:
-                if gid[r, k] == gids[p]:
-                    fit[r, k] = fitness[p]
-                    held = True
-                break
-        if not held:
+        if not _refresh_held(sender, gid, fit, fill, r, senders[p], gids[p],
+                             fitness[p]):  # fmt: skip
             new[m] = p
             m += 1
     return new[:m]

@@ -152,7 +152,13 @@ def _forward_robot(n, x, y, bias, recurrent, prev, weights):
 
 @numba.njit(cache=True)
 def _three(n, x, y, bias, recurrent, prev, weights):
-    """`_forward_robot` for three outputs (a drive and an LED), written out."""
+    """`_forward_robot` for three outputs (a drive and an LED), written out.
+
+    The same shape as the two-output case on purpose: one written-out body
+    for both (a third sum repeating the second) made the two-output case,
+    the hot one, 1.5-2x slower in the fused pass (measured), and this one
+    is a call of its own for the same reason.
+    """
     m = x.shape[0]
     a0 = 0.0
     a1 = 0.0

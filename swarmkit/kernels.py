@@ -139,7 +139,7 @@ def _source(stages: list[Stage], layout: tuple, n_args: int):
     `fused_pass_calls`, the same loop calling them) and the names it uses."""
     names: dict[str, Callable] = {}
     before: list[str] = []
-    calls: list[str] = []
+    calls: list[tuple[str, str]] = []  # (kernel name, its arguments)
     for k, (stage, (own, pre)) in enumerate(zip(stages, layout, strict=True)):
         if stage.kernel.before is not None:
             names[f"b{k}"] = stage.kernel.before
@@ -154,15 +154,18 @@ def _source(stages: list[Stage], layout: tuple, n_args: int):
             "controller": ["i", "inputs[i]", "outputs[i]"],
             "actuator": ["i", f"outputs[i, {a}:{b}]"],
         }[stage.kind]
-        call = head + [f"a{m}" for m in own]
-        calls.append(f"        {{k}}{k}({', '.join(call)})")
+        calls.append((f"k{k}", ", ".join(head + [f"a{m}" for m in own])))
     params = ", ".join(["n", "inputs", "outputs", *(f"a{m}" for m in range(n_args))])
-    loop = "".join(before)
-    if calls:
-        loop += "    for i in range(n):\n" + "\n".join(calls) + "\n"
-    loop = loop or "    pass\n"
-    inlined = f"def fused_pass({params}):\n" + loop.replace("{k}", "k")
-    called = f"def fused_pass_calls({params}):\n" + loop.replace("{k}", "_k")
+
+    def function(name: str, prefix: str) -> str:
+        body = "".join(before)
+        if calls:
+            body += "    for i in range(n):\n"
+            body += "".join(f"        {prefix}{k}({a})\n" for k, a in calls)
+        return f"def {name}({params}):\n" + (body or "    pass\n")
+
+    # the originals are imported as _k0, _k1, ...; k0, k1, ... are inlined
+    inlined, called = function("fused_pass", ""), function("fused_pass_calls", "_")
     return inlined, called, names
 
 
