@@ -48,6 +48,8 @@ from swarmkit import (
     param,
 )
 from swarmkit_plugins import neat
+from swarmkit_plugins import odneat_populations as kernels
+from swarmkit_plugins.odneat_populations import GenomeStore, LocalPopulations
 
 _NOTHING = StrategyEvents()
 STEEPNESS = 4.924273  # NEAT's steepened sigmoid
@@ -64,10 +66,6 @@ class NeatNetworkParams:
         10.0, help="founders' weights N(0, 1) are clipped to +-weight_clip",
         validator=at_least(0),
     )  # fmt: skip
-
-
-#: genome ids are below 2**40 (a run would need a trillion births to reach it)
-_KEY_BITS = 40
 
 
 class NeatNetwork(Controller):
@@ -243,17 +241,6 @@ class OdNeatParams:
             )  # fmt: skip
 
 
-class _Robot:
-    """One robot's local population, species and tabu list."""
-
-    __slots__ = ("population", "species", "tabu")
-
-    def __init__(self, gid: int, fitness: float):
-        self.population: dict[int, list[float]] = {gid: [fitness, 1.0]}
-        self.species: list[list[int]] = [[gid]]
-        self.tabu: list[list[int]] = []  # [genome id, timeout]
-
-
 class OdNeat(Strategy):
     """odNEAT with virtual energy, local populations, species, tabu lists."""
 
@@ -272,35 +259,46 @@ class OdNeat(Strategy):
         "hidden_neurons": ("mean hidden neurons of the running genomes", "neurons"),
     }
     Params = OdNeatParams
-    # store and robots are saved by checkpoint_state; distances are a cache
-    transient = frozenset({"store", "robots", "_distances"})
+    # saved by checkpoint_state as plain data
+    transient = frozenset({"store", "populations"})
 
     def checkpoint_state(self) -> dict:
-        """The arrays, plus every stored genome's genes and each robot's
-        population, species and tabu list as plain data."""
+        """The arrays, plus every stored genome's genes and the robots'
+        populations, species and tabu lists as arrays."""
         state = super().checkpoint_state()
         state["store"] = {
             gid: attrs.asdict(g, recurse=False) for gid, g in self.store.items()
         }
-        state["robots"] = [
-            {"population": r.population, "species": r.species, "tabu": r.tabu}
-            for r in self.robots
-        ]
+        state["populations"] = self.populations.state()
         return state
 
     def restore_state(self, state: dict) -> None:
         state = dict(state)
-        store, robots = state.pop("store"), state.pop("robots")
+        store = state.pop("store")
+        populations = state.pop("populations", None)
+        robots = state.pop("robots", None)  # a checkpoint of swarmkit <= 0.x
+        state.pop("_distances", None)
         super().restore_state(state)
-        self.store = {int(g): neat.Genome(**genes) for g, genes in store.items()}
-        self.robots = []
-        for saved in robots:
-            robot = _Robot.__new__(_Robot)
-            robot.population = {int(g): list(e) for g, e in saved["population"].items()}
-            robot.species = [list(m) for m in saved["species"]]
-            robot.tabu = [list(e) for e in saved["tabu"]]
-            self.robots.append(robot)
-        self._distances = {}
+        self.store = GenomeStore()
+        for g, genes in store.items():
+            self.store[int(g)] = neat.Genome(**genes)
+        self.populations = self._new_populations()
+        if populations is not None:
+            self.populations.restore(populations)
+        for r, saved in enumerate(robots or ()):
+            population = {int(g): list(e) for g, e in saved["population"].items()}
+            self.populations.load_lists(r, population, saved["species"], saved["tabu"])
+
+    def _new_populations(self) -> LocalPopulations:
+        p = self.params
+        settings = (
+            float(p.c_excess), float(p.c_disjoint), float(p.c_weight),
+            p.weight_term == "mean", float(p.compatibility),
+            float(p.tabu_threshold), int(p.tabu_timeout),
+            p.species_fitness == "shared", p.received_fitness == "latest",
+            int(p.population_size),
+        )  # fmt: skip
+        return LocalPopulations(self.n, int(p.population_size), settings)
 
     def setup(self, run) -> StrategyEvents:
         p = self.params
@@ -318,18 +316,25 @@ class OdNeat(Strategy):
         )
         founders = c.random_genomes(n)
         self.ids = run.new_genome_ids(n)
-        self.store = dict(zip(self.ids.tolist(), founders, strict=True))
+        self.store = GenomeStore()
+        for gid, genome in zip(self.ids.tolist(), founders, strict=True):
+            self.store[gid] = genome
         self.energy = np.full(n, p.energy_init)
         self.fitness = np.full(n, p.energy_init)
         self.samples = np.ones(n)
         self.birth = np.zeros(n, np.int64)
         self.generation = np.zeros(n, np.int64)
-        self.robots = [_Robot(int(g), p.energy_init) for g in self.ids]
-        self.broadcast_p = np.array([self._broadcast_probability(r) for r in range(n)])
+        self.populations = self._new_populations()
+        pops = self.populations.arrays()
+        for r, gid in enumerate(self.ids.tolist()):
+            kernels.append(pops, r, gid, p.energy_init)
+        self.populations.n_species[:] = 1  # each robot: its founder, alone
+        self.broadcast_p = np.zeros(n)
+        kernels.set_active_fitness(
+            pops, self.populations.settings, self.ids, self.fitness, self.broadcast_p
+        )
         self.active = np.ones(n, bool)
         self.generations_completed = 0
-        #: distance of each genome pair, keyed (smaller id << _KEY_BITS) | larger
-        self._distances: dict[int, float] = {}
         self.world.robot_state["energy"] = self.energy.copy()
         c.load(np.arange(n), founders)
         births = Births.founders(self.ids, (neat.encode(g) for g in founders))
@@ -365,126 +370,56 @@ class OdNeat(Strategy):
     def _sample_fitness(self) -> None:
         self.samples += 1
         self.fitness += (self.energy - self.fitness) / self.samples
-        ids, fitness = self.ids.tolist(), self.fitness.tolist()
-        for r, robot in enumerate(self.robots):
-            robot.population[ids[r]][0] = fitness[r]
-        self.broadcast_p[:] = [self._broadcast_probability(r) for r in range(self.n)]
+        kernels.set_active_fitness(
+            self.populations.arrays(), self.populations.settings, self.ids,
+            self.fitness, self.broadcast_p,
+        )  # fmt: skip
 
     def _deliver(self, senders, receivers) -> None:
         self.marker.receive(receivers, senders)
-        energy = self.energy.tolist()
-        changed = set()
-        for s, r in zip(senders.tolist(), receivers.tolist(), strict=True):
-            gid = int(self.ids[s])
-            if self._tabu_approves(r, gid) and self._accepts(r, energy[s]):
-                self._insert(r, gid, energy[s])
-                changed.add(r)
-        for r in changed:  # p_b is next used at the next step's broadcast
-            self.broadcast_p[r] = self._broadcast_probability(r)
+        self.populations.make_room(receivers)
+        kernels.deliver(
+            self.populations.arrays(), self.store.arrays(), self.populations.settings,
+            self.ids, senders, receivers, self.energy, self.broadcast_p,
+        )  # fmt: skip
 
     # -- local population ----------------------------------------------------------
+    # One robot at a time, for births and tests; reception runs in `kernels`.
     def distance(self, a: int, b: int) -> float:
-        """Genotypic distance of two stored genomes (cached: genomes never change)."""
-        key = (a << _KEY_BITS) | b if a < b else (b << _KEY_BITS) | a
-        d = self._distances.get(key)
-        if d is None:
-            p = self.params
-            d = neat.distance(self.store[a], self.store[b], p.c_excess,
-                              p.c_disjoint, p.c_weight, p.weight_term)  # fmt: skip
-            if len(self._distances) > 2_000_000:
-                self._distances.clear()
-            self._distances[key] = d
-        return d
+        """Genotypic distance (eq. 7.1) of two stored genomes."""
+        return kernels.distance(self.store.arrays(), self.populations.settings, a, b)
 
     def _tabu_approves(self, r: int, gid: int) -> bool:
-        p = self.params
-        threshold, timeout = p.tabu_threshold, p.tabu_timeout
-        cached = self._distances.get  # the common case, without a call
-        approved, kept = True, []
-        for entry in self.robots[r].tabu:
-            a = entry[0]
-            d = cached((a << _KEY_BITS) | gid if a < gid else (gid << _KEY_BITS) | a)
-            if d is None:
-                d = self.distance(a, gid)
-            if d < threshold:
-                approved = False
-                entry[1] = timeout
-            else:
-                entry[1] -= 1
-            if entry[1] > 0:
-                kept.append(entry)
-        self.robots[r].tabu = kept
-        return approved
+        return kernels.tabu_approves(self.populations.arrays(), self.store.arrays(),
+                                     self.populations.settings, r, gid)  # fmt: skip
 
     def _accepts(self, r: int, energy: float) -> bool:
-        pop = self.robots[r].population
-        if len(pop) < self.params.population_size:
-            return True
-        active = int(self.ids[r])
-        return any(f < energy for g, (f, _) in pop.items() if g != active)
+        return kernels.accepts(self.populations.arrays(), self.populations.settings,
+                               int(self.ids[r]), r, float(energy))  # fmt: skip
 
     def _insert(self, r: int, gid: int, energy: float) -> None:
-        pop = self.robots[r].population
-        if gid in pop:
-            entry = pop[gid]
-            if self.params.received_fitness == "latest":
-                entry[0] = energy
-            else:
-                entry[1] += 1
-                entry[0] += (energy - entry[0]) / entry[1]
-            return
-        if len(pop) >= self.params.population_size:
-            active = int(self.ids[r])
-            worst = min((g for g in pop if g != active), key=lambda g: pop[g][0])
-            if not pop[worst][0] < energy:
-                return
-            self._evict(r, worst)
-        pop[gid] = [energy, 1.0]
-        self._speciate(r)
-
-    def _evict(self, r: int, gid: int) -> None:
-        del self.robots[r].population[gid]
-        self._to_tabu(r, gid)
+        self.populations.widen(int(self.populations.tabu_size[r]) + 1)
+        kernels.insert(self.populations.arrays(), self.store.arrays(),
+                       self.populations.settings, int(self.ids[r]), r, gid,
+                       float(energy))  # fmt: skip
 
     def _to_tabu(self, r: int, gid: int) -> None:
-        for entry in self.robots[r].tabu:
-            if entry[0] == gid:
-                entry[1] = self.params.tabu_timeout
-                return
-        self.robots[r].tabu.append([gid, self.params.tabu_timeout])
-
-    def _speciate(self, r: int) -> None:
-        species: list[list[int]] = []
-        for gid in self.robots[r].population:
-            for members in species:
-                if self.distance(members[0], gid) < self.params.compatibility:
-                    members.append(gid)
-                    break
-            else:
-                species.append([gid])
-        self.robots[r].species = species
+        self.populations.widen(int(self.populations.tabu_size[r]) + 1)
+        kernels.to_tabu(self.populations.arrays(), self.populations.settings, r, gid)
 
     def species_fitness(self, r: int) -> np.ndarray:
         """F(S) of each species of robot r."""
-        pop = self.robots[r].population
-        shared = self.params.species_fitness == "shared"
-        out = []
-        for members in self.robots[r].species:
-            total = 0.0
-            for g in members:
-                total += pop[g][0]
-            k = len(members)
-            out.append(total / (k * k) if shared else total / k)
-        return np.array(out)
+        out = np.empty(self.populations.gid.shape[1])
+        k = kernels.species_fitness(self.populations.arrays(),
+                                    self.populations.settings, r, out)  # fmt: skip
+        return out[:k]
 
     def _broadcast_probability(self, r: int) -> float:
-        fitness = self.species_fitness(r)
-        total = fitness.sum()
-        if total <= 0:
-            return 0.0
-        active = int(self.ids[r])
-        k = next(i for i, m in enumerate(self.robots[r].species) if active in m)
-        return float(fitness[k] / total)
+        scratch = np.empty(self.populations.gid.shape[1])
+        return kernels.broadcast_probability(
+            self.populations.arrays(), self.populations.settings, int(self.ids[r]),
+            r, scratch,
+        )  # fmt: skip
 
     # -- end of life ---------------------------------------------------------------
     def _replace(self, step, robots) -> StrategyEvents:
@@ -496,16 +431,18 @@ class OdNeat(Strategy):
         )  # fmt: skip
         ids = self.run.new_genome_ids(len(robots))
         children, parents, parent_fitness = [], [], []
+        # each birth adds at most two tabu entries (the parent, an eviction)
+        self.populations.widen(int(self.populations.tabu_size[robots].max()) + 2)
+        pops, cfg = self.populations.arrays(), self.populations.settings
         for r, gid in zip(robots.tolist(), ids.tolist(), strict=True):
-            self._to_tabu(r, int(self.ids[r]))
+            kernels.to_tabu(pops, cfg, r, int(self.ids[r]))
             child, pair, f = self._offspring(r, step)
             self.store[gid] = child
             self.ids[r] = gid
-            pop = self.robots[r].population
-            if len(pop) >= p.population_size:
-                self._evict(r, min(pop, key=lambda g: pop[g][0]))
-            pop[gid] = [p.energy_init, 1.0]
-            self._speciate(r)
+            if self.populations.size[r] >= p.population_size:
+                kernels.evict(pops, cfg, r, kernels.least_fit(pops, r, -1))
+            kernels.append(pops, r, gid, p.energy_init)
+            kernels.speciate(pops, self.store.arrays(), cfg, r)
             children.append(child)
             parents.append(pair)
             parent_fitness.append(f)
@@ -530,9 +467,9 @@ class OdNeat(Strategy):
     def _offspring(self, r, step):
         """Species roulette, two binary tournaments, crossover, mutation."""
         p, rng = self.params, self.rng
-        pop = self.robots[r].population
+        pop = self.populations.population(r)
         fitness = self.species_fitness(r)
-        species = self.robots[r].species
+        species = self.populations.species_of(r)
         if fitness.sum() > 0:
             k = int(rng.choice(len(species), p=fitness / fitness.sum()))
         else:
@@ -570,20 +507,17 @@ class OdNeat(Strategy):
         return genome if grown is None else grown
 
     def _prune(self) -> None:
-        """Forget genomes no robot holds any more (store and distance cache)."""
+        """Forget genomes no robot holds any more."""
         if len(self.store) < 4 * self.n * (self.params.population_size + 2):
             return
-        live = set(self.ids.tolist())
-        for robot in self.robots:
-            live.update(robot.population)
-            live.update(g for g, _ in robot.tabu)
-        self.store = {g: v for g, v in self.store.items() if g in live}
-        low = (1 << _KEY_BITS) - 1
-        self._distances = {
-            k: v
-            for k, v in self._distances.items()
-            if k >> _KEY_BITS in live and k & low in live
-        }
+        pops = self.populations
+        held = pops.gid[np.arange(pops.gid.shape[1]) < pops.size[:, None]]
+        noted = pops.tabu_gid[
+            np.arange(pops.tabu_gid.shape[1]) < pops.tabu_size[:, None]
+        ]
+        self.store.keep_only(
+            set(self.ids.tolist()) | set(held.tolist()) | set(noted.tolist())
+        )
 
     # -- measures ------------------------------------------------------------------
     def sample(self) -> dict[str, float]:
@@ -602,10 +536,8 @@ class OdNeat(Strategy):
             "marker_conflicts": float(conflicts),
             "swarm_fitness": float(self.fitness.mean()),
             "mean_energy": float(self.energy.mean()),
-            "species_per_robot": float(np.mean([len(r.species) for r in self.robots])),
-            "population_per_robot": float(
-                np.mean([len(r.population) for r in self.robots])
-            ),
+            "species_per_robot": float(np.mean(self.populations.n_species)),
+            "population_per_robot": float(np.mean(self.populations.size)),
             "controller_size": float(np.mean(sizes)),
             "hidden_neurons": float(np.mean(hidden)),
         }

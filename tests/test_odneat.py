@@ -4,6 +4,7 @@ species, and whole runs with each marker."""
 from __future__ import annotations
 
 import math
+from unittest import mock
 
 import numpy as np
 import pytest
@@ -13,7 +14,7 @@ from test_neat import evolve
 
 from swarmkit import testing
 from swarmkit.scenario import set_dotted
-from swarmkit_plugins import neat
+from swarmkit_plugins import neat, odneat_populations
 from swarmkit_plugins.odneat import PRESETS, STEEPNESS
 
 
@@ -161,10 +162,10 @@ def test_end_of_life_keeps_the_old_genome_and_starts_the_child_fresh():
     events = step(s, 10, rewards)
     (child,) = events.births.ids.tolist()
     assert events.evaluations.genome_ids.tolist() == [old]
-    robot = s.robots[0]
+    pops = s.populations
     assert int(s.ids[0]) == child and s.energy[0] == 100.0 and s.fitness[0] == 100.0
-    assert old in robot.population and child in robot.population
-    assert [g for g, _ in robot.tabu] == [old]
+    assert old in pops.population(0) and child in pops.population(0)
+    assert [g for g, _ in pops.tabu(0)] == [old]
     assert events.births.parents == ((old,),)  # alone: its own genome is the parent
     decoded = neat.decode(events.births.genomes[0])
     np.testing.assert_array_equal(decoded.link_key, s.store[child].link_key)
@@ -176,14 +177,14 @@ def test_tabu_rejects_similar_genomes_and_forgets_after_its_timeout():
     a, b = int(s.ids[0]), int(s.ids[1])
     s._to_tabu(0, a)
     assert not s._tabu_approves(0, a)  # distance 0 < 1: rejected, timeout reset
-    assert s.robots[0].tabu == [[a, 3]]
+    assert s.populations.tabu(0) == [[a, 3]]
     far = int(s.run.new_genome_ids(1)[0])
     g = s.store[a]
     s.store[far] = g.with_links(weight=g.weight + 50.0)  # W far above the threshold
     for expected in (2, 1):
         assert s._tabu_approves(0, far)
-        assert s.robots[0].tabu == [[a, expected]]
-    assert s._tabu_approves(0, far) and s.robots[0].tabu == []  # expired
+        assert s.populations.tabu(0) == [[a, expected]]
+    assert s._tabu_approves(0, far) and s.populations.tabu(0) == []  # expired
     assert b != a
 
 
@@ -193,13 +194,13 @@ def test_a_full_population_takes_a_fitter_newcomer_and_evicts_the_worst():
     r, active = 0, int(s.ids[0])
     x, y = int(s.ids[1]), int(s.ids[2])
     s._insert(r, x, 50.0)
-    assert list(s.robots[r].population) == [active, x]
+    assert list(s.populations.population(r)) == [active, x]
     assert not s._accepts(r, 40.0) and s._accepts(r, 60.0)
     s._insert(r, y, 60.0)
-    assert list(s.robots[r].population) == [active, y]
-    assert [g for g, _ in s.robots[r].tabu] == [x]
+    assert list(s.populations.population(r)) == [active, y]
+    assert [g for g, _ in s.populations.tabu(r)] == [x]
     s._insert(r, y, 80.0)  # heard again: running mean of the received energies
-    assert s.robots[r].population[y][0] == pytest.approx(70.0)
+    assert s.populations.population(r)[y][0] == pytest.approx(70.0)
 
 
 def test_species_fitness_and_broadcast_probability():
@@ -213,7 +214,7 @@ def test_species_fitness_and_broadcast_probability():
     s.store[far] = g.with_links(weight=g.weight + 50.0)
     s._insert(r, twin, 50.0)
     s._insert(r, far, 80.0)
-    assert s.robots[r].species == [[active, twin], [far]]
+    assert s.populations.species_of(r) == [[active, twin], [far]]
     f = s.species_fitness(r)
     np.testing.assert_allclose(f, [(100 + 50) / 2 / 2, 80.0])  # mean / |S|
     assert s._broadcast_probability(r) == pytest.approx(f[0] / f.sum())
@@ -376,3 +377,99 @@ def test_coarse_unsynchronised_clocks_show_up_as_marker_conflicts():
     assert len(keys) == 1  # one marker for every robot's innovation
     assert s.sample()["marker_conflicts"] == (1.0 if len(pairs) > 1 else 0.0)
     assert len(pairs) > 1
+
+
+def _population_ops():
+    robots = st.integers(0, 11)
+    energies = st.lists(st.floats(0.0, 200.0), min_size=12, max_size=12)
+    pairs = st.lists(st.tuples(robots, robots).filter(lambda p: p[0] != p[1]),
+                     max_size=30)  # fmt: skip
+    deliver = st.tuples(st.just("deliver"), pairs, energies)
+    birth = st.tuples(st.just("birth"), st.sets(robots, min_size=1), energies)
+    fitness = st.tuples(st.just("fitness"), st.just(()), energies)
+    return st.lists(st.one_of(deliver, deliver, birth, fitness), min_size=1,
+                    max_size=40)  # fmt: skip
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    ops=_population_ops(),
+    size=st.sampled_from([1, 2, 3, 9]),
+    shared=st.sampled_from(["shared", "mean"]),
+    heard=st.sampled_from(["mean", "latest"]),
+    term=st.sampled_from(["sum", "mean"]),
+)
+def test_population_arrays_match_the_per_robot_objects(ops, size, shared, heard, term):
+    """Receptions and births through the strategy's own methods leave every
+    robot with the population, species, tabu list and broadcast probability
+    of the former per-robot Python objects (tests/odneat_objects.py),
+    including many births at once (tabu rows growing past their first
+    capacity) and populations of one."""
+    from odneat_objects import ObjectPopulations
+
+    data = odneat_scenario(
+        evolution__population_size=size, evolution__species_fitness=shared,
+        evolution__received_fitness=heard, evolution__weight_term=term,
+        evolution__c_weight=0.05 if term == "sum" else 1.0,
+        evolution__compatibility=1.0, evolution__tabu_threshold=0.8,
+        evolution__tabu_timeout=25,
+    )  # fmt: skip
+    with mock.patch.object(odneat_populations, "_TABU_START", 1):  # rows grow
+        s = testing.build_run(data).strategy
+    oracle = ObjectPopulations(s.ids, 100.0, s.params, s.store)
+    for step, (kind, arg, energy) in enumerate(ops, start=10):
+        s.energy[:] = energy
+        if kind == "deliver" and arg:
+            senders = np.array([a for a, _ in arg], np.int64)
+            receivers = np.array([b for _, b in arg], np.int64)
+            s._deliver(senders, receivers)
+            oracle.deliver(senders.tolist(), receivers.tolist(), s.energy.tolist())
+        elif kind == "birth":
+            events = s._replace(step, np.array(sorted(arg), np.int64))
+            for r, child in zip(sorted(arg), events.births.ids.tolist(), strict=True):
+                oracle.birth(r, child)
+        elif kind == "fitness":
+            s._sample_fitness()
+            oracle.set_active_fitness(s.fitness)
+        for r in range(12):
+            assert s.populations.population(r) == oracle.population[r]
+            assert s.populations.species_of(r) == oracle.species[r]
+            assert s.populations.tabu(r) == oracle.tabu[r]
+            assert s.broadcast_p[r] == oracle.broadcast_probability(r)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(-1e6, 1e6), max_size=300))
+def test_species_totals_sum_in_numpy_order(values):
+    """The broadcast probability's total is np.sum's pairwise sum, bit for
+    bit, at every length (blocks of 8, halves past 128)."""
+    a = np.array(values + [7.0], float)  # a tail the sum must not read
+    assert odneat_populations._numpy_sum(a, len(values)) == a[: len(values)].sum()
+
+
+def test_a_checkpoint_of_the_per_robot_layout_resumes_into_arrays():
+    """Checkpoints written before the arrays saved each robot's population,
+    species and tabu list as lists; restoring one gives the same arrays."""
+    run = testing.build_run(odneat_scenario(evolution__tabu_timeout=40))
+    s = run.strategy
+    for step in range(10, 400, 10):  # births and receptions fill P and tabu
+        rewards = np.where(np.arange(12) % 3 == step % 3, -1000.0, 0.0)
+        s.step(step, rewards, np.arange(12), (np.arange(12) + 1) % 12)
+    state = s.checkpoint_state()
+    pops = state.pop("populations")
+    state["robots"] = [
+        {"population": s.populations.population(r), "species":
+         s.populations.species_of(r), "tabu": s.populations.tabu(r)}
+        for r in range(12)
+    ]  # fmt: skip
+    assert max(len(r["tabu"]) for r in state["robots"]) > 0
+    fresh = testing.build_run(odneat_scenario(evolution__tabu_timeout=40)).strategy
+    fresh.restore_state(state)
+    for r in range(12):
+        assert fresh.populations.population(r) == s.populations.population(r)
+        assert fresh.populations.species_of(r) == s.populations.species_of(r)
+        assert fresh.populations.tabu(r) == s.populations.tabu(r)
+    np.testing.assert_array_equal(fresh.populations.n_species, pops["n_species"])
+    assert fresh.distance(int(s.ids[0]), int(s.ids[1])) == s.distance(
+        int(s.ids[0]), int(s.ids[1])
+    )
