@@ -20,6 +20,7 @@ integrates it (clamped to [0, e_max]) and writes the result to
 from __future__ import annotations
 
 import attrs
+import numba
 import numpy as np
 
 from swarmkit import Sensor, Task, at_least, hookimpl, param
@@ -36,19 +37,36 @@ class EnergyNavigation(Task):
                 "energy-navigation needs a drive actuator (max speed, turn)"
             )
         self.total = 0.0
+        self._delta = np.zeros(world.n)
 
     def step(self, world, active) -> np.ndarray:
-        vt = world.command_speed / world.max_speed
-        vr = world.command_turn / world.max_turn
+        _navigation_energy(
+            world.command_speed, world.command_turn, world.max_speed,
+            world.max_turn, world.ray_first_dist, world.ray_range, active,
+            self._delta,
+        )  # fmt: skip
+        self.total += float(self._delta.sum())
+        return self._delta
+
+
+@numba.njit(cache=True)
+def _navigation_energy(speed, turn, max_speed, max_turn, first, reach, active, out):
+    """Eq. 7.2 per robot (the operations of the module docstring, in order);
+    0 for a robot not being evaluated."""
+    for i in range(out.shape[0]):
+        if not active[i]:
+            out[i] = 0.0
+            continue
+        vt = speed[i] / max_speed
+        vr = turn[i] / max_turn
         right = (vt - vr / 2) / 1.5
         left = (vt + vr / 2) / 1.5
-        speed = np.abs(right / 2 + 0.5) + np.abs(left / 2 + 0.5)
-        straight = 1.0 - np.sqrt(np.abs(right - left))
-        clearance = world.ray_first_dist.min(axis=1) / world.ray_range
-        delta = 2.0 * speed * straight * clearance - 1.0
-        delta[~active] = 0.0  # only robots being evaluated gain or spend
-        self.total += float(delta.sum())
-        return delta
+        v = abs(right / 2 + 0.5) + abs(left / 2 + 0.5)
+        straight = 1.0 - np.sqrt(abs(right - left))
+        nearest = first[i, 0]
+        for j in range(1, first.shape[1]):
+            nearest = min(nearest, first[i, j])
+        out[i] = 2.0 * v * straight * (nearest / reach) - 1.0
 
 
 @attrs.frozen

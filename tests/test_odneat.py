@@ -117,6 +117,11 @@ def test_navigation_energy_on_hand_values():
     speed = abs(right / 2 + 0.5) + abs(left / 2 + 0.5)
     want = 2 * speed * (1 - math.sqrt(abs(right - left))) * 0.25 - 1
     np.testing.assert_allclose(run.task.step(w, np.ones(12, bool)), want)
+    active = np.arange(12) != 5  # a robot not being evaluated gains nothing
+    w.ray_first_dist[7] = w.ray_range  # and each robot sees its own rays
+    delta = run.task.step(w, active)
+    assert delta[5] == 0.0 and delta[4] == pytest.approx(want)
+    assert delta[7] == pytest.approx(2 * speed * (1 - math.sqrt(2 / 3)) - 1)
 
 
 def step(strategy, t, rewards):
