@@ -27,6 +27,8 @@ from swarmkit_plugins import neat
 
 #: a freshly allocated tabu row's capacity (rows grow by doubling)
 _TABU_START = 8
+#: entries of the distance cache (a power of two)
+_CACHE_SIZE = 1 << 14
 
 
 class GenomeStore(MutableMapping):
@@ -44,10 +46,16 @@ class GenomeStore(MutableMapping):
         self.enabled = np.zeros((64, 32), np.bool_)
         self.length = np.zeros(64, np.int64)
         self._free: list[int] = list(range(63, -1, -1))
+        # distances already computed, direct-mapped by the pair of ids: a
+        # genome never changes under its id, so an entry stays true
+        self.cached_pair = np.full((_CACHE_SIZE, 2), -1, np.int64)
+        self.cached_distance = np.zeros(_CACHE_SIZE)
 
     def arrays(self) -> tuple:
-        """(slot_of, keys, weights, enabled, length), for the kernels."""
-        return self.slot_of, self.keys, self.weights, self.enabled, self.length
+        """(slot_of, keys, weights, enabled, length, cached_pair,
+        cached_distance), for the kernels."""
+        return (self.slot_of, self.keys, self.weights, self.enabled,
+                self.length, self.cached_pair, self.cached_distance)  # fmt: skip
 
     def __getitem__(self, gid: int) -> neat.Genome:
         return self._genomes[gid]
@@ -59,7 +67,9 @@ class GenomeStore(MutableMapping):
             grown[: len(self.slot_of)] = self.slot_of
             self.slot_of = grown
         slot = int(self.slot_of[gid])
-        if slot < 0:
+        if slot >= 0:  # an id given another genome (tests do): forget its pairs
+            self.cached_pair[:] = -1
+        else:
             if not self._free:
                 self._grow_slots()
             slot = self._free.pop()
@@ -212,14 +222,27 @@ class LocalPopulations:
 # cfg = LocalPopulations.settings.
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def distance(pool, cfg, a, b):
+    """`neat.distance` of genomes a and b (ids), through the store's cache."""
+    pair, value = pool[5], pool[6]
+    lo, hi = min(a, b), max(a, b)
+    h = ((lo * 2654435761) ^ (hi * 40503)) & (pair.shape[0] - 1)
+    if pair[h, 0] == lo and pair[h, 1] == hi:
+        return value[h]
+    d = _distance(pool, cfg, lo, hi)
+    pair[h, 0], pair[h, 1], value[h] = lo, hi, d
+    return d
+
+
+@numba.njit(cache=True, inline="always")
+def _distance(pool, cfg, a, b):
     """`neat.distance` of genomes a and b (ids), from the store's arrays.
 
     The marker walk of `neat._align`, written out on the rows (no slices)
-    and summing |dw| in the same order.
+    and summing |dw| in the same order. Symmetric bit for bit.
     """
-    slot_of, keys, weights, enabled, length = pool
+    slot_of, keys, weights, enabled, length = pool[:5]
     sa, sb = slot_of[a], slot_of[b]
     la, lb = length[sa], length[sb]
     n = max(la, lb)
@@ -250,7 +273,7 @@ def distance(pool, cfg, a, b):
     return cfg[0] * excess / n + cfg[1] * disjoint / n + cfg[2] * w
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def tabu_approves(pops, pool, cfg, r, gid):
     """No tabu entry within the threshold of `gid`. Close entries get their
     timeout reset, the others lose one unit; entries at 0 expire."""
@@ -274,7 +297,7 @@ def tabu_approves(pops, pool, cfg, r, gid):
     return approved
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def to_tabu(pops, cfg, r, gid):
     """Put `gid` on robot r's tabu list, or reset its timeout there."""
     tabu_gid, tabu_timeout, tabu_size = pops[6], pops[7], pops[8]
@@ -288,7 +311,7 @@ def to_tabu(pops, cfg, r, gid):
     tabu_size[r] = k + 1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def accepts(pops, cfg, active, r, energy):
     """Room in P, or a member other than the active genome less fit."""
     gid, fitness, size = pops[0], pops[1], pops[3]
@@ -300,7 +323,7 @@ def accepts(pops, cfg, active, r, energy):
     return False
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def evict(pops, cfg, r, i):
     """Remove member i of robot r's population to its tabu list."""
     gid, fitness, heard, size = pops[0], pops[1], pops[2], pops[3]
@@ -313,7 +336,7 @@ def evict(pops, cfg, r, i):
     to_tabu(pops, cfg, r, gone)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def least_fit(pops, r, skip):
     """Index of the first least fit member of robot r other than id `skip`."""
     gid, fitness, size = pops[0], pops[1], pops[3]
@@ -324,7 +347,7 @@ def least_fit(pops, r, skip):
     return worst
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def append(pops, r, gid_new, fitness_new):
     """Add a genome heard once at the end of robot r's population."""
     k = pops[3][r]
@@ -334,7 +357,7 @@ def append(pops, r, gid_new, fitness_new):
     pops[3][r] = k + 1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def speciate(pops, pool, cfg, r):
     """Walk P in order; join the first species whose representative is
     within the compatibility threshold, or found a new one."""
@@ -355,7 +378,7 @@ def speciate(pops, pool, cfg, r):
     n_species[r] = count
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def insert(pops, pool, cfg, active, r, gid_new, energy):
     """A received genome enters robot r's population (see odNEAT)."""
     gid, fitness, heard, size = pops[0], pops[1], pops[2], pops[3]
@@ -376,7 +399,7 @@ def insert(pops, pool, cfg, active, r, gid_new, energy):
     speciate(pops, pool, cfg, r)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _block_sum(a, start, n):
     """numpy's pairwise sum of a[start:start + n] for n <= 128."""
     if n < 8:
@@ -431,7 +454,7 @@ def _numpy_sum(a, n):
     return sums[0]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def species_fitness(pops, cfg, r, out):
     """F(S) of robot r's species into out[:n_species]: mean(f)/|S| (shared)
     or mean(f); members summed in population order."""
@@ -450,7 +473,7 @@ def species_fitness(pops, cfg, r, out):
     return k
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def broadcast_probability(pops, cfg, active, r, scratch):
     """F(S_active) / sum of F(S) over robot r's species (0 if not positive)."""
     k = species_fitness(pops, cfg, r, scratch)

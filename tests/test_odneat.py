@@ -478,3 +478,18 @@ def test_a_checkpoint_of_the_per_robot_layout_resumes_into_arrays():
     assert fresh.distance(int(s.ids[0]), int(s.ids[1])) == s.distance(
         int(s.ids[0]), int(s.ids[1])
     )
+
+
+def test_cached_distances_stay_true_when_an_id_gets_another_genome():
+    s = testing.build_run(odneat_scenario()).strategy
+    p, ids = s.params, s.ids.tolist()
+
+    def exact(a, b):
+        return neat.distance(s.store[a], s.store[b], p.c_excess, p.c_disjoint,
+                             p.c_weight, p.weight_term)  # fmt: skip
+
+    for _ in range(2):  # computed, then from the cache
+        assert all(s.distance(a, b) == exact(a, b) for a in ids for b in ids)
+    g = s.store[ids[1]]
+    s.store[ids[1]] = g.with_links(weight=g.weight + 3.0)
+    assert s.distance(ids[0], ids[1]) == exact(ids[0], ids[1])
