@@ -522,16 +522,18 @@ class OdNeat(Strategy):
     # -- measures ------------------------------------------------------------------
     def sample(self) -> dict[str, float]:
         """Eq. 7.4 swarm fitness (mean f over robots) and the ch.7 measures."""
-        sizes = [self.store[int(g)].size for g in self.ids]
-        hidden = [self.store[int(g)].n_hidden for g in self.ids]
+        genomes = [self.store[g] for g in self.ids.tolist()]
+        sizes = [g.size for g in genomes]
+        hidden = [g.n_hidden for g in genomes]
         # one marker naming different connections: a timestamp collision
-        connections: dict[int, set] = {}
-        for g in self.ids.tolist():
-            genome = self.store[g]
-            for k, a, b in zip(genome.link_key.tolist(), genome.src.tolist(),
-                               genome.dst.tolist(), strict=True):  # fmt: skip
-                connections.setdefault(k, set()).add((a, b))
-        conflicts = sum(1 for v in connections.values() if len(v) > 1)
+        genes = np.unique(
+            np.stack([np.concatenate([g.link_key for g in genomes]),
+                      np.concatenate([g.src for g in genomes]),
+                      np.concatenate([g.dst for g in genomes])], axis=1),
+            axis=0,
+        )  # fmt: skip
+        markers = genes[:, 0]  # sorted: a conflict is a marker on two rows
+        conflicts = len(np.unique(markers[1:][markers[1:] == markers[:-1]]))
         return {
             "marker_conflicts": float(conflicts),
             "swarm_fitness": float(self.fitness.mean()),
