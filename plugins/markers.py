@@ -19,6 +19,7 @@
 from __future__ import annotations
 
 import attrs
+import numba
 import numpy as np
 
 from swarmkit import Marker, at_least, hookimpl, param
@@ -60,9 +61,19 @@ class GeneClocks(Marker):
     def receive(self, receivers, senders) -> None:
         if not self.params.update or len(receivers) == 0:
             return
-        for counters in (self.nodes, self.links):
-            sent = counters[senders]  # the senders' values before this step's merges
-            np.maximum.at(counters, receivers, sent)
+        _merge(self.nodes, self.links, np.asarray(receivers), np.asarray(senders))
+
+
+@numba.njit(cache=True)
+def _merge(nodes, links, receivers, senders):
+    """Raise each receiver's counters to its senders' values as they were
+    before this step's merges (a message relays nothing it was sent)."""
+    sent_nodes = nodes[senders]
+    sent_links = links[senders]
+    for m in range(receivers.shape[0]):
+        r = receivers[m]
+        nodes[r] = max(nodes[r], sent_nodes[m])
+        links[r] = max(links[r], sent_links[m])
 
 
 class Timestamps(Marker):

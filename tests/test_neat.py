@@ -177,6 +177,27 @@ def test_gene_clocks_are_unique_totally_ordered_and_merged():
     assert gc.links[1] == before[1]
 
 
+@given(
+    st.lists(st.integers(0, 50), min_size=5, max_size=5),
+    st.lists(st.integers(0, 50), min_size=5, max_size=5),
+    st.lists(st.tuples(st.integers(0, 4), st.integers(0, 4)), max_size=30),
+)
+def test_gene_clocks_merge_a_step_from_the_values_sent(nodes, links, messages):
+    """One step's messages carry the senders' counters as they were before
+    the step: a chain a -> b -> c within a step does not reach c."""
+    gc = clocks(5)
+    gc.nodes[:], gc.links[:] = nodes, links
+    receivers = np.array([r for _, r in messages], np.int64)
+    senders = np.array([s for s, _ in messages], np.int64)
+    want_nodes, want_links = np.array(nodes), np.array(links)
+    for s, r in zip(senders, receivers, strict=True):
+        want_nodes[r] = max(want_nodes[r], nodes[s])
+        want_links[r] = max(want_links[r], links[s])
+    gc.receive(receivers, senders)
+    assert gc.nodes.tolist() == want_nodes.tolist()
+    assert gc.links.tolist() == want_links.tolist()
+
+
 @given(st.lists(st.tuples(st.integers(0, 4), st.integers(0, 4)), max_size=60))
 def test_gene_clocks_never_reuse_a_marker(events):
     gc = clocks(5)
