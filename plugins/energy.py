@@ -23,7 +23,7 @@ import attrs
 import numba
 import numpy as np
 
-from swarmkit import Sensor, Task, at_least, hookimpl, param
+from swarmkit import Kernel, Sensor, Task, at_least, hookimpl, param
 
 
 class EnergyNavigation(Task):
@@ -134,6 +134,16 @@ class EnergySensor(Sensor):
 
     def read(self, world, out) -> None:
         out[:, 0] = world.robot_state["energy"] / self.params.scale
+
+    def kernel(self, world) -> Kernel:
+        # the strategy writes robot_state["energy"] in place each step
+        return Kernel(_energy_robot, (world.robot_state["energy"], self.params.scale))
+
+
+@numba.njit(cache=True)
+def _energy_robot(i, out, energy, scale):
+    """Robot i's energy reading."""
+    out[0] = energy[i] / scale
 
 
 @hookimpl

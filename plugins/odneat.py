@@ -29,10 +29,12 @@ Departures from the code are in docs/user-guide.md, "Fidelity".
 
 from __future__ import annotations
 
+import math
 from functools import partial
 from typing import Literal
 
 import attrs
+import numba
 import numpy as np
 
 from swarmkit import (
@@ -40,6 +42,7 @@ from swarmkit import (
     ComponentSpec,
     Controller,
     Evaluations,
+    Kernel,
     Strategy,
     StrategyEvents,
     at_least,
@@ -74,9 +77,11 @@ class NeatNetwork(Controller):
     Node order per robot: bias, inputs, outputs, hidden (by marker);
     W[r, target, source] holds the enabled links. One control cycle is one
     synchronous update of every neuron (NEAT's steepened sigmoid) from the
-    previous state, for the whole swarm in one batched matrix product;
-    outputs are mapped to [-1, 1] as 2 (o - 1/2). Only robots whose genome
-    changed are recompiled; the matrices grow when a genome outgrows them.
+    previous state; outputs are mapped to [-1, 1] as 2 (o - 1/2). A
+    robot's update touches only its own genome's nodes, in the fused pass
+    (`kernel`) or in a loop over the swarm (`forward`). Only robots whose
+    genome changed are recompiled; the matrices grow when a genome
+    outgrows them (and the kernel is asked for again).
     """
 
     name = "neat-network"
@@ -87,6 +92,9 @@ class NeatNetwork(Controller):
         self.n_inputs, self.n_outputs = n_inputs, n_outputs
         self.first_free = 1 + n_inputs
         self.genome_size = 0  # variable: genomes are neat.Genome objects
+        #: nodes of each robot's genome (the rest of its matrix is unused)
+        self.size = np.full(n_robots, 1 + n_inputs + n_outputs, np.int64)
+        self._out = np.zeros((n_robots, n_outputs))
         self._alloc(n_robots, 1 + n_inputs + n_outputs + 8)
 
     def _alloc(self, n, size) -> None:
@@ -94,10 +102,12 @@ class NeatNetwork(Controller):
         old_s = getattr(self, "state", None)
         self.weights = np.zeros((n, size, size))
         self.state = np.zeros((n, size))
+        self._act = np.zeros((n, size))
         if old_w is not None:
             k = old_w.shape[1]
             self.weights[:, :k, :k] = old_w
             self.state[:, :k] = old_s
+            self.kernel_epoch += 1  # the kernel's arrays were replaced
 
     @classmethod
     def genome_graph(cls, values):
@@ -129,16 +139,42 @@ class NeatNetwork(Controller):
             self.weights[r] = 0.0
             np.add.at(self.weights[r], (dst, src), w)
             self.state[r] = 0.0
+            self.size[r] = size
 
     def forward(self, inputs: np.ndarray) -> np.ndarray:
-        s = self.state
-        s[:, 0] = 1.0
-        s[:, 1 : self.first_free] = inputs
-        act = np.matmul(self.weights, s[:, :, None])[:, :, 0]
-        s[:, self.first_free :] = 1.0 / (
-            1.0 + np.exp(-STEEPNESS * act[:, self.first_free :])
-        )
-        return 2.0 * s[:, self.first_free : self.first_free + self.n_outputs] - 1.0
+        _forward_all(inputs, self._out, *self.kernel(None).args)
+        return self._out
+
+    def kernel(self, world) -> Kernel:
+        return Kernel(_forward_robot, (self.state, self._act, self.weights,
+                                       self.size, self.first_free))  # fmt: skip
+
+
+@numba.njit(cache=True)
+def _forward_robot(i, x, y, state, act, weights, size, first_free):
+    """One synchronous update of robot i's network: bias and inputs set,
+    every computed node from the previous state, y = 2 (outputs - 1/2)."""
+    state[i, 0] = 1.0
+    for k in range(x.shape[0]):
+        state[i, 1 + k] = x[k]
+    m = size[i]
+    for j in range(first_free, m):
+        a = 0.0
+        for k in range(m):
+            a += weights[i, j, k] * state[i, k]
+        act[i, j] = a
+    for j in range(first_free, m):
+        state[i, j] = 1.0 / (1.0 + math.exp(-STEEPNESS * act[i, j]))
+    for o in range(y.shape[0]):
+        y[o] = 2.0 * state[i, first_free + o] - 1.0
+
+
+@numba.njit(cache=True)
+def _forward_all(inputs, outputs, state, act, weights, size, first_free):
+    """`_forward_robot` for every robot (the batch `forward`)."""
+    for i in range(inputs.shape[0]):
+        _forward_robot(i, inputs[i], outputs[i], state, act, weights, size,
+                       first_free)  # fmt: skip
 
 
 # -- the strategy ------------------------------------------------------------

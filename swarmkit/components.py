@@ -63,6 +63,10 @@ class Component:
     #: unit), written as the `meaning` and `unit` attributes of
     #: /samples/<name> (a measure without an entry gets a generic meaning).
     measure_meanings: ClassVar[dict[str, tuple[str, str]]] = {}
+    #: Raised by a component that had to replace an array its `kernel()`
+    #: passes (to grow it, say): the engine asks for its kernel again
+    #: before the next step's pass.
+    kernel_epoch: int = 0
 
     def __init__(self, params: Any, rng: np.random.Generator):
         self.params = params

@@ -66,7 +66,9 @@ class Kernel:
     (`world.ray_first_dist`, `world.command_speed`, ...) or the
     component's — and scalars, fixed when `kernel()` is called (at set-up,
     after a resume and after a scheduled parameter change): arrays must be
-    updated in place, never replaced, between those calls. A kernel must
+    updated in place between those calls; a component that has to replace
+    one (to grow it) raises its `kernel_epoch`, and the engine asks for its
+    kernel again before the next pass. A kernel must
     compute what the component's batch method computes for that robot (the
     conformance kit compares the two), and must not depend on the order in
     which robots are visited.
@@ -396,9 +398,19 @@ class ControlStep:
             self._single = None
         #: the roles in each fused pass, in step order
         self.passes = [roles for _, what, _, roles in self._plan if what == "pass"]
+        self._epochs = [
+            (c, c.kernel_epoch)
+            for c in (self.world, *self.sensors, self.controller, *self.actuators)
+        ]
+
+    def _stale(self) -> bool:
+        """Whether a component replaced an array its kernel was given."""
+        return any(c.kernel_epoch != e for c, e in self._epochs)
 
     def run(self) -> np.ndarray:
         """The step's sensing, control and actuation; returns the outputs."""
+        if self._stale():
+            self.refresh()
         if self._single is not None:  # every piece has a kernel: one call
             fn, args = self._single
             fn(*args)

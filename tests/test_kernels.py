@@ -54,7 +54,7 @@ def _assert_same(fused: dict, batch: dict) -> None:
     [
         ("selection-pressure", 3000, None),  # every piece has a kernel
         ("collaborative-foraging", 600, 40),  # 35 inputs, LED, colour rule
-        ("odneat-navigation", 600, 30),  # NumPy sensor and NEAT controller
+        ("odneat-navigation", 600, 30),  # NEAT networks, energy sensor
     ],
 )
 def test_the_fused_pass_writes_the_run_file_the_batch_methods_write(
@@ -81,8 +81,19 @@ def test_consecutive_kernels_share_a_pass_and_numpy_components_split_it():
     assert testing.fused_passes(_shipped("collaborative-foraging", 10, 20)) == [
         ["world", "sensors[0]", "controller", "actuators[0]", "actuators[1]"]
     ]
-    # odNEAT's energy sensor and NEAT networks have no kernel: they run
-    # between passes, the drive after the network
+    assert testing.fused_passes(_shipped("odneat-navigation", 10, 20)) == [
+        ["world", "sensors[0]", "sensors[1]", "controller", "actuators[0]"]
+    ]
+
+
+def test_components_without_kernels_split_the_pass(monkeypatch):
+    """A NumPy sensor and a NumPy controller (odNEAT's, kernels removed) run
+    between passes, the drive after the network."""
+    from swarmkit_plugins.energy import EnergySensor
+    from swarmkit_plugins.odneat import NeatNetwork
+
+    monkeypatch.setattr(EnergySensor, "kernel", lambda self, world: None)
+    monkeypatch.setattr(NeatNetwork, "kernel", lambda self, world: None)
     mixed = _plan(_shipped("odneat-navigation", 10, 20))
     assert [what for _, what in mixed] == ["pass", "read", "forward", "pass"]
     assert mixed[1][0] == "sensors[1]" and mixed[3][0] == "actuators[0]"

@@ -86,6 +86,23 @@ def test_dense_compilation_matches_a_per_node_evaluation(specs):
         np.testing.assert_allclose(out[r], reference_forward(g, x[r], 4), atol=1e-12)
 
 
+def test_the_fused_pass_follows_matrices_that_grew():
+    """A genome that outgrows the matrices replaces them (kernel_epoch is
+    raised); the next control step runs on the new ones, as the batch does."""
+    data = odneat_scenario(robot__count=3, sensors=[{"type": "energy"}] * 3)
+    run = testing.build_run(data)
+    control, c = run._control, run.controller
+    assert len(control.passes) == 1  # sensors, network and drive: one pass
+    big = evolve(5, 400)
+    assert 1 + 3 + 2 + big.n_hidden > c.weights.shape[1]  # it must grow
+    epoch = c.kernel_epoch
+    c.load(np.array([1]), [big])
+    assert c.kernel_epoch > epoch
+    fused = control.run()[1].copy()
+    x = control.inputs[1]
+    np.testing.assert_allclose(fused, reference_forward(big, x, 1), atol=1e-12)
+
+
 def test_loading_one_robot_leaves_the_others_alone():
     run = testing.build_run(
         odneat_scenario(robot__count=3, sensors=[{"type": "energy"}] * 3)
