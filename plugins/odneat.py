@@ -120,26 +120,14 @@ class NeatNetwork(Controller):
             for _ in range(n)
         ]  # fmt: skip
 
-    def compile(self, genome) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-        """(target index, source index, weight, node count) of enabled links."""
-        fixed = genome.node_key[genome.node_kind != neat.HIDDEN]
-        hidden = genome.node_key[genome.node_kind == neat.HIDDEN]
-        order = np.r_[fixed, hidden]  # node_key is sorted: fixed ones by marker
-        index = dict(zip(order.tolist(), range(len(order)), strict=True))
-        on = genome.enabled
-        dst = np.array([index[k] for k in genome.dst[on].tolist()], np.int64)
-        src = np.array([index[k] for k in genome.src[on].tolist()], np.int64)
-        return dst, src, genome.weight[on], len(order)
-
     def load(self, robots, genomes) -> None:
         for r, genome in zip(np.asarray(robots).tolist(), genomes, strict=True):
-            dst, src, w, size = self.compile(genome)
+            size = len(genome.node_key)
             if size > self.weights.shape[1]:
                 self._alloc(self.weights.shape[0], max(size, 2 * self.weights.shape[1]))
-            self.weights[r] = 0.0
-            np.add.at(self.weights[r], (dst, src), w)
-            self.state[r] = 0.0
-            self.size[r] = size
+            g = genome
+            _install(self.weights, self.state, self.size, r, g.node_key, g.node_kind,
+                     g.src, g.dst, g.weight, g.enabled)  # fmt: skip
 
     def forward(self, inputs: np.ndarray) -> np.ndarray:
         _forward_all(inputs, self._out, *self.kernel(None).args)
@@ -148,6 +136,32 @@ class NeatNetwork(Controller):
     def kernel(self, world) -> Kernel:
         return Kernel(_forward_robot, (self.state, self._act, self.weights,
                                        self.size, self.first_free))  # fmt: skip
+
+
+@numba.njit(cache=True)
+def _install(weights, state, size, r, node_key, node_kind, src, dst, weight, enabled):
+    """Robot r's matrix from a genome: nodes laid out as bias, inputs and
+    outputs (by marker), then hidden ones (by marker); W[target, source]
+    sums the enabled links' weights in gene order; the state starts at rest."""
+    n = node_key.shape[0]
+    at = np.empty(n, np.int64)  # node p's place in the layout
+    k = 0
+    for p in range(n):
+        if node_kind[p] != neat.HIDDEN:
+            at[p] = k
+            k += 1
+    for p in range(n):
+        if node_kind[p] == neat.HIDDEN:
+            at[p] = k
+            k += 1
+    weights[r] = 0.0
+    state[r] = 0.0
+    for g in range(src.shape[0]):
+        if enabled[g]:  # node_key is sorted: a marker's node by bisection
+            t = at[np.searchsorted(node_key, dst[g])]
+            s = at[np.searchsorted(node_key, src[g])]
+            weights[r, t, s] += weight[g]
+    size[r] = n
 
 
 @numba.njit(cache=True)
@@ -559,17 +573,8 @@ class OdNeat(Strategy):
     def sample(self) -> dict[str, float]:
         """Eq. 7.4 swarm fitness (mean f over robots) and the ch.7 measures."""
         genomes = [self.store[g] for g in self.ids.tolist()]
-        sizes = [g.size for g in genomes]
-        hidden = [g.n_hidden for g in genomes]
-        # one marker naming different connections: a timestamp collision
-        genes = np.unique(
-            np.stack([np.concatenate([g.link_key for g in genomes]),
-                      np.concatenate([g.src for g in genomes]),
-                      np.concatenate([g.dst for g in genomes])], axis=1),
-            axis=0,
-        )  # fmt: skip
-        markers = genes[:, 0]  # sorted: a conflict is a marker on two rows
-        conflicts = len(np.unique(markers[1:][markers[1:] == markers[:-1]]))
+        sizes, hidden = _sizes(genomes)
+        conflicts = _marker_conflicts(genomes)
         return {
             "marker_conflicts": float(conflicts),
             "swarm_fitness": float(self.fitness.mean()),
@@ -579,6 +584,31 @@ class OdNeat(Strategy):
             "controller_size": float(np.mean(sizes)),
             "hidden_neurons": float(np.mean(hidden)),
         }
+
+
+def _sizes(genomes) -> tuple[np.ndarray, np.ndarray]:
+    """`Genome.size` and `Genome.n_hidden` of each genome, in one pass."""
+    n = len(genomes)
+    kinds = np.concatenate([g.node_kind for g in genomes])
+    owner = np.repeat(np.arange(n), [len(g.node_kind) for g in genomes])
+    enabled = np.concatenate([g.enabled for g in genomes])
+    link_owner = np.repeat(np.arange(n), [len(g.enabled) for g in genomes])
+    neurons = np.bincount(owner[kinds >= neat.OUTPUT], minlength=n)
+    hidden = np.bincount(owner[kinds == neat.HIDDEN], minlength=n)
+    return neurons + np.bincount(link_owner[enabled], minlength=n), hidden
+
+
+def _marker_conflicts(genomes) -> int:
+    """Markers that name more than one connection across the genomes."""
+    key = np.concatenate([g.link_key for g in genomes])
+    src = np.concatenate([g.src for g in genomes])
+    dst = np.concatenate([g.dst for g in genomes])
+    order = np.lexsort((dst, src, key))
+    key, src, dst = key[order], src[order], dst[order]
+    new = np.r_[True, (key[1:] != key[:-1]) | (src[1:] != src[:-1])
+                | (dst[1:] != dst[:-1])]  # fmt: skip
+    key = key[new]  # one row per distinct gene, sorted by marker
+    return len(np.unique(key[1:][key[1:] == key[:-1]]))
 
 
 @hookimpl

@@ -510,3 +510,27 @@ def test_cached_distances_stay_true_when_an_id_gets_another_genome():
     g = s.store[ids[1]]
     s.store[ids[1]] = g.with_links(weight=g.weight + 3.0)
     assert s.distance(ids[0], ids[1]) == exact(ids[0], ids[1])
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 10**6), st.integers(0, 40)), min_size=1,
+                max_size=8))  # fmt: skip
+def test_swarm_measures_match_each_genome(specs):
+    """controller_size, hidden_neurons and marker_conflicts of the swarm,
+    computed for all running genomes at once, equal the per-genome values."""
+    from swarmkit_plugins.odneat import _marker_conflicts, _sizes
+
+    genomes = [evolve(seed, steps) for seed, steps in specs]
+    for i in range(1, len(genomes)):  # markers shared across genomes, on purpose
+        keys = genomes[i].link_key.copy()
+        keys[:i] = genomes[i - 1].link_key[-i:]
+        genomes[i] = genomes[i].with_links(link_key=keys)
+    sizes, hidden = _sizes(genomes)
+    assert sizes.tolist() == [g.size for g in genomes]
+    assert hidden.tolist() == [g.n_hidden for g in genomes]
+    named: dict[int, set] = {}
+    for g in genomes:
+        for k, a, b in zip(g.link_key.tolist(), g.src.tolist(), g.dst.tolist(),
+                           strict=True):  # fmt: skip
+            named.setdefault(k, set()).add((a, b))
+    assert _marker_conflicts(genomes) == sum(len(v) > 1 for v in named.values())
