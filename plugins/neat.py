@@ -69,6 +69,11 @@ class Genome:
         return attrs.evolve(self, **changes)
 
 
+def _append(a: np.ndarray, *values) -> np.ndarray:
+    """`a` with `values` appended, in `a`'s dtype (np.r_ without its cost)."""
+    return np.concatenate([a, np.array(values, a.dtype)])
+
+
 def _sorted_links(keys, src, dst, weight, enabled, recurrent) -> dict:
     order = np.argsort(np.asarray(keys, np.int64), kind="stable")
     return {
@@ -157,17 +162,17 @@ def add_node(genome: Genome, rng, new_node: NewMarker, new_link: NewMarker,
     enabled = genome.enabled.copy()
     enabled[pick] = False
     links = _sorted_links(
-        np.r_[genome.link_key, k1, k2],
-        np.r_[genome.src, s, node],
-        np.r_[genome.dst, node, d],
-        np.r_[genome.weight, 1.0, genome.weight[pick]],
-        np.r_[enabled, True, True],
-        np.r_[genome.recurrent, genome.recurrent[pick], False],
+        _append(genome.link_key, k1, k2),
+        _append(genome.src, s, node),
+        _append(genome.dst, node, d),
+        _append(genome.weight, 1.0, genome.weight[pick]),
+        _append(enabled, True, True),
+        _append(genome.recurrent, genome.recurrent[pick], False),
     )
-    order = np.argsort(np.r_[genome.node_key, node], kind="stable")
+    order = np.argsort(_append(genome.node_key, node), kind="stable")
     return Genome(
-        np.r_[genome.node_key, node][order],
-        np.r_[genome.node_kind, np.int8(HIDDEN)].astype(np.int8)[order],
+        _append(genome.node_key, node)[order],
+        _append(genome.node_kind, HIDDEN)[order],
         **links,
     )
 
@@ -200,9 +205,9 @@ def add_link(genome: Genome, rng, recurrent_probability: float,
         if key in genome.link_key:
             return None  # a marker collision (unsynchronised clocks): no innovation
         return genome.with_links(**_sorted_links(
-            np.r_[genome.link_key, key], np.r_[genome.src, s],
-            np.r_[genome.dst, d], np.r_[genome.weight, weight],
-            np.r_[genome.enabled, True], np.r_[genome.recurrent, recurrent],
+            _append(genome.link_key, key), _append(genome.src, s),
+            _append(genome.dst, d), _append(genome.weight, weight),
+            _append(genome.enabled, True), _append(genome.recurrent, recurrent),
         ))  # fmt: skip
     return None
 

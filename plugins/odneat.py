@@ -521,7 +521,7 @@ class OdNeat(Strategy):
         fitness = self.species_fitness(r)
         species = self.populations.species_of(r)
         if fitness.sum() > 0:
-            k = int(rng.choice(len(species), p=fitness / fitness.sum()))
+            k = _roulette(rng, fitness / fitness.sum())
         else:
             k = int(rng.integers(len(species)))
         p1, p2 = self._tournament(species[k], pop), self._tournament(species[k], pop)
@@ -584,6 +584,16 @@ class OdNeat(Strategy):
             "controller_size": float(np.mean(sizes)),
             "hidden_neurons": float(np.mean(hidden)),
         }
+
+
+def _roulette(rng, p: np.ndarray) -> int:
+    """`rng.choice(len(p), p=p)`, drawing the same number from `rng`: one
+    uniform against the normalised cumulative sum (numpy's method, without
+    its argument checks, which cost more than the draw; a test holds the
+    two equal)."""
+    cdf = np.cumsum(p)
+    cdf /= cdf[-1]
+    return int(np.searchsorted(cdf, rng.random(), side="right"))
 
 
 def _sizes(genomes) -> tuple[np.ndarray, np.ndarray]:

@@ -534,3 +534,19 @@ def test_swarm_measures_match_each_genome(specs):
                            strict=True):  # fmt: skip
             named.setdefault(k, set()).add((a, b))
     assert _marker_conflicts(genomes) == sum(len(v) > 1 for v in named.values())
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.lists(st.floats(0.0, 1e3), min_size=1, max_size=9).filter(lambda w: sum(w) > 0),
+    st.integers(0, 2**63 - 1),
+)
+def test_species_roulette_is_numpy_choice(weights, seed):
+    """The species roulette draws what rng.choice(k, p=p) draws, and leaves
+    the generator in the same state."""
+    from swarmkit_plugins.odneat import _roulette
+
+    w = np.array(weights)
+    a, b = np.random.default_rng(seed), np.random.default_rng(seed)
+    assert _roulette(a, w / w.sum()) == int(b.choice(len(w), p=w / w.sum()))
+    assert a.bit_generator.state == b.bit_generator.state
