@@ -403,8 +403,9 @@ class OdNeat(Strategy):
     # -- the cycle ---------------------------------------------------------------
     def step(self, step, rewards, senders, receivers) -> StrategyEvents:
         p = self.params
-        np.clip(self.energy + rewards, 0.0, p.energy_max, out=self.energy)
-        self.world.robot_state["energy"][:] = self.energy
+        dying = _spend(self.energy, rewards, p.energy_max,
+                       self.world.robot_state["energy"], self.birth, step,
+                       p.energy_threshold, p.maturation)  # fmt: skip
         if step % p.fitness_every == 0:
             self._sample_fitness()
         if len(senders):
@@ -412,9 +413,9 @@ class OdNeat(Strategy):
             ok = sending[senders]
             if ok.any():
                 self._deliver(senders[ok], receivers[ok])
-        dead = (self.energy <= p.energy_threshold) & (step - self.birth > p.maturation)
-        if not dead.any():
+        if not dying:  # neither reception nor sampling changes energy or birth
             return _NOTHING
+        dead = (self.energy <= p.energy_threshold) & (step - self.birth > p.maturation)
         return self._replace(step, np.flatnonzero(dead))
 
     def _sample_fitness(self) -> None:
@@ -584,6 +585,25 @@ class OdNeat(Strategy):
             "controller_size": float(np.mean(sizes)),
             "hidden_neurons": float(np.mean(hidden)),
         }
+
+
+@numba.njit(cache=True)
+def _spend(energy, rewards, e_max, shown, birth, step, threshold, maturation):
+    """e <- clip(e + Δe, 0, e_max) with np.clip's comparisons (a -0.0 or a
+    NaN stays as it is), copied to the sensor's array; returns how many
+    robots are at the energy threshold past their maturation."""
+    dying = 0
+    for i in range(energy.shape[0]):
+        e = energy[i] + rewards[i]
+        if e < 0.0:
+            e = 0.0
+        if e > e_max:
+            e = e_max
+        energy[i] = e
+        shown[i] = e
+        if e <= threshold and step - birth[i] > maturation:
+            dying += 1
+    return dying
 
 
 def _roulette(rng, p: np.ndarray) -> int:

@@ -183,17 +183,17 @@ class LocalPopulations:
     def population(self, r: int) -> dict[int, list[float]]:
         """Robot r's population: id -> [fitness, times heard], in order."""
         k = int(self.size[r])
-        return {
-            int(g): [float(f), float(h)]
-            for g, f, h in zip(self.gid[r, :k], self.fitness[r, :k],
-                               self.heard[r, :k], strict=True)
-        }  # fmt: skip
+        rows = zip(self.gid[r, :k].tolist(), self.fitness[r, :k].tolist(),
+                   self.heard[r, :k].tolist(), strict=True)  # fmt: skip
+        return {g: [f, h] for g, f, h in rows}
 
     def species_of(self, r: int) -> list[list[int]]:
         """Robot r's species as lists of ids, in order."""
         out: list[list[int]] = [[] for _ in range(int(self.n_species[r]))]
-        for i in range(int(self.size[r])):
-            out[int(self.species[r, i])].append(int(self.gid[r, i]))
+        k = int(self.size[r])
+        for s, g in zip(self.species[r, :k].tolist(), self.gid[r, :k].tolist(),
+                        strict=True):  # fmt: skip
+            out[s].append(g)
         return out
 
     def tabu(self, r: int) -> list[list[int]]:

@@ -550,3 +550,29 @@ def test_species_roulette_is_numpy_choice(weights, seed):
     a, b = np.random.default_rng(seed), np.random.default_rng(seed)
     assert _roulette(a, w / w.sum()) == int(b.choice(len(w), p=w / w.sum()))
     assert a.bit_generator.state == b.bit_generator.state
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            st.floats(-300, 300) | st.just(-0.0),
+            st.floats(-300, 300),
+            st.integers(0, 40),
+        ),
+        min_size=1,
+        max_size=20,
+    ),  # fmt: skip
+    st.integers(0, 60),
+)
+def test_energy_is_clipped_as_numpy_clips_and_deaths_are_counted(rows, step):
+    from swarmkit_plugins.odneat import _spend
+
+    energy = np.array([e for e, _, _ in rows])
+    rewards = np.array([r for _, r, _ in rows])
+    birth = np.array([b for _, _, b in rows], np.int64)
+    want = np.clip(energy + rewards, 0.0, 200.0)
+    shown = np.zeros(len(rows))
+    dying = _spend(energy, rewards, 200.0, shown, birth, step, 0.0, 10)
+    assert energy.tobytes() == want.tobytes() and shown.tobytes() == want.tobytes()
+    assert dying == np.count_nonzero((want <= 0.0) & (step - birth > 10))
