@@ -486,14 +486,13 @@ class OdNeat(Strategy):
         self.populations.widen(int(self.populations.tabu_size[robots].max()) + 2)
         pops, cfg = self.populations.arrays(), self.populations.settings
         for r, gid in zip(robots.tolist(), ids.tolist(), strict=True):
-            kernels.to_tabu(pops, cfg, r, int(self.ids[r]))
-            child, pair, f = self._offspring(r, step)
+            child, pair, f = self._offspring(r, step)  # reads P, not the tabu list
             self.store[gid] = child
+            self.broadcast_p[r] = kernels.settle(
+                pops, self.store.arrays(), cfg, r, int(self.ids[r]), gid,
+                p.energy_init,
+            )  # fmt: skip
             self.ids[r] = gid
-            if self.populations.size[r] >= p.population_size:
-                kernels.evict(pops, cfg, r, kernels.least_fit(pops, r, -1))
-            kernels.append(pops, r, gid, p.energy_init)
-            kernels.speciate(pops, self.store.arrays(), cfg, r)
             children.append(child)
             parents.append(pair)
             parent_fitness.append(f)
@@ -504,8 +503,6 @@ class OdNeat(Strategy):
         self.birth[robots] = step
         self.generation[robots] += 1
         self.generations_completed = int(self.generation.min())
-        for r in robots.tolist():
-            self.broadcast_p[r] = self._broadcast_probability(r)
         self.controller.load(robots, children)
         self._prune()
         births = Births(

@@ -399,6 +399,21 @@ def insert(pops, pool, cfg, active, r, gid_new, energy):
     speciate(pops, pool, cfg, r)
 
 
+@numba.njit(cache=True)
+def settle(pops, pool, cfg, r, parent, child, energy):
+    """Robot r's end of life: the active genome `parent` goes to the tabu
+    list, the `child` enters P with fitness `energy` (evicting the least
+    fit member when P is full) and P is re-speciated; returns the robot's
+    new broadcast probability."""
+    to_tabu(pops, cfg, r, parent)
+    if pops[3][r] >= cfg[9]:
+        evict(pops, cfg, r, least_fit(pops, r, -1))
+    append(pops, r, child, energy)
+    speciate(pops, pool, cfg, r)
+    scratch = np.empty(pops[0].shape[1])
+    return broadcast_probability(pops, cfg, child, r, scratch)
+
+
 @numba.njit(cache=True, inline="always")
 def _block_sum(a, start, n):
     """numpy's pairwise sum of a[start:start + n] for n <= 128."""
