@@ -9,7 +9,8 @@ The link genes the genotypic distance reads (markers, weights, enable
 flags) are mirrored by `GenomeStore` in padded arrays. Together these let
 reception (tabu check, acceptance, insertion, speciation), the species
 fitness and the broadcast probability run as numba loops over the
-messages of a step, with no Python per message; births stay in Python.
+messages of a step, with no Python per message; a birth's bookkeeping is
+one call (`settle`), its selection and variation stay in Python.
 
 Every rule is the one odNEAT's docstring states, in the same order, with
 the same floating-point operations: a run gives the same file as the
@@ -35,7 +36,8 @@ class GenomeStore(MutableMapping):
     """Genome id -> `neat.Genome`, with each genome's link genes mirrored
     in padded arrays (`arrays()`) for the numba distance.
 
-    Ids index `slot_of` directly: run-unique ids are small and dense.
+    Ids index `slot_of` directly: run-unique ids are small and dense. The
+    rows are as wide as the longest genome stored (doubling as needed).
     """
 
     def __init__(self) -> None:
