@@ -51,7 +51,7 @@ from swarmkit import (
     param,
 )
 from swarmkit_plugins import neat
-from swarmkit_plugins import odneat_populations as kernels
+from swarmkit_plugins import odneat_populations as local
 from swarmkit_plugins.odneat_populations import GenomeStore, LocalPopulations
 
 _NOTHING = StrategyEvents()
@@ -326,8 +326,7 @@ class OdNeat(Strategy):
         state = dict(state)
         store = state.pop("store")
         populations = state.pop("populations", None)
-        robots = state.pop("robots", None)  # a checkpoint of swarmkit <= 0.x
-        state.pop("_distances", None)
+        robots = state.pop("robots", None)  # written before the arrays: lists
         super().restore_state(state)
         self.store = GenomeStore()
         for g, genes in store.items():
@@ -375,14 +374,12 @@ class OdNeat(Strategy):
         self.birth = np.zeros(n, np.int64)
         self.generation = np.zeros(n, np.int64)
         self.populations = self._new_populations()
-        pops = self.populations.arrays()
-        for r, gid in enumerate(self.ids.tolist()):
-            kernels.append(pops, r, gid, p.energy_init)
-        self.populations.n_species[:] = 1  # each robot: its founder, alone
+        self.populations.found(self.ids, p.energy_init)
         self.broadcast_p = np.zeros(n)
-        kernels.set_active_fitness(
-            pops, self.populations.settings, self.ids, self.fitness, self.broadcast_p
-        )
+        local.set_active_fitness(
+            self.populations.arrays(), self.populations.settings, self.ids,
+            self.fitness, self.broadcast_p,
+        )  # fmt: skip
         self.active = np.ones(n, bool)
         self.generations_completed = 0
         self.world.robot_state["energy"] = self.energy.copy()
@@ -421,7 +418,7 @@ class OdNeat(Strategy):
     def _sample_fitness(self) -> None:
         self.samples += 1
         self.fitness += (self.energy - self.fitness) / self.samples
-        kernels.set_active_fitness(
+        local.set_active_fitness(
             self.populations.arrays(), self.populations.settings, self.ids,
             self.fitness, self.broadcast_p,
         )  # fmt: skip
@@ -429,45 +426,46 @@ class OdNeat(Strategy):
     def _deliver(self, senders, receivers) -> None:
         self.marker.receive(receivers, senders)
         self.populations.make_room(receivers)
-        kernels.deliver(
+        local.deliver(
             self.populations.arrays(), self.store.arrays(), self.populations.settings,
             self.ids, senders, receivers, self.energy, self.broadcast_p,
         )  # fmt: skip
 
     # -- local population ----------------------------------------------------------
-    # One robot at a time, for births and tests; reception runs in `kernels`.
+    # One robot at a time (tests, offspring); a step's receptions run in
+    # `local.deliver`, a birth's bookkeeping in `local.settle`.
     def distance(self, a: int, b: int) -> float:
         """Genotypic distance (eq. 7.1) of two stored genomes."""
-        return kernels.distance(self.store.arrays(), self.populations.settings, a, b)
+        return local.distance(self.store.arrays(), self.populations.settings, a, b)
 
     def _tabu_approves(self, r: int, gid: int) -> bool:
-        return kernels.tabu_approves(self.populations.arrays(), self.store.arrays(),
+        return local.tabu_approves(self.populations.arrays(), self.store.arrays(),
                                      self.populations.settings, r, gid)  # fmt: skip
 
     def _accepts(self, r: int, energy: float) -> bool:
-        return kernels.accepts(self.populations.arrays(), self.populations.settings,
+        return local.accepts(self.populations.arrays(), self.populations.settings,
                                int(self.ids[r]), r, float(energy))  # fmt: skip
 
     def _insert(self, r: int, gid: int, energy: float) -> None:
         self.populations.widen(int(self.populations.tabu_size[r]) + 1)
-        kernels.insert(self.populations.arrays(), self.store.arrays(),
+        local.insert(self.populations.arrays(), self.store.arrays(),
                        self.populations.settings, int(self.ids[r]), r, gid,
                        float(energy))  # fmt: skip
 
     def _to_tabu(self, r: int, gid: int) -> None:
         self.populations.widen(int(self.populations.tabu_size[r]) + 1)
-        kernels.to_tabu(self.populations.arrays(), self.populations.settings, r, gid)
+        local.to_tabu(self.populations.arrays(), self.populations.settings, r, gid)
 
     def species_fitness(self, r: int) -> np.ndarray:
         """F(S) of each species of robot r."""
         out = np.empty(self.populations.gid.shape[1])
-        k = kernels.species_fitness(self.populations.arrays(),
+        k = local.species_fitness(self.populations.arrays(),
                                     self.populations.settings, r, out)  # fmt: skip
         return out[:k]
 
     def _broadcast_probability(self, r: int) -> float:
         scratch = np.empty(self.populations.gid.shape[1])
-        return kernels.broadcast_probability(
+        return local.broadcast_probability(
             self.populations.arrays(), self.populations.settings, int(self.ids[r]),
             r, scratch,
         )  # fmt: skip
@@ -488,7 +486,7 @@ class OdNeat(Strategy):
         for r, gid in zip(robots.tolist(), ids.tolist(), strict=True):
             child, pair, f = self._offspring(r, step)  # reads P, not the tabu list
             self.store[gid] = child
-            self.broadcast_p[r] = kernels.settle(
+            self.broadcast_p[r] = local.settle(
                 pops, self.store.arrays(), cfg, r, int(self.ids[r]), gid,
                 p.energy_init,
             )  # fmt: skip

@@ -143,6 +143,13 @@ class LocalPopulations:
         self.tabu_size = np.zeros(n, np.int64)
         self.settings = settings
 
+    def found(self, ids: np.ndarray, fitness: float) -> None:
+        """Each robot's P holds its founder `ids[r]` alone, heard once."""
+        self.gid[:, 0], self.fitness[:, 0], self.heard[:, 0] = ids, fitness, 1.0
+        self.size[:] = 1
+        self.species[:, 0] = 0
+        self.n_species[:] = 1
+
     def arrays(self) -> tuple:
         """The state tuple the kernels take (arrays, changed in place)."""
         return (self.gid, self.fitness, self.heard, self.size, self.species,
