@@ -127,7 +127,7 @@ class ItemColourRays(Sensor):
 
     def read(self, world, out) -> None:
         seen = world.ray_first_layer == LAYER_ITEMS
-        item = world.ray_hit[LAYER_ITEMS]
+        item = world.ray_first_hit
         out[:] = self.params.none_value
         out[seen] = self._values[world.item_colour[item[seen]]]
 
@@ -164,7 +164,7 @@ class ForagingInputs(Sensor):
     def kernel(self, world) -> Kernel:
         return Kernel(
             _foraging_robot,
-            (world.ray_first_dist, world.ray_first_layer, world.ray_hit,
+            (world.ray_first_dist, world.ray_first_layer, world.ray_first_hit,
              world.item_colour, self._values, world.ray_range, world.speed,
              world.command_turn, max(world.max_speed, 1e-12),
              max(world.max_turn, 1e-12), self.params.legacy_layout),
@@ -175,7 +175,7 @@ class ForagingInputs(Sensor):
 
 
 @numba.njit(cache=True)
-def _foraging_robot(i, out, first_dist, first_layer, hit, item_colour, values,
+def _foraging_robot(i, out, first_dist, first_layer, first_hit, item_colour, values,
                     ray_range, speed, turn, max_speed, max_turn, legacy):  # fmt: skip
     """Robot i's 35 inputs (see `ForagingInputs`)."""
     for j in range(out.shape[0]):
@@ -188,7 +188,7 @@ def _foraging_robot(i, out, first_dist, first_layer, hit, item_colour, values,
         out[m + 1] = p if layer == LAYER_ITEMS else 0.0
         m += 2
         if layer == LAYER_ITEMS:
-            out[m] = values[item_colour[hit[LAYER_ITEMS, i, k]]]
+            out[m] = values[item_colour[first_hit[i, k]]]
             m += 1
         elif not legacy:
             out[m] = 0.0
@@ -203,10 +203,10 @@ def _foraging_robot(i, out, first_dist, first_layer, hit, item_colour, values,
 
 
 @numba.njit(cache=True)
-def _foraging_inputs(out, first_dist, first_layer, hit, item_colour, values,
+def _foraging_inputs(out, first_dist, first_layer, first_hit, item_colour, values,
                      ray_range, speed, turn, max_speed, max_turn, legacy):  # fmt: skip
     for i in range(out.shape[0]):
-        _foraging_robot(i, out[i], first_dist, first_layer, hit, item_colour,
+        _foraging_robot(i, out[i], first_dist, first_layer, first_hit, item_colour,
                         values, ray_range, speed, turn, max_speed, max_turn,
                         legacy)  # fmt: skip
 

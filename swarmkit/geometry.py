@@ -174,6 +174,7 @@ def cast_rays(
     hit,
     first_dist,
     first_layer,
+    first_hit,
     seen_by,
     seen,
     near,
@@ -183,10 +184,14 @@ def cast_rays(
     Ray k points at heading + angle k, with (ray_cos, ray_sin) the cos and
     sin of those relative angles (`ray_directions`; an even ray count is
     assumed, so rays k and k + R/2 are opposite and share one projection).
-    Fills `dist[layer, robot, ray]` (distance from the body edge, capped at
-    `ray_range`) and `hit[layer, robot, ray]` (index of what was hit, -1),
-    and the first hit over all layers: `first_dist[robot, ray]` and
-    `first_layer[robot, ray]` (layer index, -1 when nothing is hit).
+    Fills the first hit over all layers: `first_dist[robot, ray]`
+    (distance from the body edge, capped at `ray_range`),
+    `first_layer[robot, ray]` (layer index, -1 when nothing is hit) and
+    `first_hit[robot, ray]` (index of what was hit in that layer, -1).
+    If `dist` and `hit` hold every robot (shape (3, N, R); (3, 0, R) skips
+    them), they get each layer's own hit: `dist[layer, robot, ray]` and
+    `hit[layer, robot, ray]` (index, -1) — the cast's largest output, so it
+    is written only for a scenario that reads it.
     The rays whose first hit is a robot are also listed as pairs
     (`seen_by[m]` cast the ray, `seen[m]` was hit), m < the returned count.
     `near[robot]` counts the other robots within 2 * radius + ray_range and
@@ -209,6 +214,7 @@ def cast_rays(
     # the slack keeps rounding from ever skipping a wall the rays would hit
     reach_w2 = ((radius + ray_range) * (1.0 + 1e-9) + 1e-6) ** 2
     n_seen = 0
+    layers = dist.shape[1] == n and hit.shape[1] == n
     for i in range(n):
         px = pos[i, 0]
         py = pos[i, 1]
@@ -266,17 +272,21 @@ def cast_rays(
                 # fmt: on
         near[i, 0] = near_r
         near[i, 1] = near_i
+        if layers:
+            for layer in range(3):
+                for k in range(n_rays):
+                    dist[layer, i, k] = ld[layer, k]
+                    hit[layer, i, k] = lh[layer, k]
         for k in range(n_rays):
             best = ray_range
             first = -1
             for layer in range(3):
-                dist[layer, i, k] = ld[layer, k]
-                hit[layer, i, k] = lh[layer, k]
                 if lh[layer, k] >= 0 and ld[layer, k] < best:
                     best = ld[layer, k]
                     first = layer
             first_dist[i, k] = best
             first_layer[i, k] = first
+            first_hit[i, k] = lh[first, k] if first >= 0 else -1
             if first == 1:
                 seen_by[n_seen] = i
                 seen[n_seen] = lh[1, k]

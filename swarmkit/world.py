@@ -18,13 +18,16 @@ State is structure-of-arrays, first axis = robot (or item) index:
 `collided`         (N,)         the last move was blocked (fully or partly)
 `on_item`          (N,)         item whose footprint holds the robot's centre
                                 after the last move, or -1
-`ray_dist`         (3, N, R)    per layer (walls, robots, items), distance from
-                                the body edge to the first hit, = ray_range
-                                when nothing is hit
-`ray_hit`          (3, N, R)    index of the wall / robot / item hit, or -1
-`ray_first_dist`   (N, R)       distance to the first hit over all layers
+`ray_first_dist`   (N, R)       distance from the body edge to the first hit
+                                over all layers, = ray_range when nothing is hit
 `ray_first_layer`  (N, R)       int8 layer of that hit (0 walls, 1 robots,
                                 2 items), -1 when nothing is hit
+`ray_first_hit`    (N, R)       index of that wall / robot / item, or -1
+`ray_dist`         (3, N, R)    per layer (walls, robots, items), the distance
+                                to that layer's first hit (what a ray would
+                                see through the other layers); filled only
+                                after `keep_ray_layers()`, else (3, 0, R)
+`ray_hit`          (3, N, R)    per layer, the index hit there, or -1 (same)
 `item_pos`         (M, 2)       item centres, px
 `item_active`      (M,)         the item is present (not waiting to respawn)
 `item_colour`      (M,)         colour index of each item (i mod colours); an
@@ -154,10 +157,13 @@ class World(Component):
         self.speed = np.zeros(n_robots)
         self.collided = np.zeros(n_robots, bool)
         self.on_item = np.full(n_robots, -1, np.int64)
-        self.ray_dist = np.zeros((3, n_robots, self.n_rays))
-        self.ray_hit = np.zeros((3, n_robots, self.n_rays), np.int64)
+        # per-layer rays are 3/4 of what the cast writes and no built-in
+        # sensor reads them: a component that does asks (keep_ray_layers)
+        self.ray_dist = np.zeros((3, 0, self.n_rays))
+        self.ray_hit = np.zeros((3, 0, self.n_rays), np.int64)
         self.ray_first_dist = np.zeros((n_robots, self.n_rays))
         self.ray_first_layer = np.zeros((n_robots, self.n_rays), np.int8)
+        self.ray_first_hit = np.full((n_robots, self.n_rays), -1, np.int64)
         self._seen_by = np.zeros(n_robots * self.n_rays, np.int64)
         self._seen = np.zeros(n_robots * self.n_rays, np.int64)
         self._n_seen = np.zeros(1, np.int64)  # an array: the fused pass counts
@@ -365,6 +371,7 @@ class World(Component):
             self.ray_hit,
             self.ray_first_dist,
             self.ray_first_layer,
+            self.ray_first_hit,
             self._seen_by,
             self._seen,
             self._near,
@@ -378,6 +385,17 @@ class World(Component):
     def sense(self) -> None:
         """Cast every robot's rays against every layer (fills `ray_*`)."""
         geo.sense(*self._sense_args())
+
+    def keep_ray_layers(self) -> None:
+        """Fill `ray_dist` and `ray_hit` (each layer's own first hit) in
+        every cast from now on. A component that reads them calls this in
+        its `setup`; without a call they stay empty, (3, 0, R), and the
+        cast writes only the first hit of each ray."""
+        if self.ray_dist.shape[1] == self.n and self.ray_hit.shape[1] == self.n:
+            return
+        self.ray_dist = np.full((3, self.n, self.n_rays), self.ray_range)
+        self.ray_hit = np.full((3, self.n, self.n_rays), -1, np.int64)
+        self.kernel_epoch += 1  # the fused pass holds the cast's arrays
 
     def kernel(self) -> Kernel | None:
         """`sense()` as the start of the fused pass (`swarmkit.kernels`):

@@ -137,7 +137,7 @@ def test_input_layout_fixed_and_legacy():
         w.ray_first_dist[:] = w.ray_range
         w.ray_first_layer[0, 1] = 2  # ray 1 of robot 0 sees item 5 at 10 px
         w.ray_first_dist[0, 1] = 10.0
-        w.ray_hit[2, 0, 1] = 5
+        w.ray_first_hit[0, 1] = 5
         w.ray_first_layer[0, 3] = 0  # ray 3 sees a wall at 5 px
         w.ray_first_dist[0, 3] = 5.0
         out = np.full((w.n, 35), np.nan)

@@ -29,26 +29,31 @@ points = st.lists(st.tuples(coords, coords), min_size=1, max_size=25)
 segments = st.lists(st.tuples(coords, coords, coords, coords), min_size=0, max_size=5)
 
 
-def _cast(pos, heading, items, segs, fused=False, side=SIDE, near_counts=False):
+def _cast(pos, heading, items, segs, fused=False, side=SIDE, near_counts=False,
+          layers=True, first_hit=False):  # fmt: skip
     """The ray cast of every robot: by `cast_rays` on a grid built here, or
-    (fused) as the fused pass runs it: the world's kernel, `geo.sense`."""
+    (fused) as the fused pass runs it: the world's kernel, `geo.sense`.
+    Without `layers` the per-layer arrays are empty (as a world keeps
+    them); `first_hit` appends the first-hit indices to what is returned."""
     segs = np.array(segs, np.float64).reshape(-1, 4)
     r_start, r_order, g = _grid(pos, side=side)
     i_start, i_order, _ = _grid(items, side=side)
     w_start, w_list = geo.wall_cells(segs, *g, RADIUS + RANGE)
     n = len(pos)
-    dist = np.zeros((3, n, 8))
-    hit = np.zeros((3, n, 8), np.int64)
+    dist = np.zeros((3, n if layers else 0, 8))
+    hit = np.zeros((3, n if layers else 0, 8), np.int64)
     fd = np.zeros((n, 8))
     fl = np.zeros((n, 8), np.int8)
+    fh = np.zeros((n, 8), np.int64)
     seen_by = np.zeros(n * 8, np.int64)
     seen = np.zeros(n * 8, np.int64)
     near = np.zeros((n, 2), np.int64)
     cos, sin = geo.ray_directions(8)
     if fused:
-        return _cast_fused(pos, heading, items, segs, i_start, i_order,
-                           w_start, w_list, g, dist, hit, fd, fl, seen_by, seen,
-                           near)  # fmt: skip
+        out = _cast_fused(pos, heading, items, segs, i_start, i_order,
+                          w_start, w_list, g, dist, hit, fd, fl, fh, seen_by,
+                          seen, near)  # fmt: skip
+        return (*out, fh) if first_hit else out
     count = geo.cast_rays(
         pos,
         heading,
@@ -70,17 +75,19 @@ def _cast(pos, heading, items, segs, fused=False, side=SIDE, near_counts=False):
         hit,
         fd,
         fl,
+        fh,
         seen_by,
         seen,
         near,
     )
     if near_counts:
         return dist, hit, fd, fl, seen_by[:count], seen[:count], segs, near
-    return dist, hit, fd, fl, seen_by[:count], seen[:count], segs
+    out = dist, hit, fd, fl, seen_by[:count], seen[:count], segs
+    return (*out, fh) if first_hit else out
 
 
 def _cast_fused(pos, heading, items, segs, i_start, i_order, w_start, w_list, g,
-                dist, hit, fd, fl, seen_by, seen, near):  # fmt: skip
+                dist, hit, fd, fl, fh, seen_by, seen, near):  # fmt: skip
     n = len(pos)
     r_start = np.zeros(g[3] * g[4] + 1, np.int64)
     r_order, r_cells = np.zeros(n, np.int64), np.zeros(n, np.int64)
@@ -88,7 +95,7 @@ def _cast_fused(pos, heading, items, segs, i_start, i_order, w_start, w_list, g,
     near_fresh = np.zeros(1, np.bool_)
     cos, sin = geo.ray_directions(8)
     cast = (pos, heading, RADIUS, cos, sin, RANGE, r_start, r_order, items, ITEM_R,
-            i_start, i_order, segs, w_start, w_list, *g, dist, hit, fd, fl,
+            i_start, i_order, segs, w_start, w_list, *g, dist, hit, fd, fl, fh,
             seen_by, seen, near)  # fmt: skip
     kernel = Kernel(
         before=geo.sense,
@@ -131,6 +138,29 @@ def test_ray_cast_matches_brute_force(robots, items, segs, headings):
     # the fused pass casts the same rays, bit for bit
     fused = _cast(pos, heading, item_pos, segs, fused=True)
     for a, b in zip(fused, (dist, hit, fd, fl, seen_by, seen, segs), strict=True):
+        assert np.array_equal(a, b)
+
+
+@settings(max_examples=60, deadline=None)
+@given(points, points, segments, st.lists(st.floats(-math.pi, math.pi), min_size=25),
+       st.booleans())  # fmt: skip
+def test_first_hits_are_the_same_without_the_layers(robots, items, segs, headings,
+                                                    fused):  # fmt: skip
+    pos = np.array(robots, np.float64)  # overlaps and ties included
+    item_pos = np.array(items, np.float64)
+    heading = np.array(headings[: len(pos)], np.float64)
+    full = _cast(pos, heading, item_pos, segs, fused=fused, first_hit=True)
+    dist, hit, fd, fl, *_, fh = full
+    # the first hit's index is that layer's hit
+    layer = np.maximum(fl, 0).astype(np.int64)[None]
+    expected = np.where(fl >= 0, np.take_along_axis(hit, layer, 0)[0], -1)
+    assert np.array_equal(fh, expected)
+    assert (fh >= 0).any() or (fl < 0).all()
+    # a world that keeps no layers gets the same first hits and contacts
+    bare = _cast(pos, heading, item_pos, segs, fused=fused, first_hit=True,
+                 layers=False)  # fmt: skip
+    assert bare[0].shape == (3, 0, 8) and bare[1].shape == (3, 0, 8)
+    for a, b in zip(bare[2:], full[2:], strict=True):
         assert np.array_equal(a, b)
 
 

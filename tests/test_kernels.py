@@ -319,3 +319,23 @@ def test_a_composed_pass_is_cached_on_disk_under_a_name_that_hashes_its_kernels(
     inputs = np.zeros((3, 1))
     fn(3, inputs, np.zeros((3, 0)), *args)
     assert inputs[:, 0].tolist() == [0.0, 1.0, 2.0] and seen.tolist() == [1, 1, 1]
+
+
+def test_per_layer_rays_are_filled_once_a_component_asks_for_them():
+    run = testing.build_run(_shipped("selection-pressure", 10))
+    world = run.world
+    run._control.run()
+    assert world.ray_dist.shape == (3, 0, world.n_rays)  # nobody asked
+    world.keep_ray_layers()  # as a sensor's setup would; the pass follows
+    run._control.run()
+    dist, hit = world.ray_dist, world.ray_hit
+    assert dist.shape == hit.shape == (3, world.n, world.n_rays)
+    nearest = np.where(hit >= 0, dist, np.inf)
+    first = world.ray_first_layer
+    assert (first >= 0).any()
+    assert np.array_equal(
+        np.where(first >= 0, world.ray_first_dist, np.inf), nearest.min(axis=0)
+    )
+    layer = np.maximum(first, 0).astype(np.int64)[None]
+    hits = np.where(first >= 0, np.take_along_axis(hit, layer, 0)[0], -1)
+    assert np.array_equal(world.ray_first_hit, hits)
