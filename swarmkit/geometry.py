@@ -20,6 +20,12 @@ import numpy as np
 
 LAYER_WALLS, LAYER_ROBOTS, LAYER_ITEMS = 0, 1, 2
 N_LAYERS = 3
+#: The ray cast lists, per robot, what it found within reach: up to this
+#: many robots, items and walls, in the columns of one (N, NEAR_COLUMNS)
+#: table (robots first, then items, then walls). The move reads a robot's
+#: lists instead of the grid when they are complete (its counts fit).
+NEAR_ROBOTS, NEAR_ITEMS, NEAR_WALLS = 8, 8, 4
+NEAR_COLUMNS = NEAR_ROBOTS + NEAR_ITEMS + NEAR_WALLS
 
 
 @numba.njit(cache=True)
@@ -178,6 +184,7 @@ def cast_rays(
     seen_by,
     seen,
     near,
+    near_ids,
 ):
     """Cast every robot's rays against walls, robots and items.
 
@@ -194,9 +201,15 @@ def cast_rays(
     is written only for a scenario that reads it.
     The rays whose first hit is a robot are also listed as pairs
     (`seen_by[m]` cast the ray, `seen[m]` was hit), m < the returned count.
-    `near[robot]` counts the other robots within 2 * radius + ray_range and
-    the items within radius + ray_range + item_radius of its centre (what
-    `move_robots` may skip looking for).
+    `near[robot]` counts the other robots within 2 * radius + ray_range,
+    the items within radius + ray_range + item_radius and the walls within
+    radius + ray_range of its centre. If `near_ids` has NEAR_COLUMNS
+    columns (a large grid: `lists_pay`), it lists the first NEAR_ROBOTS,
+    NEAR_ITEMS and NEAR_WALLS of them (in that order of column blocks),
+    what `move_robots` reads instead of the grid, and the robots are cast
+    in grid order (`r_order`, when it holds every robot), so that robots
+    next to each other in space, whose cells and neighbours are the same
+    memory, follow each other; the results do not depend on the order.
     """
     n = pos.shape[0]
     n_rays = ray_cos.shape[0]
@@ -215,7 +228,10 @@ def cast_rays(
     reach_w2 = ((radius + ray_range) * (1.0 + 1e-9) + 1e-6) ** 2
     n_seen = 0
     layers = dist.shape[1] == n and hit.shape[1] == n
-    for i in range(n):
+    listing = near_ids.shape[1] == NEAR_COLUMNS
+    in_grid_order = listing and r_start[gx * gy] == n
+    for idx0 in range(n):
+        i = r_order[idx0] if in_grid_order else idx0
         px = pos[i, 0]
         py = pos[i, 1]
         c = math.cos(heading[i])
@@ -227,10 +243,14 @@ def cast_rays(
         lh[:] = -1
         cx, cy = _cell(px, py, x0, y0, cs, gx, gy)
         cell = cy * gx + cx
+        near_w = 0
         for idx in range(w_start[cell], w_start[cell + 1]):
             w = w_list[idx]
             if _seg_dist2(px, py, segments, w) > reach_w2:
                 continue
+            if listing and near_w < NEAR_WALLS:
+                near_ids[i, NEAR_ROBOTS + NEAR_ITEMS + near_w] = w
+            near_w += 1
             ax = segments[w, 0]
             ay = segments[w, 1]
             ex = segments[w, 2] - ax
@@ -272,6 +292,12 @@ def cast_rays(
                 # fmt: on
         near[i, 0] = near_r
         near[i, 1] = near_i
+        near[i, 2] = near_w
+        if listing and (near_r or near_i):  # a loop of its own, on rows in cache
+            # fmt: off
+            _list_near(i, px, py, cx, cy, gx, gy, pos, r_start, r_order, reach_r2,
+                       item_pos, i_start, i_order, reach_i2, near_ids)
+            # fmt: on
         if layers:
             for layer in range(3):
                 for k in range(n_rays):
@@ -287,11 +313,60 @@ def cast_rays(
             first_dist[i, k] = best
             first_layer[i, k] = first
             first_hit[i, k] = lh[first, k] if first >= 0 else -1
-            if first == 1:
+            if first == 1 and not in_grid_order:
                 seen_by[n_seen] = i
                 seen[n_seen] = lh[1, k]
                 n_seen += 1
+    if in_grid_order:  # the contacts in robot index order all the same
+        for i in range(n):
+            for k in range(n_rays):
+                if first_layer[i, k] == 1:
+                    seen_by[n_seen] = i
+                    seen[n_seen] = first_hit[i, k]
+                    n_seen += 1
     return n_seen
+
+
+#: Above this many grid cells the cell index (8 bytes per cell, for the
+#: robots, the items and the walls) no longer fits in a core's cache, and
+#: robots in index order, scattered over the arena, miss it at every
+#: query: the cast then lists what each robot has near and runs in grid
+#: order, and the move reads the lists (`cast_rays`, `move_robots`).
+#: Below it the lists cost more than they save (5-10 % of the cast).
+LARGE_GRID_CELLS = 65_536
+
+
+def lists_pay(n_cells: int) -> bool:
+    """Whether a grid of `n_cells` cells is large enough for near lists."""
+    return n_cells > LARGE_GRID_CELLS
+
+
+@numba.njit(cache=True)
+def _list_near(i, px, py, cx, cy, gx, gy, pos, r_start, r_order, reach_r2,
+               item_pos, i_start, i_order, reach_i2, near_ids):  # fmt: skip
+    """Robot i's first NEAR_ROBOTS robots and NEAR_ITEMS items within reach
+    into `near_ids`, in the cast's order. Apart from the cast's loop, which
+    a store per candidate there slowed by a third (measured)."""
+    x_lo = max(cx - 1, 0)
+    x_hi = min(cx + 1, gx - 1)
+    m_r = 0
+    m_i = NEAR_ROBOTS
+    for ny in range(max(cy - 1, 0), min(cy + 2, gy)):
+        row = ny * gx
+        for idx in range(r_start[row + x_lo], r_start[row + x_hi + 1]):
+            j = r_order[idx]
+            dx = pos[j, 0] - px
+            dy = pos[j, 1] - py
+            if j != i and dx * dx + dy * dy <= reach_r2 and m_r < NEAR_ROBOTS:
+                near_ids[i, m_r] = j
+                m_r += 1
+        for idx in range(i_start[row + x_lo], i_start[row + x_hi + 1]):
+            j = i_order[idx]
+            dx = item_pos[j, 0] - px
+            dy = item_pos[j, 1] - py
+            if dx * dx + dy * dy <= reach_i2 and m_i < NEAR_ROBOTS + NEAR_ITEMS:
+                near_ids[i, m_i] = j
+                m_i += 1
 
 
 @numba.njit(cache=True, inline="always")
@@ -348,6 +423,7 @@ def move_robots(
     collided,
     on_item,
     near,
+    near_ids,
     near_fresh,
     robot_reach,
     item_reach,
@@ -365,10 +441,16 @@ def move_robots(
     The grids are those of the step's start; cells must be at least
     2 * radius + 2 * max speed wide, so a robot that moved is still found.
 
-    With `near_fresh` True, `near` is the ray cast's count at these
-    positions of the robots within `robot_reach` and the items within
-    `item_reach` of each robot (`cast_rays`): a robot with none near skips
-    looking for what it could not reach this step (same result, less work).
+    With `near_fresh` True, `near` and `near_ids` are the ray cast's counts
+    and lists at these positions of the robots within `robot_reach`, the
+    items within `item_reach` and the walls within `robot_reach - radius`
+    of each robot (`cast_rays`). Everything a robot can touch this step is
+    that near, so a robot whose lists are complete checks only them (the
+    same result as the grid scans: a collision is any overlap, whatever
+    the order; item footprints never overlap), and one with nothing near
+    skips the scans. At large N the grids' cell index does not fit in the
+    cache and robots in index order are scattered over it: the lists,
+    written in index order by the cast, are read in that order here.
     """
     n = pos.shape[0]
     two_pi = 2.0 * math.pi
@@ -389,14 +471,21 @@ def move_robots(
     item_touch = max(radius + item_radius if item_radius > 0.0 else 0.0,
                      item_footprint)  # fmt: skip
     slack = 1e-6 * (1.0 + robot_reach + item_reach)  # rounding never matters
+    wall_reach = robot_reach - radius
+    listing = near_ids.shape[1] == NEAR_COLUMNS
     for i in range(n):
         actual_speed[i] = 0.0
         collided[i] = False
         v_i = abs(speed[i])
-        scan_r = not (use_near and near[i, 0] == 0
-                      and 2.0 * radius + v_i + v_max + slack < robot_reach)  # fmt: skip
-        scan_i = not (use_near and near[i, 1] == 0
-                      and item_touch + v_i + slack < item_reach)  # fmt: skip
+        reach_r = use_near and 2.0 * radius + v_i + v_max + slack < robot_reach
+        reach_i = use_near and item_touch + v_i + slack < item_reach
+        scan_r = not (reach_r and near[i, 0] == 0)
+        scan_i = not (reach_i and near[i, 1] == 0)
+        # fmt: off
+        listed = (listing and reach_r and reach_i and radius + v_i + slack < wall_reach
+                  and near[i, 0] <= NEAR_ROBOTS and near[i, 1] <= NEAR_ITEMS
+                  and near[i, 2] <= NEAR_WALLS)
+        # fmt: on
         if active[i]:  # inactive robots stand still
             h = heading[i] + turn[i]
             while h >= math.pi:
@@ -410,6 +499,31 @@ def move_robots(
             for _attempt in range(2):
                 x = pos[i, 0] + v * c
                 y = pos[i, 1] + v * s
+                if listed:
+                    blocked = _blocked_listed(
+                        i,
+                        x,
+                        y,
+                        pos,
+                        item_pos,
+                        item_active,
+                        segments,
+                        near,
+                        near_ids,
+                        rr,
+                        ri,
+                        r2,
+                    )
+                    if not blocked:
+                        pos[i, 0] = x
+                        pos[i, 1] = y
+                        actual_speed[i] = v
+                        break
+                    collided[i] = True
+                    if abs(v) > 1.0:
+                        v = v - math.copysign(1.0, v)
+                        continue
+                    break
                 blocked = False
                 cx, cy = _cell(x, y, x0, y0, cs, gx, gy)
                 cell = cy * gx + cx
@@ -454,6 +568,15 @@ def move_robots(
         if not scan_i:
             on_item[i] = -1
             continue
+        if listed:
+            on_item[i] = -1
+            for m in range(NEAR_ROBOTS, NEAR_ROBOTS + near[i, 1]):
+                j = near_ids[i, m]
+                dx = item_pos[j, 0] - pos[i, 0]
+                dy = item_pos[j, 1] - pos[i, 1]
+                if item_active[j] and dx * dx + dy * dy < fp2:
+                    on_item[i] = j
+            continue
         _footprint(
             i,
             pos,
@@ -469,6 +592,28 @@ def move_robots(
             gy,
             on_item,
         )
+
+
+@numba.njit(cache=True, inline="always")
+def _blocked_listed(i, x, y, pos, item_pos, item_active, segments, near, near_ids,
+                    rr, ri, r2):  # fmt: skip
+    """Whether robot i at (x, y) overlaps a wall, robot or item of its lists."""
+    for m in range(NEAR_ROBOTS + NEAR_ITEMS, NEAR_ROBOTS + NEAR_ITEMS + near[i, 2]):
+        if _seg_dist2(x, y, segments, near_ids[i, m]) < r2:
+            return True
+    for m in range(near[i, 0]):
+        j = near_ids[i, m]
+        dx = pos[j, 0] - x
+        dy = pos[j, 1] - y
+        if dx * dx + dy * dy < rr:
+            return True
+    for m in range(NEAR_ROBOTS, NEAR_ROBOTS + near[i, 1]):
+        j = near_ids[i, m]
+        dx = item_pos[j, 0] - x
+        dy = item_pos[j, 1] - y
+        if item_active[j] and dx * dx + dy * dy < ri:
+            return True
+    return False
 
 
 @numba.njit(cache=True, inline="always")

@@ -108,6 +108,7 @@ class World(Component):
             "_move_tail",
             "_place_tail",
             "_near",
+            "_near_ids",
             "_near_fresh",
             "_no_recent",
         }
@@ -167,8 +168,8 @@ class World(Component):
         self._seen_by = np.zeros(n_robots * self.n_rays, np.int64)
         self._seen = np.zeros(n_robots * self.n_rays, np.int64)
         self._n_seen = np.zeros(1, np.int64)  # an array: the fused pass counts
-        #: per robot: other robots and items the cast found within reach
-        self._near = np.zeros((n_robots, 2), np.int64)
+        #: per robot: the robots, items and walls the cast found within reach
+        self._near = np.zeros((n_robots, 3), np.int64)
         self.item_pos = np.zeros((items.count, 2))
         self.item_active = np.zeros(items.count, bool)
         self.item_timer = np.zeros(items.count, np.int64)
@@ -203,6 +204,10 @@ class World(Component):
         # the grids are filled in place every step, so the fused pass (which
         # holds these arrays) always sees the current ones
         cells = self._gx * self._gy + 1
+        #: the first robots, items and walls near each robot, which the move
+        #: checks instead of the grid: only for a grid too large for the cache
+        columns = geo.NEAR_COLUMNS if geo.lists_pay(cells - 1) else 0
+        self._near_ids = np.zeros((self.n, columns), np.int64)
         self._r_start = np.zeros(cells, np.int64)
         self._r_order = np.zeros(self.n, np.int64)
         self._r_cells = np.zeros(self.n, np.int64)
@@ -224,8 +229,8 @@ class World(Component):
             self.item_active, self.item_radius if self.item_solid else 0.0,
             self.item_footprint, self._i_start, self._i_order, self._segments,
             self._w_start, self._w_list, *self._grid_args(), self.speed,
-            self.collided, self.on_item, self._near, self._near_fresh,
-            2.0 * self.radius + self.ray_range,
+            self.collided, self.on_item, self._near, self._near_ids,
+            self._near_fresh, 2.0 * self.radius + self.ray_range,
             self.radius + self.ray_range + self.item_radius,
         )  # fmt: skip
         self._place_tail = (
@@ -375,6 +380,7 @@ class World(Component):
             self._seen_by,
             self._seen,
             self._near,
+            self._near_ids,
         )
 
     def _sense_args(self) -> tuple:

@@ -30,11 +30,13 @@ segments = st.lists(st.tuples(coords, coords, coords, coords), min_size=0, max_s
 
 
 def _cast(pos, heading, items, segs, fused=False, side=SIDE, near_counts=False,
-          layers=True, first_hit=False):  # fmt: skip
+          layers=True, first_hit=False, lists=False):  # fmt: skip
     """The ray cast of every robot: by `cast_rays` on a grid built here, or
     (fused) as the fused pass runs it: the world's kernel, `geo.sense`.
     Without `layers` the per-layer arrays are empty (as a world keeps
-    them); `first_hit` appends the first-hit indices to what is returned."""
+    them); `first_hit` appends the first-hit indices to what is returned;
+    `lists` casts as on a large grid (near lists, grid order), and
+    `near_counts` appends the near counts and lists."""
     segs = np.array(segs, np.float64).reshape(-1, 4)
     r_start, r_order, g = _grid(pos, side=side)
     i_start, i_order, _ = _grid(items, side=side)
@@ -47,12 +49,15 @@ def _cast(pos, heading, items, segs, fused=False, side=SIDE, near_counts=False,
     fh = np.zeros((n, 8), np.int64)
     seen_by = np.zeros(n * 8, np.int64)
     seen = np.zeros(n * 8, np.int64)
-    near = np.zeros((n, 2), np.int64)
+    near = np.zeros((n, 3), np.int64)
+    near_ids = np.full((n, geo.NEAR_COLUMNS if lists else 0), -1, np.int64)
     cos, sin = geo.ray_directions(8)
     if fused:
         out = _cast_fused(pos, heading, items, segs, i_start, i_order,
                           w_start, w_list, g, dist, hit, fd, fl, fh, seen_by,
-                          seen, near)  # fmt: skip
+                          seen, near, near_ids)  # fmt: skip
+        if near_counts:
+            return (*out, near, near_ids)
         return (*out, fh) if first_hit else out
     count = geo.cast_rays(
         pos,
@@ -79,15 +84,16 @@ def _cast(pos, heading, items, segs, fused=False, side=SIDE, near_counts=False,
         seen_by,
         seen,
         near,
+        near_ids,
     )
     if near_counts:
-        return dist, hit, fd, fl, seen_by[:count], seen[:count], segs, near
+        return dist, hit, fd, fl, seen_by[:count], seen[:count], segs, near, near_ids
     out = dist, hit, fd, fl, seen_by[:count], seen[:count], segs
     return (*out, fh) if first_hit else out
 
 
 def _cast_fused(pos, heading, items, segs, i_start, i_order, w_start, w_list, g,
-                dist, hit, fd, fl, fh, seen_by, seen, near):  # fmt: skip
+                dist, hit, fd, fl, fh, seen_by, seen, near, near_ids):  # fmt: skip
     n = len(pos)
     r_start = np.zeros(g[3] * g[4] + 1, np.int64)
     r_order, r_cells = np.zeros(n, np.int64), np.zeros(n, np.int64)
@@ -96,7 +102,7 @@ def _cast_fused(pos, heading, items, segs, i_start, i_order, w_start, w_list, g,
     cos, sin = geo.ray_directions(8)
     cast = (pos, heading, RADIUS, cos, sin, RANGE, r_start, r_order, items, ITEM_R,
             i_start, i_order, segs, w_start, w_list, *g, dist, hit, fd, fl, fh,
-            seen_by, seen, near)  # fmt: skip
+            seen_by, seen, near, near_ids)  # fmt: skip
     kernel = Kernel(
         before=geo.sense,
         before_args=(pos, np.ones(n, bool), *g, r_start, r_order, r_cells, fresh,
@@ -175,9 +181,14 @@ def test_the_fused_ray_cast_is_the_batch_cast_up_to_ten_thousand_robots(n, seed)
     heading = rng.uniform(-math.pi, math.pi, n)
     items = rng.uniform(0, side, (3 * n, 2))
     segs = rng.uniform(0, side, (max(1, n // 50), 4))
-    batch = _cast(pos, heading, items, segs, side=side)
-    fused = _cast(pos, heading, items, segs, fused=True, side=side)
+    batch = _cast(pos, heading, items, segs, side=side, near_counts=True)
+    fused = _cast(pos, heading, items, segs, fused=True, side=side, near_counts=True)
     for a, b in zip(fused, batch, strict=True):
+        assert np.array_equal(a, b)
+    # as on a large grid: near lists, robots cast in grid order
+    listed = _cast(pos, heading, items, segs, fused=True, side=side,
+                   near_counts=True, lists=True)  # fmt: skip
+    for a, b in zip(listed[:-1], batch[:-1], strict=True):
         assert np.array_equal(a, b)
 
 
@@ -204,9 +215,11 @@ def test_ray_hits_wall_at_known_distance():
     assert (fd[0, 1:] == RANGE).all()
 
 
-def _move(pos, heading, speed, turn, items, segs, near=None, item_r=ITEM_R):
+def _move(pos, heading, speed, turn, items, segs, near=None, item_r=ITEM_R,
+          near_ids=None):  # fmt: skip
     """`move_robots` on grids built here; with `near` (the cast's counts at
-    these positions) the move may use them, as after a step's sensing."""
+    these positions) the move may use them, as after a step's sensing, and
+    with `near_ids` (the cast's lists) read the lists."""
     segs = np.array(segs, np.float64).reshape(-1, 4)
     r_start, r_order, g = _grid(pos)
     i_start, i_order, _ = _grid(items)
@@ -236,7 +249,8 @@ def _move(pos, heading, speed, turn, items, segs, near=None, item_r=ITEM_R):
         actual,
         collided,
         on_item,
-        np.zeros((n, 2), np.int64) if near is None else near,
+        np.zeros((n, 3), np.int64) if near is None else near,
+        np.zeros((n, 0), np.int64) if near_ids is None else near_ids,
         np.array([near is not None]),
         2 * RADIUS + RANGE,
         RADIUS + RANGE + ITEM_R,
@@ -319,21 +333,40 @@ def test_a_move_after_sensing_skips_only_what_it_could_not_reach(
     items = _apart(_non_overlapping(raw_items, 2 * 12.0), pos, RADIUS + ITEM_R)
     n = len(pos)
     heading = np.array(turns[:n]) * 6
-    *_, near = _cast(pos, heading, items, segs, near_counts=True)
+    *_, near, _ = _cast(pos, heading, items, segs, near_counts=True)
+    *_, listed, ids = _cast(pos, heading, items, segs, near_counts=True, lists=True)
+    assert np.array_equal(near, listed)
     item_r = ITEM_R if solid else 0.0
     out = []
-    for counts in (None, near):
+    # the grid scans, the scans skipped by the counts, and the near lists
+    for counts, lists in ((None, None), (near, None), (near, ids)):
         p, h = pos.copy(), heading.copy()
         moved = _move(p, h, np.array(speeds[:n]), np.array(turns[:n]), items,
-                      segs, counts, item_r)  # fmt: skip
+                      segs, counts, item_r, lists)  # fmt: skip
         out.append((p, h, *moved))
-    for full, skipping in zip(*out, strict=True):
+    for full, skipping, listing in zip(*out, strict=True):
         np.testing.assert_array_equal(full, skipping)
-    # the counts are what they say: other robots and items within reach
+        np.testing.assert_array_equal(full, listing)
+    # the counts are what they say: other robots, items and walls in reach,
+    # and the lists hold the first of them
     d = _dist(pos, pos)
     np.fill_diagonal(d, np.inf)
-    assert (near[:, 0] == (d <= 2 * RADIUS + RANGE).sum(1)).all()
-    assert (near[:, 1] == (_dist(pos, items) <= RADIUS + RANGE + ITEM_R).sum(1)).all()
+    robots = d <= 2 * RADIUS + RANGE
+    near_items = _dist(pos, items) <= RADIUS + RANGE + ITEM_R
+    assert (near[:, 0] == robots.sum(1)).all()
+    assert (near[:, 1] == near_items.sum(1)).all()
+    walls = np.array(segs, np.float64).reshape(-1, 4)
+    wd = np.array([geo.point_segment_distance(pos, w) for w in walls]).T
+    assert (near[:, 2] == (wd.reshape(n, -1) <= RADIUS + RANGE + 1e-6).sum(1)).all()
+    blocks = (
+        (0, geo.NEAR_ROBOTS, robots),
+        (geo.NEAR_ROBOTS, geo.NEAR_ITEMS, near_items),
+    )
+    for i in range(n):
+        for (first, size, within), count in zip(blocks, near[i, :2], strict=True):
+            held = set(ids[i, first : first + min(count, size)].tolist())
+            assert held <= set(np.flatnonzero(within[i]).tolist())
+            assert len(held) == min(count, size)
 
 
 def test_robots_out_of_the_casts_reach_still_collide_when_fast():
@@ -343,13 +376,14 @@ def test_robots_out_of_the_casts_reach_still_collide_when_fast():
     pos = np.array([[50.0, 100.0], [84.0, 100.0], [150.0, 60.0]])
     heading = np.array([0.0, math.pi, 0.0])
     items = np.array([[182.0, 60.0]])  # 32 px ahead of robot 2: out of reach
-    *_, near = _cast(pos, heading, items, [], near_counts=True)
-    assert near.tolist() == [[0, 0], [0, 0], [0, 0]]
+    *_, near, ids = _cast(pos, heading, items, [], near_counts=True, lists=True)
+    assert near.tolist() == [[0, 0, 0], [0, 0, 0], [0, 0, 0]]
     speed = np.array([12.0, 12.0, 25.0])
-    for counts in (None, near):
+    for counts, lists in ((None, None), (near, None), (near, ids)):
         p = pos.copy()
         actual, collided, on_item = _move(p, heading.copy(), speed, np.zeros(3),
-                                          items, [], counts)  # fmt: skip
+                                          items, [], counts,
+                                          near_ids=lists)  # fmt: skip
         assert np.hypot(*(p[0] - p[1])) >= 2 * RADIUS
         assert collided.tolist() == [False, True, True]
         assert actual[2] == 0.0 and on_item[2] == -1  # 7 px, then 8: blocked
@@ -515,3 +549,39 @@ def test_replacing_collected_items_in_one_call_is_placing_them_one_by_one(
     assert np.array_equal(world.item_pos, batched[0])
     assert np.array_equal(world.item_active, batched[1])
     assert world.rng.bit_generator.state == batched[2]
+
+
+def test_a_crowded_robot_whose_lists_overflow_scans_the_grid():
+    """More robots or walls near a robot than its list holds: the move must
+    not trust the list (the robot ahead may be one left out)."""
+    centre = np.array([[100.0, 130.0]])
+    inner = [(100 + 14 * math.cos(a), 130 + 14 * math.sin(a))
+             for a in 2 * math.pi * np.arange(7) / 7]  # fmt: skip
+    outer = [(100 + 28 * math.cos(a), 130 + 28 * math.sin(a))
+             for a in 2 * math.pi * (np.arange(14) + 0.5) / 14]  # fmt: skip
+    pos = np.r_[centre, inner, outer]
+    n = len(pos)
+    items = np.array([[-100.0, -100.0]])
+    # a box of five walls around a lone robot, 8 px away: more than the 4 listed
+    lone = np.array([[100.0, 40.0]])
+    walls = [(92, 20, 92, 60), (108, 20, 108, 60), (80, 32, 120, 32),
+             (80, 48, 120, 48), (80, 50, 120, 50)]  # fmt: skip
+    pos = np.r_[pos, lone]
+    for turn_to in range(7):
+        heading = np.zeros(n + 1)
+        heading[0] = 2 * math.pi * turn_to / 7
+        *_, near, ids = _cast(pos, heading, items, walls, near_counts=True,
+                              lists=True)  # fmt: skip
+        assert near[0, 0] == 21 > geo.NEAR_ROBOTS
+        assert near[n, 2] == 5 > geo.NEAR_WALLS
+        speed = np.zeros(n + 1)
+        speed[0] = speed[n] = 4.0
+        out = []
+        for counts, lists in ((None, None), (near, ids)):
+            p = pos.copy()
+            moved = _move(p, heading.copy(), speed, np.zeros(n + 1), items, walls,
+                          counts, near_ids=lists)  # fmt: skip
+            out.append((p, *moved))
+        for a, b in zip(*out, strict=True):
+            np.testing.assert_array_equal(a, b)
+        assert out[0][2][0] and out[0][2][n]  # both blocked, by a robot, a wall

@@ -339,3 +339,24 @@ def test_per_layer_rays_are_filled_once_a_component_asks_for_them():
     layer = np.maximum(first, 0).astype(np.int64)[None]
     hits = np.where(first >= 0, np.take_along_axis(hit, layer, 0)[0], -1)
     assert np.array_equal(world.ray_first_hit, hits)
+
+
+@pytest.mark.parametrize(
+    ("name", "steps", "robots"),
+    [("selection-pressure", 2000, None), ("odneat-collection", 600, 30)],
+)
+def test_near_lists_and_grid_order_write_the_same_run_file(
+    name, steps, robots, tmp_path, monkeypatch
+):
+    """What a large grid switches on (the cast's near lists, read by the
+    move, and the cast in grid order), switched on at the thesis's size."""
+    from swarmkit import geometry
+
+    data = _shipped(name, steps, robots)
+    data["scenario"]["sample_every"] = 100
+    small = testing.datasets(testing.run_small(data, tmp_path / "s.h5").path)
+    monkeypatch.setattr(geometry, "LARGE_GRID_CELLS", 0)
+    run = testing.build_run(data)
+    assert run.world._near_ids.shape[1] == geometry.NEAR_COLUMNS
+    large = testing.datasets(testing.run_small(data, tmp_path / "l.h5").path)
+    _assert_same(small, large)
