@@ -755,18 +755,20 @@ def first_free_indexed(
     robots, robot_mask, robot_radius, r_start, r_order, r_recent,
     items, item_mask, item_reach, i_start, i_order, i_recent,
     segments, w_start, w_list, wall_margin,
-    x0, y0, cs, gx, gy,
+    x0, y0, cs, gx, gy, robot_slack,
 ):  # fmt: skip
     """`first_free` through the grids: the same answer in time independent
     of the swarm size. Robots and items are looked up in their counting-sort
     grids (masked points only) plus the `recent` indices placed since the
     grid was built; walls in the candidate cell's list when `clearance` is
-    within the lists' margin, else all of them.
+    within the lists' margin, else all of them. Robots may have moved by up
+    to `robot_slack` since their grid was built (their positions are read
+    as they are now): the search reaches that much farther.
     """
     c2 = clearance * clearance
     rr = (clearance + robot_radius) ** 2
     ri = (clearance + item_reach) ** 2
-    kr = int(math.ceil((clearance + robot_radius) / cs))
+    kr = int(math.ceil((clearance + robot_radius + robot_slack) / cs))
     ki = int(math.ceil((clearance + item_reach) / cs))
     local = clearance <= wall_margin
     for c in range(candidates.shape[0]):
@@ -796,7 +798,7 @@ def place_items(
     robots, robot_mask, robot_radius, r_start, r_order, r_recent,
     item_pos, item_active, i_start, i_order,
     segments, w_start, w_list, wall_margin,
-    x0, y0, cs, gx, gy,
+    x0, y0, cs, gx, gy, robot_slack,
 ):  # fmt: skip
     """Place `items[q:]` in order, each at the first free candidate of the
     next batches of `draws` (`batch` rows each, from batch `b` on; at most
@@ -821,7 +823,7 @@ def place_items(
                 robots, robot_mask, robot_radius, r_start, r_order, r_recent,
                 item_pos, item_active, clearance, i_start, i_order,
                 placed[:n_placed], segments, w_start, w_list, wall_margin,
-                x0, y0, cs, gx, gy,
+                x0, y0, cs, gx, gy, robot_slack,
             )
             # fmt: on
             if c >= 0:

@@ -111,6 +111,7 @@ class World(Component):
             "_near_ids",
             "_near_fresh",
             "_no_recent",
+            "_moved_once",
         }
     )
 
@@ -217,6 +218,8 @@ class World(Component):
         #: (set by sensing, cleared by moves; not saved: a resumed run senses
         #: before it moves)
         self._near_fresh = np.zeros(1, np.bool_)
+        #: the last move started from a fresh grid (not saved either)
+        self._moved_once = False
         self._no_recent = np.zeros(0, np.int64)  # placements: no robot placed since
         m = len(self.item_pos)
         self._i_start = np.zeros(cells, np.int64)
@@ -274,7 +277,7 @@ class World(Component):
                     candidates, clearance,
                     self.pos, robots[0], self.radius, *robots[1:],
                     self.item_pos, items[0], item_reach, *items[1:],
-                    *walls, *self._grid_args(),
+                    *walls, *self._grid_args(), 0.0,
                 )  # fmt: skip
             if c >= 0:
                 return candidates[c]
@@ -325,8 +328,12 @@ class World(Component):
         items = np.asarray(items, np.int64)
         if len(items) == 0:
             return
-        if not self._r_fresh[0]:
-            self._robots_grid()  # robots moved since sensing
+        slack = 0.0
+        if not self._r_fresh[0]:  # robots moved since the grid was built
+            if self._moved_once:  # by one move: look that much farther
+                slack = float(np.abs(self.speed).max(initial=0.0))
+            else:
+                self._robots_grid()
         batch = self.placement_batch
         n_batches = len(range(0, self.max_placement_tries, batch))
         placed = np.empty(len(items), np.int64)
@@ -338,7 +345,7 @@ class World(Component):
             )
             q, t, _, n_placed = geo.place_items(
                 items, q, t, draws, 0, n_batches, batch, placed, n_placed,
-                *self._place_tail,
+                *self._place_tail, slack,
             )  # fmt: skip
 
     # -- per-step queries --------------------------------------------------
@@ -432,6 +439,8 @@ class World(Component):
         after the move (`on_item`, -1 if none).
         """
         mask = self._all if active is None else active
+        # a grid one move old still finds every robot, `speed` farther out
+        self._moved_once = bool(self._r_fresh[0])
         geo.move_robots(*self._move_head, mask, *self._move_tail)
         self._r_fresh[0] = False  # robots moved: the grid is stale
         self._near_fresh[0] = False

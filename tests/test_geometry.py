@@ -424,38 +424,75 @@ def test_first_free_is_free_and_first(candidates, robots, clearance):
 @given(
     points, points, points, segments, st.floats(1, 40), st.floats(0, 40),
     st.integers(0, 25), st.integers(0, 25), st.integers(0, 2**32 - 1),
+    st.floats(0, 30),
 )  # fmt: skip
 def test_placement_through_the_grids_matches_brute_force(
-    candidates, robots, items, segs, clearance, item_reach, r_split, i_split, seed
+    candidates,
+    robots,
+    items,
+    segs,
+    clearance,
+    item_reach,
+    r_split,
+    i_split,
+    seed,
+    slack,
 ):
     """The grid lookup gives `first_free`'s answer, whatever part of the
     robots and items is in the grid and whatever part is `recent`, for any
-    reach (stencils wider than one cell included) and walls near or far."""
+    reach (stencils wider than one cell included) and walls near or far,
+    and with robots moved by up to `slack` since their grid was built."""
     c = np.array(candidates, np.float64)
-    r = np.array(robots, np.float64)
+    built = np.array(robots, np.float64)  # where the robots were for the grid
     it = np.array(items, np.float64)
     walls = np.array(segs, np.float64).reshape(-1, 4)
     rng = np.random.default_rng(seed)
+    angle = rng.uniform(-math.pi, math.pi, len(built))
+    step = slack * rng.random(len(built))
+    r = built + np.c_[step * np.cos(angle), step * np.sin(angle)]  # where now
     r_mask, i_mask = rng.random(len(r)) < 0.8, rng.random(len(it)) < 0.7
     margin = RADIUS + RANGE
     w_start, w_list = geo.wall_cells(walls, *_grid(r)[2], margin)
 
-    def index(pts, mask, split):  # the first `split` in the grid, the rest recent
+    def index(pts, mask, split, grid_pts=None):  # first `split` in the grid
         in_grid = mask & (np.arange(len(pts)) < split)
-        start, order, _ = _grid(pts, in_grid)
+        start, order, _ = _grid(pts if grid_pts is None else grid_pts, in_grid)
         return start, order, np.arange(min(split, len(pts)), len(pts), dtype=np.int64)
 
     got = geo.first_free_indexed(
         c, clearance,
-        r, r_mask, RADIUS, *index(r, r_mask, r_split),
+        r, r_mask, RADIUS, *index(r, r_mask, r_split, built),
         it, i_mask, item_reach, *index(it, i_mask, i_split),
-        walls, w_start, w_list, margin, *_grid(r)[2],
+        walls, w_start, w_list, margin, *_grid(r)[2], slack,
     )  # fmt: skip
     expected = geo.first_free(
         c, clearance, r[r_mask], RADIUS, int(r_mask.sum()), it, i_mask, item_reach,
         walls,
     )  # fmt: skip
     assert got == expected
+
+
+def test_placement_finds_a_robot_that_moved_out_of_its_grid_cell():
+    # the grid holds the robot 60 px to the right; it has since driven to
+    # 10 px from the candidate: only a search widened by the slack finds it
+    candidate = np.array([[50.0, 50.0]])
+    built, now = np.array([[110.0, 50.0]]), np.array([[60.0, 50.0]])
+    start, order, g = _grid(built)
+    none = np.zeros(0, np.int64)
+    walls = np.zeros((0, 4))
+    w_start, w_list = geo.wall_cells(walls, *g, RADIUS + RANGE)
+    no_items = np.zeros((0, 2))
+    i_start, i_order, _ = _grid(no_items)
+
+    def first(slack):
+        return geo.first_free_indexed(
+            candidate, 10.0, now, np.ones(1, bool), RADIUS, start, order, none,
+            no_items, np.zeros(0, bool), 0.0, i_start, i_order, none,
+            walls, w_start, w_list, RADIUS + RANGE, *g, slack,
+        )  # fmt: skip
+
+    assert first(50.0) == -1  # taken
+    assert first(0.0) == 0  # what a stale grid without slack would say
 
 
 def test_set_up_places_robots_and_items_where_brute_force_would():
