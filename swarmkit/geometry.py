@@ -84,6 +84,77 @@ def fill_grid(points, mask, x0, y0, cs, gx, gy, start, order, cells):
 
 
 @numba.njit(cache=True)
+def update_grid(points, mask, changed, x0, y0, cs, gx, gy, start, order, cells):
+    """`fill_grid` after the points `changed` moved or changed mask.
+
+    The arrays end as `fill_grid` would leave them (the same `start`,
+    `order[:total]` and `cells`), each point moved from its old cell to its
+    new one (a masked-out point is in a virtual last cell, past the end)
+    when that shifts fewer entries than the rebuild touches: a collected
+    item's move costs the cells between its two positions, a rebuild every
+    cell. Returns the number of masked points.
+    """
+    n_cells = gx * gy
+    cost = 0
+    for q in range(changed.shape[0]):
+        j = changed[q]
+        old = cells[j] if cells[j] >= 0 else n_cells
+        cost += abs(_grid_cell(points, mask, j, x0, y0, cs, gx, gy) - old)
+    if cost > n_cells + points.shape[0]:
+        return fill_grid(points, mask, x0, y0, cs, gx, gy, start, order, cells)
+    for q in range(changed.shape[0]):
+        j = changed[q]
+        old = cells[j] if cells[j] >= 0 else n_cells
+        new = _grid_cell(points, mask, j, x0, y0, cs, gx, gy)
+        if new != old:
+            _move_entry(j, old, new, n_cells, start, order)
+        cells[j] = new if new < n_cells else -1
+    return start[n_cells]
+
+
+@numba.njit(cache=True, inline="always")
+def _grid_cell(points, mask, j, x0, y0, cs, gx, gy):
+    """Point j's cell, or gx * gy (the virtual cell) when masked out."""
+    if not mask[j]:
+        return gx * gy
+    cx, cy = _cell(points[j, 0], points[j, 1], x0, y0, cs, gx, gy)
+    return cy * gx + cx
+
+
+@numba.njit(cache=True)
+def _move_entry(j, a, b, n_cells, start, order):
+    """Move point j from cell a to cell b of a counting-sort grid, keeping
+    every cell in index order (cell n_cells: not stored)."""
+    if a < b:  # the entries after j, up to the end of cell b, move down one
+        p = start[a]
+        while order[p] != j:
+            p += 1
+        end = start[b + 1] if b < n_cells else start[n_cells]
+        for t in range(p, end - 1):
+            order[t] = order[t + 1]
+        for c in range(a + 1, b + 1):
+            start[c] -= 1
+        if b == n_cells:
+            return
+    else:  # the entries from the end of cell b up to j move up one
+        p = start[n_cells]
+        if a < n_cells:
+            p = start[a]
+            while order[p] != j:
+                p += 1
+        for t in range(p, start[b + 1], -1):
+            order[t] = order[t - 1]
+        for c in range(b + 1, a + 1):
+            start[c] += 1
+    # j goes into the free slot at the end of cell b, then down to its place
+    q = start[b + 1] - 1
+    while q > start[b] and order[q - 1] > j:
+        order[q] = order[q - 1]
+        q -= 1
+    order[q] = j
+
+
+@numba.njit(cache=True)
 def sense(pos, mask, x0, y0, cs, gx, gy, start, order, cells, fresh, near_fresh,
           count, cast):  # fmt: skip
     """A whole step's sensing: the robot grid (`fill_grid`), then

@@ -361,6 +361,12 @@ class World(Component):
         geo.fill_grid(self.item_pos, self.item_active, *self._grid_args(),
                       self._i_start, self._i_order, self._i_cells)  # fmt: skip
 
+    def _items_moved(self, items) -> None:
+        """The item grid after `items` were collected or placed anew."""
+        geo.update_grid(self.item_pos, self.item_active,
+                        np.asarray(items, np.int64), *self._grid_args(),
+                        self._i_start, self._i_order, self._i_cells)  # fmt: skip
+
     def _cast_args(self) -> tuple:
         return (
             self.pos,
@@ -476,7 +482,7 @@ class World(Component):
         self.item_timer[items] = self.item_respawn_delay
         if self.item_respawn_delay == 0:
             self._replace_items(items)
-        self._items_grid()
+        self._items_moved(items)
 
     def respawn_items(self) -> None:
         """Count down waiting items; place those whose delay is over."""
@@ -490,4 +496,4 @@ class World(Component):
             if self.item_timer[j] == 0:
                 due.append(j)
         self._replace_items(due)
-        self._items_grid()
+        self._items_moved(due)

@@ -622,3 +622,33 @@ def test_a_crowded_robot_whose_lists_overflow_scans_the_grid():
         for a, b in zip(*out, strict=True):
             np.testing.assert_array_equal(a, b)
         assert out[0][2][0] and out[0][2][n]  # both blocked, by a robot, a wall
+
+
+@settings(max_examples=300, deadline=None)
+@given(points, st.integers(0, 2**32 - 1), st.integers(1, 25), st.booleans())
+def test_a_grid_updated_for_a_few_points_is_the_grid_rebuilt(raw, seed, k, few):
+    """Moving points between cells (masked out: past the last cell) leaves
+    the arrays `fill_grid` builds from scratch, whether the update moves
+    them one by one (a few points) or rebuilds (many)."""
+    pos = np.array(raw, np.float64)
+    n = len(pos)
+    rng = np.random.default_rng(seed)
+    mask = rng.random(n) < 0.8
+    g = _grid(pos)[2]
+
+    def arrays():
+        return (np.zeros(g[3] * g[4] + 1, np.int64), np.zeros(n, np.int64),
+                np.zeros(n, np.int64))  # fmt: skip
+
+    start, order, cells = arrays()
+    geo.fill_grid(pos, mask, *g, start, order, cells)
+    changed = rng.integers(0, n, 3 if few else k)  # repeats included
+    pos[changed] = rng.uniform(0, SIDE, (len(changed), 2))
+    mask[changed] = rng.random(len(changed)) < 0.7
+    total = geo.update_grid(pos, mask, changed, *g, start, order, cells)
+    ref_start, ref_order, ref_cells = arrays()
+    ref_total = geo.fill_grid(pos, mask, *g, ref_start, ref_order, ref_cells)
+    assert total == ref_total == int(mask.sum())
+    assert np.array_equal(start, ref_start)
+    assert np.array_equal(order[:total], ref_order[:total])
+    assert np.array_equal(cells, ref_cells)
