@@ -375,12 +375,20 @@ def cast_rays(
                     dist[layer, i, k] = ld[layer, k]
                     hit[layer, i, k] = lh[layer, k]
         for k in range(n_rays):
-            best = ray_range
-            first = -1
-            for layer in range(3):
-                if lh[layer, k] >= 0 and ld[layer, k] < best:
-                    best = ld[layer, k]
-                    first = layer
+            # a layer's ray has hit something exactly when its distance is
+            # below the range, so the first hit is the smallest distance,
+            # the lower layer on a tie (written out: a third of the cast
+            # was this loop over layers)
+            best = ld[0, k]
+            first = 0
+            if ld[1, k] < best:
+                best = ld[1, k]
+                first = 1
+            if ld[2, k] < best:
+                best = ld[2, k]
+                first = 2
+            if best >= ray_range:
+                first = -1
             first_dist[i, k] = best
             first_layer[i, k] = first
             first_hit[i, k] = lh[first, k] if first >= 0 else -1
