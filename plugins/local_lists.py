@@ -141,6 +141,8 @@ class LocalLists:
         f = self.fill[r]
         senders = self.sender[r, :f]
         gids, fitness = self.gid[r, :f], self.fitness[r, :f]
+        if f <= 1 and not self.overflow[r]:  # the common case: in order already
+            return senders.copy(), gids.copy(), fitness.copy()
         if self.overflow[r]:
             more = self.overflow[r]
             senders = np.concatenate([senders, np.fromiter(more, np.int64)])

@@ -69,6 +69,8 @@ class Tournament(Selection):
 
     def select(self, fitness: np.ndarray) -> int:
         n = len(fitness)
+        if n == 1:  # (a permutation of one element draws nothing)
+            return 0
         size = self.entrants(n)
         entrants = self.rng.permutation(n)[:size]
         return int(entrants[np.argmax(fitness[entrants])])

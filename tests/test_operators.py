@@ -113,3 +113,17 @@ def test_mutation_statistics_and_bounds():
         GaussianParams(sigma=20.0, boundary="none"), np.random.default_rng(1)
     )
     assert np.abs(free.mutate(parents)).max() > 5
+
+
+@settings(max_examples=100)
+@given(st.lists(fitness_lists, min_size=1, max_size=6), st.floats(0, 1),
+       st.integers(0, 2**32 - 1))  # fmt: skip
+def test_a_tournament_draws_as_a_permutation_of_the_list_would(lists, theta, seed):
+    """Picks and generator state equal the plain rule (a permutation of the
+    list, its first entrants, the fittest of them), lists of one included."""
+    t = tournament(theta, seed)
+    rng = np.random.default_rng(seed)
+    for fitness in lists:
+        entrants = rng.permutation(len(fitness))[: t.entrants(len(fitness))]
+        assert t.select(fitness) == int(entrants[np.argmax(fitness[entrants])])
+    assert t.rng.bit_generator.state == rng.bit_generator.state
