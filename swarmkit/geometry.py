@@ -256,6 +256,7 @@ def cast_rays(
     seen,
     near,
     near_ids,
+    trig,
 ):
     """Cast every robot's rays against walls, robots and items.
 
@@ -281,6 +282,8 @@ def cast_rays(
     in grid order (`r_order`, when it holds every robot), so that robots
     next to each other in space, whose cells and neighbours are the same
     memory, follow each other; the results do not depend on the order.
+    `trig[robot]` is (heading, cos, sin) as the last move computed them:
+    used when the heading is still that value (bit for bit), else computed.
     """
     n = pos.shape[0]
     n_rays = ray_cos.shape[0]
@@ -305,8 +308,12 @@ def cast_rays(
         i = r_order[idx0] if in_grid_order else idx0
         px = pos[i, 0]
         py = pos[i, 1]
-        c = math.cos(heading[i])
-        s = math.sin(heading[i])
+        if trig[i, 0] == heading[i]:  # the move's cos and sin of this heading
+            c = trig[i, 1]
+            s = trig[i, 2]
+        else:
+            c = math.cos(heading[i])
+            s = math.sin(heading[i])
         for k in range(n_rays):
             ux[k] = c * ray_cos[k] - s * ray_sin[k]
             uy[k] = s * ray_cos[k] + c * ray_sin[k]
@@ -506,6 +513,7 @@ def move_robots(
     near_fresh,
     robot_reach,
     item_reach,
+    trig,
 ):
     """Turn, then move every robot in index order, resolving collisions.
 
@@ -514,7 +522,8 @@ def move_robots(
     once with the speed lowered by 1 px/step (Roborobo's rule); if that
     collides too the robot stays put with speed 0. Rotation always applies.
     Robots with `active[i]` False stand still (no turn, no move).
-    Afterwards `on_item[i]` is the active item whose footprint holds robot
+    A robot that turns leaves (heading, cos, sin) in `trig[i]` for the next
+    ray cast. Afterwards `on_item[i]` is the active item whose footprint holds robot
     i's centre (distance < `item_footprint`), or -1.
 
     The grids are those of the step's start; cells must be at least
@@ -574,6 +583,9 @@ def move_robots(
             heading[i] = h
             c = math.cos(h)
             s = math.sin(h)
+            trig[i, 0] = h  # for the next ray cast
+            trig[i, 1] = c
+            trig[i, 2] = s
             v = speed[i]
             for _attempt in range(2):
                 x = pos[i, 0] + v * c

@@ -109,6 +109,7 @@ class World(Component):
             "_place_tail",
             "_near",
             "_near_ids",
+            "_trig",
             "_near_fresh",
             "_no_recent",
             "_moved_once",
@@ -209,6 +210,9 @@ class World(Component):
         #: checks instead of the grid: only for a grid too large for the cache
         columns = geo.NEAR_COLUMNS if geo.lists_pay(cells - 1) else 0
         self._near_ids = np.zeros((self.n, columns), np.int64)
+        #: (heading, cos, sin) per robot from its last turn: the next cast
+        #: reuses them while the heading is that value (NaN: never yet)
+        self._trig = np.full((self.n, 3), np.nan)
         self._r_start = np.zeros(cells, np.int64)
         self._r_order = np.zeros(self.n, np.int64)
         self._r_cells = np.zeros(self.n, np.int64)
@@ -234,7 +238,7 @@ class World(Component):
             self._w_start, self._w_list, *self._grid_args(), self.speed,
             self.collided, self.on_item, self._near, self._near_ids,
             self._near_fresh, 2.0 * self.radius + self.ray_range,
-            self.radius + self.ray_range + self.item_radius,
+            self.radius + self.ray_range + self.item_radius, self._trig,
         )  # fmt: skip
         self._place_tail = (
             max(self.item_radius, self.item_footprint), self.pos, self._all,
@@ -394,6 +398,7 @@ class World(Component):
             self._seen,
             self._near,
             self._near_ids,
+            self._trig,
         )
 
     def _sense_args(self) -> tuple:

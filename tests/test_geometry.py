@@ -30,7 +30,7 @@ segments = st.lists(st.tuples(coords, coords, coords, coords), min_size=0, max_s
 
 
 def _cast(pos, heading, items, segs, fused=False, side=SIDE, near_counts=False,
-          layers=True, first_hit=False, lists=False):  # fmt: skip
+          layers=True, first_hit=False, lists=False, trig=None):  # fmt: skip
     """The ray cast of every robot: by `cast_rays` on a grid built here, or
     (fused) as the fused pass runs it: the world's kernel, `geo.sense`.
     Without `layers` the per-layer arrays are empty (as a world keeps
@@ -51,11 +51,12 @@ def _cast(pos, heading, items, segs, fused=False, side=SIDE, near_counts=False,
     seen = np.zeros(n * 8, np.int64)
     near = np.zeros((n, 3), np.int64)
     near_ids = np.full((n, geo.NEAR_COLUMNS if lists else 0), -1, np.int64)
+    trig = np.full((n, 3), np.nan) if trig is None else trig
     cos, sin = geo.ray_directions(8)
     if fused:
         out = _cast_fused(pos, heading, items, segs, i_start, i_order,
                           w_start, w_list, g, dist, hit, fd, fl, fh, seen_by,
-                          seen, near, near_ids)  # fmt: skip
+                          seen, near, near_ids, trig)  # fmt: skip
         if near_counts:
             return (*out, near, near_ids)
         return (*out, fh) if first_hit else out
@@ -85,6 +86,7 @@ def _cast(pos, heading, items, segs, fused=False, side=SIDE, near_counts=False,
         seen,
         near,
         near_ids,
+        trig,
     )
     if near_counts:
         return dist, hit, fd, fl, seen_by[:count], seen[:count], segs, near, near_ids
@@ -93,7 +95,8 @@ def _cast(pos, heading, items, segs, fused=False, side=SIDE, near_counts=False,
 
 
 def _cast_fused(pos, heading, items, segs, i_start, i_order, w_start, w_list, g,
-                dist, hit, fd, fl, fh, seen_by, seen, near, near_ids):  # fmt: skip
+                dist, hit, fd, fl, fh, seen_by, seen, near, near_ids,
+                trig):  # fmt: skip
     n = len(pos)
     r_start = np.zeros(g[3] * g[4] + 1, np.int64)
     r_order, r_cells = np.zeros(n, np.int64), np.zeros(n, np.int64)
@@ -102,7 +105,7 @@ def _cast_fused(pos, heading, items, segs, i_start, i_order, w_start, w_list, g,
     cos, sin = geo.ray_directions(8)
     cast = (pos, heading, RADIUS, cos, sin, RANGE, r_start, r_order, items, ITEM_R,
             i_start, i_order, segs, w_start, w_list, *g, dist, hit, fd, fl, fh,
-            seen_by, seen, near, near_ids)  # fmt: skip
+            seen_by, seen, near, near_ids, trig)  # fmt: skip
     kernel = Kernel(
         before=geo.sense,
         before_args=(pos, np.ones(n, bool), *g, r_start, r_order, r_cells, fresh,
@@ -216,7 +219,7 @@ def test_ray_hits_wall_at_known_distance():
 
 
 def _move(pos, heading, speed, turn, items, segs, near=None, item_r=ITEM_R,
-          near_ids=None):  # fmt: skip
+          near_ids=None, trig=None):  # fmt: skip
     """`move_robots` on grids built here; with `near` (the cast's counts at
     these positions) the move may use them, as after a step's sensing, and
     with `near_ids` (the cast's lists) read the lists."""
@@ -254,6 +257,7 @@ def _move(pos, heading, speed, turn, items, segs, near=None, item_r=ITEM_R,
         np.array([near is not None]),
         2 * RADIUS + RANGE,
         RADIUS + RANGE + ITEM_R,
+        np.full((n, 3), np.nan) if trig is None else trig,
     )
     return actual, collided, on_item
 
@@ -652,3 +656,26 @@ def test_a_grid_updated_for_a_few_points_is_the_grid_rebuilt(raw, seed, k, few):
     assert np.array_equal(start, ref_start)
     assert np.array_equal(order[:total], ref_order[:total])
     assert np.array_equal(cells, ref_cells)
+
+
+@settings(max_examples=100, deadline=None)
+@given(points, points, segments, st.lists(st.floats(-4, 4), min_size=25),
+       st.lists(st.floats(-0.5, 0.5), min_size=25),
+       st.integers(0, 2**32 - 1))  # fmt: skip
+def test_the_cast_after_a_move_reuses_its_cos_and_sin_exactly(
+    raw, raw_items, segs, speeds, turns, seed
+):
+    pos = _non_overlapping(raw, 2 * RADIUS)
+    items = _apart(_non_overlapping(raw_items, 2 * 12.0), pos, RADIUS + ITEM_R)
+    n = len(pos)
+    rng = np.random.default_rng(seed)
+    heading = rng.uniform(-math.pi, math.pi, n)
+    trig = np.full((n, 3), np.nan)
+    _move(pos, heading, np.array(speeds[:n]), np.array(turns[:n]), items, segs,
+          trig=trig)  # fmt: skip
+    assert np.array_equal(trig[:, 0], heading)  # every robot turned
+    heading[: n // 2] += 0.25  # some headings changed since: not reused
+    reused = _cast(pos, heading, items, segs, first_hit=True, trig=trig)
+    fresh = _cast(pos, heading, items, segs, first_hit=True)
+    for a, b in zip(reused, fresh, strict=True):
+        assert np.array_equal(a, b)
