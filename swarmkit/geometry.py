@@ -537,8 +537,9 @@ def move_robots(
     same result as the grid scans: a collision is any overlap, whatever
     the order; item footprints never overlap), and one with nothing near
     skips the scans. At large N the grids' cell index does not fit in the
-    cache and robots in index order are scattered over it: the lists,
-    written in index order by the cast, are read in that order here.
+    cache and robots in index order are scattered over it, while the
+    lists are one row per robot: the cast fills them on large grids only
+    (`near_ids` with NEAR_COLUMNS columns; none: the grid scans).
     """
     n = pos.shape[0]
     two_pi = 2.0 * math.pi
@@ -590,62 +591,47 @@ def move_robots(
             for _attempt in range(2):
                 x = pos[i, 0] + v * c
                 y = pos[i, 1] + v * s
-                if listed:
-                    blocked = _blocked_listed(
-                        i,
-                        x,
-                        y,
-                        pos,
-                        item_pos,
-                        item_active,
-                        segments,
-                        near,
-                        near_ids,
-                        rr,
-                        ri,
-                        r2,
-                    )
-                    if not blocked:
-                        pos[i, 0] = x
-                        pos[i, 1] = y
-                        actual_speed[i] = v
-                        break
-                    collided[i] = True
-                    if abs(v) > 1.0:
-                        v = v - math.copysign(1.0, v)
-                        continue
-                    break
-                blocked = False
-                cx, cy = _cell(x, y, x0, y0, cs, gx, gy)
-                cell = cy * gx + cx
-                for idx in range(w_start[cell], w_start[cell + 1]):
-                    w = w_list[idx]
-                    if _seg_dist2(x, y, segments, w) < r2:
-                        blocked = True
-                        break
-                x_lo = max(cx - 1, 0)
-                x_hi = min(cx + 1, gx - 1)
-                ny = max(cy - 1, 0)
-                y_end = min(cy + 2, gy) if (scan_r or scan_i) else ny
-                while not blocked and ny < y_end:
-                    row = ny * gx
-                    if scan_r:
-                        for idx in range(r_start[row + x_lo], r_start[row + x_hi + 1]):
-                            j = r_order[idx]
-                            dx = pos[j, 0] - x
-                            dy = pos[j, 1] - y
-                            if j != i and dx * dx + dy * dy < rr:
-                                blocked = True
-                                break
-                    if scan_i:
-                        for idx in range(i_start[row + x_lo], i_start[row + x_hi + 1]):
-                            j = i_order[idx]
-                            dx = item_pos[j, 0] - x
-                            dy = item_pos[j, 1] - y
-                            if item_active[j] and dx * dx + dy * dy < ri:
-                                blocked = True
-                                break
-                    ny += 1
+                if listed:  # the cast's lists: no grid
+                    blocked = _blocked_listed(i, x, y, pos, item_pos, item_active,
+                                              segments, near, near_ids, rr, ri,
+                                              r2)  # fmt: skip
+                else:  # the grid scans, written here: as a function of their
+                    # own (even inlined) they made the move 1.8x slower
+                    blocked = False
+                    cx, cy = _cell(x, y, x0, y0, cs, gx, gy)
+                    cell = cy * gx + cx
+                    for idx in range(w_start[cell], w_start[cell + 1]):
+                        w = w_list[idx]
+                        if _seg_dist2(x, y, segments, w) < r2:
+                            blocked = True
+                            break
+                    x_lo = max(cx - 1, 0)
+                    x_hi = min(cx + 1, gx - 1)
+                    ny = max(cy - 1, 0)
+                    y_end = min(cy + 2, gy) if (scan_r or scan_i) else ny
+                    while not blocked and ny < y_end:
+                        row = ny * gx
+                        if scan_r:
+                            for idx in range(
+                                r_start[row + x_lo], r_start[row + x_hi + 1]
+                            ):
+                                j = r_order[idx]
+                                dx = pos[j, 0] - x
+                                dy = pos[j, 1] - y
+                                if j != i and dx * dx + dy * dy < rr:
+                                    blocked = True
+                                    break
+                        if scan_i:
+                            for idx in range(
+                                i_start[row + x_lo], i_start[row + x_hi + 1]
+                            ):
+                                j = i_order[idx]
+                                dx = item_pos[j, 0] - x
+                                dy = item_pos[j, 1] - y
+                                if item_active[j] and dx * dx + dy * dy < ri:
+                                    blocked = True
+                                    break
+                        ny += 1
                 if not blocked:
                     pos[i, 0] = x
                     pos[i, 1] = y
