@@ -12,7 +12,7 @@ from __future__ import annotations
 import attrs
 import numpy as np
 
-from swarmkit import Communication, NoParams, at_least, hookimpl, param
+from swarmkit import Communication, Kernel, NoParams, at_least, hookimpl, param
 
 
 class RayContact(Communication):
@@ -23,6 +23,9 @@ class RayContact(Communication):
 
     def pairs(self, world) -> tuple[np.ndarray, np.ndarray]:
         return world.ray_contacts()
+
+    def kernel(self, world) -> Kernel:
+        return world.ray_contact_kernel()
 
 
 @attrs.frozen

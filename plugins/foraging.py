@@ -16,7 +16,7 @@ import attrs
 import numba
 import numpy as np
 
-from swarmkit import Task, at_least, between, hookimpl, param
+from swarmkit import Kernel, Task, at_least, between, hookimpl, param
 
 
 @attrs.frozen
@@ -39,8 +39,11 @@ class ItemCollection(Task):
     }
     Params = ItemCollectionParams
     live_params = frozenset({"colour_rewards"})
-    #: per-step scratch of `_take_items` (all False / overwritten between steps)
-    transient = frozenset({"_taken", "_takers", "_taken_items"})
+    #: per-step scratch of `_take_items` (all False / overwritten between
+    #: steps) and the rewards of a step without collections
+    transient = frozenset(
+        {"_taken", "_takers", "_taken_items", "_no_rewards", "_quiet"}
+    )
 
     def setup(self, world) -> None:
         if len(world.item_pos) == 0:
@@ -55,8 +58,10 @@ class ItemCollection(Task):
         self._colour_counts = np.zeros(world.item_colours, np.int64)
         self._reward_since = 0.0
         self.reconfigure(self.params)
-        self._rewards = np.zeros(world.n)
-        self._rewarded = np.zeros(0, np.int64)
+        # a step without collections returns this (read-only): no state to
+        # clear afterwards, so quiet steps can be fused (`quiet_kernel`)
+        self._no_rewards = np.zeros(world.n)
+        self._no_rewards.flags.writeable = False
         self.total = 0
         self._since_sample = 0
         self._taken = np.zeros(len(world.item_pos), np.bool_)
@@ -64,29 +69,33 @@ class ItemCollection(Task):
         self._taken_items = np.zeros(world.n, np.int64)
 
     def step(self, world, active: np.ndarray) -> np.ndarray:
-        if len(self._rewarded):
-            self._rewards[self._rewarded] = 0.0  # cheaper than clearing all
         # one call: contacts of active robots, the lowest index on each item
         m = _take_items(world.on_item, active, self._taken, self._takers,
                         self._taken_items)  # fmt: skip
-        if m:
-            items = self._taken_items[:m].copy()  # ascending
-            self._rewarded = self._takers[:m].copy()
-            if self._values is None:
-                self._rewards[self._rewarded] = 1.0
-            else:
-                colours = self._colour[items]
-                self._rewards[self._rewarded] = self._values[colours]
-                self._colour_counts += np.bincount(
-                    colours, minlength=len(self._colour_counts)
-                )
-                self._reward_since += float(self._values[colours].sum())
-            world.remove_items(items)
-            self.total += len(items)
-            self._since_sample += len(items)
-        elif len(self._rewarded):
-            self._rewarded = self._rewarded[:0]
-        return self._rewards
+        if not m:
+            return self._no_rewards
+        items = self._taken_items[:m].copy()  # ascending
+        takers = self._takers[:m]
+        rewards = np.zeros(world.n)
+        if self._values is None:
+            rewards[takers] = 1.0
+        else:
+            colours = self._colour[items]
+            rewards[takers] = self._values[colours]
+            self._colour_counts += np.bincount(
+                colours, minlength=len(self._colour_counts)
+            )
+            self._reward_since += float(self._values[colours].sum())
+        world.remove_items(items)
+        self.total += len(items)
+        self._since_sample += len(items)
+        return rewards
+
+    def quiet_kernel(self, world) -> Kernel | None:
+        """No active robot on an item: `step` would collect nothing."""
+        if getattr(self, "_quiet", None) is None:  # the same object: cheap to compare
+            self._quiet = Kernel(function=_nothing_taken, args=(world.on_item,))
+        return self._quiet
 
     def reconfigure(self, params) -> None:
         values = params.colour_rewards
@@ -172,6 +181,15 @@ def _collaborative(on_item, active, led, colour, min_robots, present, matching,
     present[:] = 0
     matching[:] = 0
     return contacts, possible, m, winners
+
+
+@numba.njit(cache=True)
+def _nothing_taken(active, on_item):
+    """No active robot stands on an item: `_take_items` would return 0."""
+    for i in range(on_item.shape[0]):  # noqa: SIM110 (numba: no all(generator))
+        if on_item[i] >= 0 and active[i]:
+            return False
+    return True
 
 
 @numba.njit(cache=True)

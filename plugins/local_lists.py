@@ -24,6 +24,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from swarmkit import Kernel
+
 #: current entries per robot held in arrays; more go to `overflow` (lists
 #: are short in the thesis's settings: 1.5 genomes on average in ch. 5)
 SLOTS = 32
@@ -74,6 +76,17 @@ class LocalLists:
             sent = self._new_s[:m]
             self._receive_new(self._new_r[:m], sent, ids[sent], fitness[sent],
                               genomes)  # fmt: skip
+
+    def quiet_kernel(self, phase, deadline, store: int, ids, fitness) -> Kernel:
+        """A step of the mEDEA family as a kernel (`Strategy.quiet_kernel`)
+        when it comes before every robot's `deadline` and `deliver` would
+        only refresh slot entries: ``function(step, senders, receivers,
+        *args)``. A robot broadcasts while evaluating (`phase` 0) and
+        stores while evaluating (`store` 0), listening (phase 1, `store`
+        1) or always (`store` 2)."""
+        args = (phase, deadline, store, ids, fitness, self.sender, self.gid,
+                self.fitness, self.fill)  # fmt: skip
+        return Kernel(function=_quiet_deliver, args=args)
 
     def _receive_new(self, receivers, senders, gids, fitness, genomes) -> None:
         """The pairs the slot pass did not refresh, in order: refreshes of
@@ -293,6 +306,39 @@ def _deliver(senders, receivers, broadcasting, storing, ids, fitness, sender, gi
             new_s[m] = s
             m += 1
     return m
+
+
+@numba.njit(cache=True)
+def _quiet_deliver(step, senders, receivers, phase, deadline, store, ids, fitness,
+                   sender, gid, fit, fill):  # fmt: skip
+    """`deliver` in a step before every deadline, if every pair it keeps
+    refreshes a slot entry held (True); else False, nothing written."""
+    for r in range(deadline.shape[0]):  # noqa: SIM110 (numba: no generators)
+        if deadline[r] <= step:
+            return False
+    for p in range(senders.shape[0]):
+        s = senders[p]
+        r = receivers[p]
+        if _keeps(phase, store, s, r):
+            k = _slot_of(sender, fill, r, s)
+            if k < 0 or gid[r, k] != ids[s]:
+                return False
+    for p in range(senders.shape[0]):
+        s = senders[p]
+        r = receivers[p]
+        if _keeps(phase, store, s, r):
+            _refresh_held(sender, gid, fit, fill, r, s, ids[s], fitness[s])
+    return True
+
+
+@numba.njit(cache=True, inline="always")
+def _keeps(phase, store, s, r):
+    """Sender s broadcasts (evaluates) and receiver r stores (`quiet_kernel`)."""
+    if phase[s] != 0:
+        return False
+    if store == 2:
+        return True
+    return phase[r] == store
 
 
 @numba.njit(cache=True)

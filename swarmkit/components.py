@@ -352,6 +352,15 @@ class Task(Component):
         """Rewards of this step for every robot."""
         raise NotImplementedError
 
+    def quiet_kernel(self, world: World) -> Kernel | None:
+        """A test, for fused steps (`swarmkit.steps`), of whether this
+        step would do nothing: ``function(active, *args)`` returns True
+        only when `step(world, active)` would return all-zero rewards and
+        change no state, and must change nothing itself. Asked at the
+        start of fused steps and again after each step `step` ran; None
+        (the default) means every step needs `step`."""
+        return None
+
     def sample(self) -> dict[str, float]:
         """Measures logged at each sample (name -> value)."""
         return {}
@@ -377,6 +386,13 @@ class Communication(Component):
     def pairs(self, world: World) -> tuple[np.ndarray, np.ndarray]:
         """Two int arrays of equal length: sender and receiver indices."""
         raise NotImplementedError
+
+    def kernel(self, world: World) -> Kernel | None:
+        """`pairs(world)` for fused steps (`swarmkit.steps`):
+        ``function(*args)`` returns the same (senders, receivers) arrays,
+        from the state after the step's move. None (the default): pairs
+        come from `pairs` only, and steps are not fused."""
+        return None
 
 
 @attrs.frozen
@@ -465,6 +481,18 @@ class Strategy(Component):
     ) -> StrategyEvents:
         """Advance every robot's algorithm by one step."""
         raise NotImplementedError
+
+    def quiet_kernel(self) -> Kernel | None:
+        """One *quiet* step, for fused steps (`swarmkit.steps`):
+        ``function(step, senders, receivers, *args)`` does what
+        `step(step, zero rewards, senders, receivers)` would do and returns
+        True when that step has no events (no births, evaluations or
+        loads; `active` unchanged) and needs no Python; otherwise it
+        returns False having changed nothing, and the engine calls `step`.
+        Asked at the start of fused steps and again after each step `step`
+        ran (so `args` may be the arrays and scalars of the moment); None
+        (the default) means every step needs `step`."""
+        return None
 
     def sample(self) -> dict[str, float]:
         """Strategy measures logged with every sample (name -> value).

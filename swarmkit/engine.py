@@ -22,6 +22,7 @@ from .plugins import register_observer
 from .scenario import Scenario
 from .schedule import Scheduler, evolve_path
 from .state import CheckpointError, check_tree, expand
+from .steps import MAX_STEPS, FusedSteps, steps_enabled
 
 
 class ComponentFailed(Exception):
@@ -442,9 +443,16 @@ class Run:
         next_checkpoint = (self.step // every + 1) * every if every else self.steps
         periodic = self._periodic
         next_call = min((e[0] for e in periodic), default=float("inf"))
+        sample_every = self.sample_every
+        # quiet steps run many per call (swarmkit.steps); a step on which
+        # the engine acts (sample, change, call, checkpoint) ends a call
+        fused = None
+        if not respawn and steps_enabled(self.steps - self.step):
+            fused = FusedSteps(world, control, task, comm, strategy, self._labels)
         t0 = time.perf_counter() - self._wall_before
+        t = self.step
         try:
-            for t in range(self.step, self.steps):
+            while t < self.steps:
                 if self._interrupt.requested:
                     role = "observers"
                     self.wall_time = time.perf_counter() - t0
@@ -453,41 +461,60 @@ class Run:
                 role = "world"
                 if respawn:
                     world.respawn_items()
-                role = "control"  # sensing, control, actuation: control.role
-                control.run()
                 active = strategy.active  # inactive robots stand still
-                role = "world"
-                world.move(active)
-                role = "task"
-                rewards = task.step(world, active)
-                role = "communication"
-                senders, receivers = comm.pairs(world)
-                role = "evolution"
-                events = strategy.step(t + 1, rewards, senders, receivers)
-                self.step = t + 1
+                moved = False  # the pass and move of step t + 1 are done
+                if fused is not None and fused.ready:
+                    stop = min(self.steps, next_checkpoint, next_change, next_call,
+                               (t // sample_every + 1) * sample_every)  # fmt: skip
+                    k = min(int(stop) - t, MAX_STEPS)
+                    role = "fused"
+                    q = fused.run(t, k, active)
+                    t += q
+                    moved = q < k
+                if moved or fused is None or not fused.ready:
+                    if not moved:
+                        role = "control"  # sensing, control, actuation
+                        control.run()
+                        role = "world"
+                        world.move(active)
+                    role = "task"
+                    rewards = task.step(world, active)
+                    role = "communication"
+                    senders, receivers = comm.pairs(world)
+                    role = "evolution"
+                    events = strategy.step(t + 1, rewards, senders, receivers)
+                    t += 1
+                    self.step = t
+                    role = "observers"
+                    if (
+                        events.births is not None
+                        or events.evaluations is not None
+                        or events.started is not None
+                    ):
+                        self._emit(events)
+                    if fused is not None:
+                        role = "fused"
+                        fused.after_step()
+                self.step = t
                 role = "observers"
-                if (
-                    events.births is not None
-                    or events.evaluations is not None
-                    or events.started is not None
-                ):
-                    self._emit(events)
-                if self.step % self.sample_every == 0 or self.step == self.steps:
+                if t % sample_every == 0 or t == self.steps:
                     self.wall_time = time.perf_counter() - t0
                     self._sample(active)
-                if self.step >= next_change or (
+                if t >= next_change or (
                     by_generation and strategy.generations_completed != generations
                 ):  # after the sample: it describes the step just taken
                     role = "schedule"
                     self._apply_schedule()
                     control.refresh()  # kernels carry parameters
+                    if fused is not None:
+                        fused.refresh()
                     next_change = scheduler.next_step
                     generations = strategy.generations_completed
-                if self.step >= next_call:
+                if t >= next_call:
                     role = "observers"
                     self._call_periodic()
                     next_call = min(e[0] for e in periodic)
-                if self.step >= next_checkpoint and self.step < self.steps:
+                if t >= next_checkpoint and t < self.steps:
                     role = "observers"
                     self.wall_time = time.perf_counter() - t0
                     self._checkpoint()
@@ -497,6 +524,8 @@ class Run:
         except Exception as exc:
             if role == "control":
                 role = control.role
+            elif role == "fused":
+                role = fused.role
             raise ComponentFailed(self._labels.get(role, role), exc, role) from exc
         finally:
             self.wall_time = time.perf_counter() - t0

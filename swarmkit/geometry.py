@@ -671,6 +671,26 @@ def move_robots(
         )
 
 
+@numba.njit(cache=True)
+def move_step(active, fresh, near_fresh, moved_once, pos, heading, speed, turn,
+              *tail):  # fmt: skip
+    """The world's move (`move_robots` with `tail`, its arguments after
+    `active`) and its bookkeeping: `moved_once[0]` says whether the robot
+    grid was fresh before the move (placement may then widen it by one
+    move instead of rebuilding it); afterwards neither the grid (`fresh`)
+    nor the cast's near counts (`near_fresh`) match the positions."""
+    moved_once[0] = fresh[0]
+    move_robots(pos, heading, speed, turn, active, *tail)
+    fresh[0] = False
+    near_fresh[0] = False
+
+
+@numba.njit(cache=True)
+def ray_pairs(count, seen_by, seen):
+    """The ray cast's (robots, robots they see), `count[0]` pairs."""
+    return seen_by[: count[0]], seen[: count[0]]
+
+
 @numba.njit(cache=True, inline="always")
 def _blocked_listed(i, x, y, pos, item_pos, item_active, segments, near, near_ids,
                     rr, ri, r2):  # fmt: skip

@@ -101,13 +101,38 @@ def compose(stages: list[Stage]) -> tuple[Callable, tuple]:
     dispatch each step). The function is compiled once per combination of
     kernels, arities and shared arrays, and shared by every pass with them.
     """
+    return _composed(stages, steps=False)
+
+
+#: the whole-swarm stages of fused steps (`compose_steps`), in step order
+SWARM_STAGES = ("move", "task", "communication", "strategy")
+
+
+def compose_steps(stages: list[Stage]) -> tuple[Callable, tuple]:
+    """A function running up to k whole steps in one call, and the
+    arguments to call it with after ``(k, t, active, n, inputs, outputs)``.
+
+    `stages` are a pass's (as for `compose`) followed by one stage of each
+    kind in `SWARM_STAGES`, whose kernels are called once per step (see
+    `swarmkit.steps`). Each step runs the pass, the move, then asks the
+    task and the strategy whether the step is quiet; the function returns
+    the number q of whole steps done: q < k when step t + q + 1 was not
+    quiet, its pass and move done and the rest left to Python.
+    """
+    kinds = tuple(s.kind for s in stages if s.kind in SWARM_STAGES)
+    if kinds != SWARM_STAGES or [s.kind for s in stages[-4:]] != list(kinds):
+        raise ValueError(f"fused steps end with one stage of each of {SWARM_STAGES}")
+    return _composed(stages, steps=True)
+
+
+def _composed(stages: list[Stage], steps: bool) -> tuple[Callable, tuple]:
     layout, args = _layout(stages)
     key = tuple(
         (s.kind, s.columns, s.kernel.function, s.kernel.before) for s in stages
-    ) + (layout,)
+    ) + (layout, steps)
     fn = _COMPOSED.get(key)
     if fn is None:
-        fn = _COMPOSED[key] = _compile(stages, layout, len(args))
+        fn = _COMPOSED[key] = _compile(stages, layout, len(args), steps)
     return fn, args
 
 
@@ -136,17 +161,26 @@ def _layout(stages: list[Stage]) -> tuple[tuple, tuple]:
     return layout, tuple(args)
 
 
-def _source(stages: list[Stage], layout: tuple, n_args: int):
-    """The pass's source (`fused_pass` calling the inlined kernels, and
-    `fused_pass_calls`, the same loop calling them) and the names it uses."""
+def _source(stages: list[Stage], layout: tuple, n_args: int, steps: bool):
+    """The source of the composed function (the kernels inlined) and of the
+    same function calling them, their entry name and the names they use.
+
+    A pass is `fused_pass(n, inputs, outputs, a0, ...)`; fused steps are
+    `fused_steps(k, t, active, n, inputs, outputs, a0, ...)`, the pass in
+    a loop over steps followed by the whole-swarm stages."""
     names: dict[str, Callable] = {}
     before: list[str] = []
     calls: list[tuple[str, str]] = []  # (kernel name, its arguments)
+    swarm: dict[str, tuple[str, str]] = {}  # kind -> (name, its arguments)
     for k, (stage, (own, pre)) in enumerate(zip(stages, layout, strict=True)):
         if stage.kernel.before is not None:
             names[f"b{k}"] = stage.kernel.before
-            before.append(f"    b{k}({', '.join(f'a{m}' for m in pre)})\n")
+            before.append(f"b{k}({', '.join(f'a{m}' for m in pre)})")
         if stage.kernel.function is None:
+            continue
+        if stage.kind in SWARM_STAGES:  # once per step: called, not inlined
+            names[f"s{k}"] = stage.kernel.function
+            swarm[stage.kind] = (f"s{k}", "".join(f", a{m}" for m in own))
             continue
         names[f"k{k}"] = stage.kernel.function
         a, b = stage.columns
@@ -157,27 +191,49 @@ def _source(stages: list[Stage], layout: tuple, n_args: int):
             "actuator": ["i", f"outputs[i, {a}:{b}]"],
         }[stage.kind]
         calls.append((f"k{k}", ", ".join(head + [f"a{m}" for m in own])))
-    params = ", ".join(["n", "inputs", "outputs", *(f"a{m}" for m in range(n_args))])
+    params = ["n", "inputs", "outputs", *(f"a{m}" for m in range(n_args))]
+    entry = "fused_steps" if steps else "fused_pass"
+
+    def one_pass(prefix: str, indent: str) -> list[str]:
+        lines = [indent + b for b in before]
+        if calls:
+            lines.append(indent + "for i in range(n):")
+            lines += [f"{indent}    {prefix}{k}({a})" for k, a in calls]
+        return lines
 
     def function(name: str, prefix: str) -> str:
-        body = "".join(before)
-        if calls:
-            body += "    for i in range(n):\n"
-            body += "".join(f"        {prefix}{k}({a})\n" for k, a in calls)
-        return f"def {name}({params}):\n" + (body or "    pass\n")
+        if not steps:
+            lines = one_pass(prefix, "    ") or ["    pass"]
+            return f"def {name}({', '.join(params)}):\n" + "".join(
+                line + "\n" for line in lines
+            )
+        (move, m_args), (task, t_args) = swarm["move"], swarm["task"]
+        (comm, c_args), (strategy, s_args) = swarm["communication"], swarm["strategy"]
+        lines = ["    for q in range(k):", *one_pass(prefix, "        ")]
+        lines += [
+            f"        {move}(active{m_args})",
+            f"        if not {task}(active{t_args}):",
+            "            return q",
+            f"        senders, receivers = {comm}({c_args.removeprefix(', ')})",
+            f"        if not {strategy}(t + q + 1, senders, receivers{s_args}):",
+            "            return q",
+            "    return k",
+        ]
+        head = ", ".join(["k", "t", "active", *params])
+        return f"def {name}({head}):\n" + "".join(line + "\n" for line in lines)
 
     # the originals are imported as _k0, _k1, ...; k0, k1, ... are inlined
-    inlined, called = function("fused_pass", ""), function("fused_pass_calls", "_")
-    return inlined, called, names
+    inlined, called = function(entry, ""), function(f"{entry}_calls", "_")
+    return inlined, called, entry, names
 
 
-def _compile(stages: list[Stage], layout: tuple, n_args: int) -> Callable:
+def _compile(stages: list[Stage], layout: tuple, n_args: int, steps: bool) -> Callable:
     # Per-robot kernels are compiled into the loop itself (numba's
     # inline="always"): a call per robot and kernel with row views costs
     # tens of nanoseconds, more than a small kernel's own work. Numba
     # cannot inline every function (literal_unroll, objmode): the same loop
     # with calls is kept for those (`compiled_for`).
-    inlined, called, names = _source(stages, layout, n_args)
+    inlined, called, entry, names = _source(stages, layout, n_args, steps)
     imports = []
     importable = True
     for name, fn in names.items():
@@ -199,8 +255,8 @@ def _compile(stages: list[Stage], layout: tuple, n_args: int) -> Callable:
             namespace[name] = _inline(fn) if name.startswith("k") else fn
             namespace[f"_{name}"] = fn
         exec(compile(inlined + called, "<swarmkit fused pass>", "exec"), namespace)
-        fn = numba.njit(namespace["fused_pass"])
-        _CALLS[fn] = numba.njit(namespace["fused_pass_calls"])
+        fn = numba.njit(namespace[entry])
+        _CALLS[fn] = numba.njit(namespace[f"{entry}_calls"])
         return fn
     source = (
         '"""A fused pass composed by swarmkit.kernels; regenerated on demand."""\n'
@@ -212,8 +268,9 @@ def _compile(stages: list[Stage], layout: tuple, n_args: int) -> Callable:
         + called
     )
     module = _load(source, names)
-    _CALLS[module.fused_pass] = module.fused_pass_calls
-    return module.fused_pass
+    fn = getattr(module, entry)
+    _CALLS[fn] = getattr(module, f"{entry}_calls")
+    return fn
 
 
 #: each composed pass -> the same pass calling its kernels (not inlined)
@@ -384,9 +441,10 @@ class ControlStep:
             pieces.append(piece(f"actuators[{i}]", actuator, "actuator", columns,
                                 ("apply", (actuator, s))))  # fmt: skip
         self._plan = []
+        stages = None
         for role, what, arg, roles in _group(pieces):
             if what == "pass":  # compiled now: a kernel numba cannot inline is called
-                fn, args = arg
+                (fn, args), stages = arg
                 call = (self.n, self.inputs, self.outputs, *args)
                 arg = (compiled_for(fn, call), args)
             self._plan.append((role, what, arg, roles))
@@ -394,8 +452,11 @@ class ControlStep:
             fn, args = self._plan[0][2]
             self.role = self._plan[0][0]
             self._single = (fn, (self.n, self.inputs, self.outputs, *args))
+            #: the stages of the step's one pass (None: not one pass), for
+            #: fused steps (`swarmkit.steps`)
+            self.stages = stages
         else:
-            self._single = None
+            self._single = self.stages = None
         #: the roles in each fused pass, in step order
         self.passes = [roles for _, what, _, roles in self._plan if what == "pass"]
         self._epochs = [
@@ -446,7 +507,8 @@ def _group(pieces) -> list[tuple[str, str, object, list]]:
             # a failure inside a pass names every component in it
             names = ", ".join(f"{role} '{name}'" for role, name, _ in run)
             role = f"the fused pass of {names}" if len(run) > 1 else run[0][0]
-            plan.append((role, "pass", compose(stages), [r for r, _, _ in run]))
+            plan.append((role, "pass", (compose(stages), stages),
+                         [r for r, _, _ in run]))  # fmt: skip
             run.clear()
 
     for role, name, stage, (what, arg) in pieces:

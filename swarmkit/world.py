@@ -106,6 +106,7 @@ class World(Component):
         {
             "_move_head",
             "_move_tail",
+            "_move_args",
             "_place_tail",
             "_near",
             "_near_ids",
@@ -222,8 +223,8 @@ class World(Component):
         #: (set by sensing, cleared by moves; not saved: a resumed run senses
         #: before it moves)
         self._near_fresh = np.zeros(1, np.bool_)
-        #: the last move started from a fresh grid (not saved either)
-        self._moved_once = False
+        #: [0]: the last move started from a fresh grid (not saved either)
+        self._moved_once = np.zeros(1, np.bool_)
         self._no_recent = np.zeros(0, np.int64)  # placements: no robot placed since
         m = len(self.item_pos)
         self._i_start = np.zeros(cells, np.int64)
@@ -240,6 +241,10 @@ class World(Component):
             self._near_fresh, 2.0 * self.radius + self.ray_range,
             self.radius + self.ray_range + self.item_radius, self._trig,
         )  # fmt: skip
+        # a grid one move old still finds every robot, `speed` farther out
+        # (`_moved_once`); after the move neither grid nor near counts hold
+        self._move_args = (self._r_fresh, self._near_fresh, self._moved_once,
+                           *self._move_head, *self._move_tail)  # fmt: skip
         self._place_tail = (
             max(self.item_radius, self.item_footprint), self.pos, self._all,
             self.radius, self._r_start, self._r_order, self._no_recent,
@@ -334,7 +339,7 @@ class World(Component):
             return
         slack = 0.0
         if not self._r_fresh[0]:  # robots moved since the grid was built
-            if self._moved_once:  # by one move: look that much farther
+            if self._moved_once[0]:  # by one move: look that much farther
                 slack = float(np.abs(self.speed).max(initial=0.0))
             else:
                 self._robots_grid()
@@ -450,11 +455,21 @@ class World(Component):
         after the move (`on_item`, -1 if none).
         """
         mask = self._all if active is None else active
-        # a grid one move old still finds every robot, `speed` farther out
-        self._moved_once = bool(self._r_fresh[0])
-        geo.move_robots(*self._move_head, mask, *self._move_tail)
-        self._r_fresh[0] = False  # robots moved: the grid is stale
-        self._near_fresh[0] = False
+        geo.move_step(mask, *self._move_args)
+
+    def move_kernel(self) -> Kernel | None:
+        """`move(active)` as a whole-swarm kernel for fused steps
+        (`swarmkit.steps`): ``function(active, *args)``. A world that
+        overrides `move` gets None unless it overrides this too."""
+        if type(self).move is not World.move:
+            return None
+        return Kernel(function=geo.move_step, args=self._move_args)
+
+    def ray_contact_kernel(self) -> Kernel:
+        """`ray_contacts()` as a kernel for fused steps: ``function(*args)``
+        returns (senders, receivers) of the step's cast."""
+        return Kernel(function=geo.ray_pairs,
+                      args=(self._n_seen, self._seen_by, self._seen))  # fmt: skip
 
     def robot_pairs(self, radius: float) -> tuple[np.ndarray, np.ndarray]:
         """All ordered pairs (i, j), i != j, with centres closer than `radius`."""

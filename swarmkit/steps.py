@@ -1,0 +1,149 @@
+"""Fused steps: runs of quiet steps, many per numba call.
+
+At the thesis's swarm size (50 robots) a step's own work is a few
+microseconds, and calling its pieces one by one from Python costs more
+than the work. Most steps are *quiet*, though: nobody collects an item,
+nobody's phase ends, and what robots tell one another only refreshes what
+they already hold. When every piece of the assembled scenario can say so
+in compiled code, the engine runs such steps back to back in one call
+(`swarmkit.kernels.compose_steps`): for each step, the fused pass (sensing
+to actuation), the world's move, then
+
+- the task's `quiet_kernel`: a test that its `step` would do nothing;
+- the communication's `kernel`: the step's (senders, receivers);
+- the strategy's `quiet_kernel`: the step itself when it is quiet.
+
+The first step that is not quiet ends the call, its pass and move done;
+the engine finishes it in Python (`Task.step`, `Communication.pairs`,
+`Strategy.step`) and asks the task and the strategy for their kernels
+again, since a Python step may have replaced what they were given. Calls
+also end where the engine has something to do between steps (a sample, a
+scheduled change, a periodic call, a checkpoint, the last step) and after
+`MAX_STEPS`, so an interrupt waits that long at most.
+
+The run file is the same, bit for bit, whether steps are fused or not: a
+quiet step runs the same kernels in the same order. A scenario with a
+piece that has no kernel (a NumPy component, a world that overrides
+`move`, items that respawn after a delay) runs every step from Python.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+
+import numpy as np
+
+from .kernels import SWARM_STAGES, Kernel, Stage, compiled_for, compose_steps
+
+#: steps per call at most (about 10 ms at 50 robots): the interrupt check
+MAX_STEPS = 1024
+#: a run fuses steps only with at least this many steps to go: composing
+#: and compiling the fused steps costs seconds once per machine and
+#: scenario layout, more than a short run gains
+MIN_STEPS = 20_000
+
+
+def steps_enabled(steps_left: int) -> bool:
+    """Whether a run with `steps_left` steps fuses quiet steps:
+    ``SWARMKIT_FUSED_STEPS=1`` always, ``=0`` never, else from `MIN_STEPS`
+    (and never with ``SWARMKIT_FUSED=0``)."""
+    from .kernels import fused_enabled
+
+    flag = os.environ.get("SWARMKIT_FUSED_STEPS", "")
+    if flag == "0" or not fused_enabled():
+        return False
+    return flag == "1" or steps_left >= MIN_STEPS
+
+
+class FusedSteps:
+    """The quiet steps of one run, run several per call (module docstring).
+
+    `ready` says whether the next step may start fused; `run(t, k,
+    active)` runs steps t + 1 ... t + k while they are quiet and returns
+    how many it completed; `after_step()` follows each step that ran in
+    Python, and `refresh()` a scheduled change or anything else that may
+    have replaced a kernel's arrays.
+    """
+
+    def __init__(self, world, control, task, communication, strategy,
+                 labels: dict[str, str]):  # fmt: skip
+        self.world, self.control, self.task = world, control, task
+        self.communication, self.strategy = communication, strategy
+        names = ", ".join(
+            labels.get(r, r) for r in ("world", "task", "communication", "evolution")
+        )
+        #: names every component of a fused call, for error messages
+        self.role = f"the fused steps of the pass and {names}"
+        self._compiled: dict[Callable, Callable] = {}
+        self._stages = self._pieces = None  # what the steps were composed of
+        self.ready = False
+        self.refresh()
+
+    def refresh(self) -> None:
+        """Ask every piece for its kernel again and compose the steps."""
+        world = self.world
+        self._move = world.move_kernel()
+        self._pairs = self.communication.kernel(world)
+        self._ask()
+
+    def after_step(self) -> None:
+        """After a step in Python: the task's and the strategy's kernels
+        may have changed (a reward to clear, new masks, a new deadline)."""
+        self._ask()
+
+    def _ask(self) -> None:
+        task = self.task.quiet_kernel(self.world)
+        strategy = self.strategy.quiet_kernel()
+        pieces = (self._move, task, self._pairs, strategy)
+        stages = self.control.stages
+        self.ready = stages is not None and all(p is not None for p in pieces)
+        if not self.ready:
+            return
+        if stages is self._stages and _same(pieces, self._pieces):
+            return  # the common case after a Python step: nothing replaced
+        swarm = [Stage(kind, (0, 0), k) for kind, k in zip(SWARM_STAGES, pieces,
+                                                            strict=True)]  # fmt: skip
+        fn, args = compose_steps([*stages, *swarm])
+        compiled = self._compiled.get(fn)
+        if compiled is None:
+            call = (1, 0, self.strategy.active, self.control.n, self.control.inputs,
+                    self.control.outputs, *args)  # fmt: skip
+            compiled = self._compiled[fn] = compiled_for(fn, call)
+        self._fn = compiled
+        self._args = (self.control.n, self.control.inputs, self.control.outputs,
+                      *args)  # fmt: skip
+        self._pieces, self._stages = pieces, stages
+
+    def run(self, t: int, k: int, active: np.ndarray) -> int:
+        """Steps t + 1 ... t + k while they are quiet; returns how many
+        were (if fewer than k, the next step's pass and move are done)."""
+        if self.control._stale():  # a component replaced an array
+            self.control.refresh()
+            self.refresh()
+            if not self.ready:
+                return _not_fused(self.control, self.world, active)
+        return self._fn(k, t, active, *self._args)
+
+
+def _not_fused(control, world, active) -> int:
+    """A step's pass and move from Python (the kernels went away)."""
+    control.run()
+    world.move(active)
+    return 0
+
+
+def _same(a: tuple[Kernel, ...], b: tuple[Kernel, ...]) -> bool:
+    """The same functions, arrays (by identity) and scalars (by value)."""
+    for x, y in zip(a, b, strict=True):
+        if x is y:
+            continue
+        if x.function is not y.function or len(x.args) != len(y.args):
+            return False
+        for u, v in zip(x.args, y.args, strict=True):
+            if isinstance(u, np.ndarray) or isinstance(v, np.ndarray):
+                if u is not v:
+                    return False
+            elif type(u) is not type(v) or u != v:
+                return False
+    return True
