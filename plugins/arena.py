@@ -120,6 +120,10 @@ class RectangularArena(World):
         points += lo  # lo + u * (hi - lo), as two in-place operations
         return points
 
+    def placement_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """The placement rectangle: `sample_points` is uniform in it."""
+        return self._box()
+
     def _box(self) -> tuple[np.ndarray, np.ndarray]:
         """(lo, hi - lo) of the placement rectangle (kept: called per item)."""
         box = self.__dict__.get("_placement_box")

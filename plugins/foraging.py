@@ -16,7 +16,7 @@ import attrs
 import numba
 import numpy as np
 
-from swarmkit import Kernel, Task, at_least, between, hookimpl, param
+from swarmkit import Kernel, Task, at_least, between, geometry, hookimpl, param
 
 
 @attrs.frozen
@@ -40,9 +40,9 @@ class ItemCollection(Task):
     Params = ItemCollectionParams
     live_params = frozenset({"colour_rewards"})
     #: per-step scratch of `_take_items` (all False / overwritten between
-    #: steps) and the rewards of a step without collections
+    #: steps), the rewards of a step without collections, the step kernel
     transient = frozenset(
-        {"_taken", "_takers", "_taken_items", "_no_rewards", "_quiet"}
+        {"_taken", "_takers", "_taken_items", "_no_rewards", "_kernel"}
     )
 
     def setup(self, world) -> None:
@@ -56,17 +56,23 @@ class ItemCollection(Task):
             )
         self._colour = world.item_colour
         self._colour_counts = np.zeros(world.item_colours, np.int64)
-        self._reward_since = 0.0
+        # in arrays, so the step kernel counts in place: items collected in
+        # the run and since the last sample; reward since the last sample
+        self._counts = np.zeros(2, np.int64)
+        self._reward_since = np.zeros(1)
         self.reconfigure(self.params)
         # a step without collections returns this (read-only): no state to
-        # clear afterwards, so quiet steps can be fused (`quiet_kernel`)
+        # clear afterwards, so quiet steps can be fused (`step_kernel`)
         self._no_rewards = np.zeros(world.n)
         self._no_rewards.flags.writeable = False
-        self.total = 0
-        self._since_sample = 0
         self._taken = np.zeros(len(world.item_pos), np.bool_)
         self._takers = np.zeros(world.n, np.int64)
         self._taken_items = np.zeros(world.n, np.int64)
+
+    @property
+    def total(self) -> int:
+        """Items collected in the run so far."""
+        return int(self._counts[0])
 
     def step(self, world, active: np.ndarray) -> np.ndarray:
         # one call: contacts of active robots, the lowest index on each item
@@ -85,17 +91,28 @@ class ItemCollection(Task):
             self._colour_counts += np.bincount(
                 colours, minlength=len(self._colour_counts)
             )
-            self._reward_since += float(self._values[colours].sum())
+            self._reward_since[0] += float(self._values[colours].sum())
         world.remove_items(items)
-        self.total += len(items)
-        self._since_sample += len(items)
+        self._counts += len(items)
         return rewards
 
-    def quiet_kernel(self, world) -> Kernel | None:
-        """No active robot on an item: `step` would collect nothing."""
-        if getattr(self, "_quiet", None) is None:  # the same object: cheap to compare
-            self._quiet = Kernel(function=_nothing_taken, args=(world.on_item,))
-        return self._quiet
+    def step_kernel(self, world) -> Kernel | None:
+        """`step` in compiled code (`_collect_step`), for a world that
+        removes items in compiled code (`World.removal_kernel`)."""
+        cached = getattr(self, "_kernel", None)  # the same object: cheap to compare
+        if cached is not None and cached[0] is self.params:
+            return cached[1]
+        removal = world.removal_kernel()
+        if removal is None or removal.function is not geometry.remove_items:
+            return None
+        values = np.zeros(0) if self._values is None else self._values
+        kernel = Kernel(function=_collect_step, args=(
+            world.on_item, self._taken, self._takers, self._taken_items, values,
+            self._colour, self._colour_counts, self._counts, self._reward_since,
+            *removal.args,
+        ))  # fmt: skip
+        self._kernel = (self.params, kernel)
+        return kernel
 
     def reconfigure(self, params) -> None:
         values = params.colour_rewards
@@ -107,15 +124,25 @@ class ItemCollection(Task):
         self.params = params
         self._values = np.array(values, float) if values else None
 
+    def restore_state(self, state) -> None:
+        """Also reads a checkpoint written before the counters were arrays."""
+        state = dict(state)
+        if "total" in state:
+            self._counts[:] = (state.pop("total"), state.pop("_since_sample"))
+            self._reward_since[0] = state.pop("_reward_since")
+        for gone in ("_rewards", "_rewarded"):  # a step leaves nothing to clear
+            state.pop(gone, None)
+        super().restore_state(state)
+
     def sample(self) -> dict[str, float]:
-        out = {"items_collected": float(self._since_sample)}
-        self._since_sample = 0
+        out = {"items_collected": float(self._counts[1])}
+        self._counts[1] = 0
         if self._values is not None:
-            out["reward"] = float(self._reward_since)
+            out["reward"] = float(self._reward_since[0])
             for k, n in enumerate(self._colour_counts.tolist()):
                 out[f"collected_colour_{k}"] = float(n)
             self._colour_counts[:] = 0
-            self._reward_since = 0.0
+            self._reward_since[0] = 0.0
         return out
 
     @classmethod
@@ -132,6 +159,38 @@ class ItemCollection(Task):
 
     def summary(self) -> dict[str, float]:
         return {"items collected": float(self.total)}
+
+
+@numba.njit(cache=True)
+def _collect_step(active, rewards, on_item, taken, takers, items, values, colour,
+                  colour_counts, counts, reward_since, *removal):  # fmt: skip
+    """`ItemCollection.step` with `rewards` written in place and the items
+    removed by `geometry.remove_items(items, m, *removal)`; False, nothing
+    changed, when the removal cannot run here or when eight or more items
+    of valued colours are taken (NumPy sums those pairwise: Python keeps
+    the order of additions)."""
+    m = _take_items(on_item, active, taken, takers, items)
+    if m >= 8 and values.shape[0]:
+        return False
+    if m and not geometry.remove_items(items, m, *removal):
+        return False
+    rewards[:] = 0.0
+    if m == 0:
+        return True
+    if values.shape[0] == 0:
+        for k in range(m):
+            rewards[takers[k]] = 1.0
+    else:
+        total = 0.0
+        for k in range(m):
+            c = colour[items[k]]
+            rewards[takers[k]] = values[c]
+            colour_counts[c] += 1
+            total += values[c]
+        reward_since[0] += total
+    counts[0] += m
+    counts[1] += m
+    return True
 
 
 @numba.njit(cache=True)
@@ -181,15 +240,6 @@ def _collaborative(on_item, active, led, colour, min_robots, present, matching,
     present[:] = 0
     matching[:] = 0
     return contacts, possible, m, winners
-
-
-@numba.njit(cache=True)
-def _nothing_taken(active, on_item):
-    """No active robot stands on an item: `_take_items` would return 0."""
-    for i in range(on_item.shape[0]):  # noqa: SIM110 (numba: no all(generator))
-        if on_item[i] >= 0 and active[i]:
-            return False
-    return True
 
 
 @numba.njit(cache=True)

@@ -77,13 +77,14 @@ class LocalLists:
             self._receive_new(self._new_r[:m], sent, ids[sent], fitness[sent],
                               genomes)  # fmt: skip
 
-    def quiet_kernel(self, phase, deadline, store: int, ids, fitness) -> Kernel:
-        """A step of the mEDEA family as a kernel (`Strategy.quiet_kernel`)
+    def step_kernel(self, phase, deadline, store: int, ids, fitness) -> Kernel:
+        """A step of the mEDEA family as a kernel (`Strategy.step_kernel`)
         when it comes before every robot's `deadline` and `deliver` would
-        only refresh slot entries: ``function(step, senders, receivers,
-        *args)``. A robot broadcasts while evaluating (`phase` 0) and
-        stores while evaluating (`store` 0), listening (phase 1, `store`
-        1) or always (`store` 2)."""
+        only refresh slot entries: ``function(step, rewards, senders,
+        receivers, *args)`` adds the rewards to `fitness` and delivers. A
+        robot broadcasts while evaluating (`phase` 0) and stores while
+        evaluating (`store` 0), listening (phase 1, `store` 1) or always
+        (`store` 2)."""
         args = (phase, deadline, store, ids, fitness, self.sender, self.gid,
                 self.fitness, self.fill)  # fmt: skip
         return Kernel(function=_quiet_deliver, args=args)
@@ -309,10 +310,11 @@ def _deliver(senders, receivers, broadcasting, storing, ids, fitness, sender, gi
 
 
 @numba.njit(cache=True)
-def _quiet_deliver(step, senders, receivers, phase, deadline, store, ids, fitness,
-                   sender, gid, fit, fill):  # fmt: skip
-    """`deliver` in a step before every deadline, if every pair it keeps
-    refreshes a slot entry held (True); else False, nothing written."""
+def _quiet_deliver(step, rewards, senders, receivers, phase, deadline, store, ids,
+                   fitness, sender, gid, fit, fill):  # fmt: skip
+    """``fitness += rewards`` and `deliver` in a step before every
+    deadline, if every pair it keeps refreshes a slot entry held (True);
+    else False, nothing written."""
     for r in range(deadline.shape[0]):  # noqa: SIM110 (numba: no generators)
         if deadline[r] <= step:
             return False
@@ -323,6 +325,8 @@ def _quiet_deliver(step, senders, receivers, phase, deadline, store, ids, fitnes
             k = _slot_of(sender, fill, r, s)
             if k < 0 or gid[r, k] != ids[s]:
                 return False
+    for r in range(fitness.shape[0]):
+        fitness[r] += rewards[r]
     for p in range(senders.shape[0]):
         s = senders[p]
         r = receivers[p]
@@ -333,7 +337,7 @@ def _quiet_deliver(step, senders, receivers, phase, deadline, store, ids, fitnes
 
 @numba.njit(cache=True, inline="always")
 def _keeps(phase, store, s, r):
-    """Sender s broadcasts (evaluates) and receiver r stores (`quiet_kernel`)."""
+    """Sender s broadcasts (evaluates) and receiver r stores (`step_kernel`)."""
     if phase[s] != 0:
         return False
     if store == 2:

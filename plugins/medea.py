@@ -162,7 +162,7 @@ class EmbodiedEvolution(Strategy):
     since the last sample.
     """
 
-    #: the quiet-step kernel, rebuilt when asked again (not saved)
+    #: the step kernel, rebuilt when asked again (not saved)
     transient = frozenset({"_quiet"})
     measure_meanings = {
         "selection_list_size": (
@@ -257,16 +257,16 @@ class EmbodiedEvolution(Strategy):
         self._next_due = int(self.deadline.min())
         return events
 
-    def quiet_kernel(self) -> Kernel:
+    def step_kernel(self) -> Kernel:
         """A step before every robot's deadline whose deliveries only
-        refresh entries the lists hold (`LocalLists.quiet_kernel`). Who
+        refresh entries the lists hold (`LocalLists.step_kernel`). Who
         broadcasts and stores follows from `phase` (as `_set_masks`), so
         the kernel's arrays stay the same from one step to the next."""
         cached = getattr(self, "_quiet", None)  # the same object: cheap to compare
         if cached is not None and cached[0] is self.params:
             return cached[1]
         store = ("evaluation", "listening", "always").index(self.params.store_during)
-        kernel = self.lists.quiet_kernel(self.phase, self.deadline, store, self.ids,
+        kernel = self.lists.step_kernel(self.phase, self.deadline, store, self.ids,
                                          self.fitness)  # fmt: skip
         self._quiet = (self.params, kernel)
         return kernel

@@ -352,13 +352,15 @@ class Task(Component):
         """Rewards of this step for every robot."""
         raise NotImplementedError
 
-    def quiet_kernel(self, world: World) -> Kernel | None:
-        """A test, for fused steps (`swarmkit.steps`), of whether this
-        step would do nothing: ``function(active, *args)`` returns True
-        only when `step(world, active)` would return all-zero rewards and
-        change no state, and must change nothing itself. Asked at the
-        start of fused steps and again after each step `step` ran; None
-        (the default) means every step needs `step`."""
+    def step_kernel(self, world: World) -> Kernel | None:
+        """`step` for fused steps (`swarmkit.steps`): ``function(active,
+        rewards, *args)`` does what `step(world, active)` does, writing
+        every robot's reward into the (N,) array `rewards`, and returns
+        True; or returns False having changed nothing, and the engine calls
+        `step`. Asked at the start of fused steps and again after each step
+        `step` ran (return the same object while nothing changed: it is
+        compared by identity first); None (the default) means every step
+        needs `step`."""
         return None
 
     def sample(self) -> dict[str, float]:
@@ -482,16 +484,16 @@ class Strategy(Component):
         """Advance every robot's algorithm by one step."""
         raise NotImplementedError
 
-    def quiet_kernel(self) -> Kernel | None:
-        """One *quiet* step, for fused steps (`swarmkit.steps`):
-        ``function(step, senders, receivers, *args)`` does what
-        `step(step, zero rewards, senders, receivers)` would do and returns
-        True when that step has no events (no births, evaluations or
-        loads; `active` unchanged) and needs no Python; otherwise it
-        returns False having changed nothing, and the engine calls `step`.
-        Asked at the start of fused steps and again after each step `step`
-        ran (so `args` may be the arrays and scalars of the moment); None
-        (the default) means every step needs `step`."""
+    def step_kernel(self) -> Kernel | None:
+        """A quiet `step`, for fused steps (`swarmkit.steps`):
+        ``function(step, rewards, senders, receivers, *args)`` does what
+        `step(step, rewards, senders, receivers)` does and returns True
+        when that step has no events (no births, evaluations or loads;
+        `active` unchanged) and needs no Python; otherwise it returns False
+        having changed nothing, and the engine calls `step`. Asked at the
+        start of fused steps and again after each step `step` ran (return
+        the same object while nothing changed); None (the default) means
+        every step needs `step`."""
         return None
 
     def sample(self) -> dict[str, float]:

@@ -468,7 +468,7 @@ class Run:
                                (t // sample_every + 1) * sample_every)  # fmt: skip
                     k = min(int(stop) - t, MAX_STEPS)
                     role = "fused"
-                    q = fused.run(t, k, active)
+                    q, rewards = fused.run(t, k, active)
                     t += q
                     moved = q < k
                 if moved or fused is None or not fused.ready:
@@ -477,8 +477,10 @@ class Run:
                         control.run()
                         role = "world"
                         world.move(active)
-                    role = "task"
-                    rewards = task.step(world, active)
+                        rewards = None
+                    if rewards is None:  # else the task's kernel did the task
+                        role = "task"
+                        rewards = task.step(world, active)
                     role = "communication"
                     senders, receivers = comm.pairs(world)
                     role = "evolution"

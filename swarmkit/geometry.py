@@ -686,6 +686,88 @@ def move_step(active, fresh, near_fresh, moved_once, pos, heading, speed, turn,
 
 
 @numba.njit(cache=True)
+def remove_items(items, m, delay, item_timer, uniforms, u_next, lo, span, draws,
+                 n_batches, batch, placed, speed, moved_once, r_fresh, r_cells,
+                 i_cells, *place_tail):  # fmt: skip
+    """`World.remove_items(items[:m])` for a world whose candidates are
+    uniform in the box (lo, lo + span): the items vanish; with `delay` 0
+    they are placed anew (`place_from_box`); the item grid follows
+    (`update_grid`). Returns False, having changed nothing, when fewer
+    uniforms are left than the placement might use.
+
+    `place_tail` are `place_items`'s arguments from `clearance` to `gy`
+    (`World._place_tail`); `r_cells` and `i_cells` the robot and item
+    grids' `cells` arrays.
+    """
+    if delay == 0 and uniforms.shape[0] - u_next[0] < m * n_batches * batch * 2:
+        return False
+    item_active = place_tail[8]
+    for q in range(m):
+        item_active[items[q]] = False
+        item_timer[items[q]] = delay
+    if delay == 0:
+        slack = placement_slack(speed, moved_once, r_fresh, r_cells, *place_tail)
+        place_from_box(items[:m], 0, 0, 0, uniforms, u_next, lo, span, draws,
+                       n_batches, batch, placed, slack, *place_tail)  # fmt: skip
+    (_, _, _, _, _, _, _, item_pos, item_active, i_start, i_order, _, _, _, _,
+     x0, y0, cs, gx, gy) = place_tail  # fmt: skip
+    update_grid(item_pos, item_active, items[:m], x0, y0, cs, gx, gy, i_start,
+                i_order, i_cells)  # fmt: skip
+    return True
+
+
+@numba.njit(cache=True)
+def placement_slack(speed, moved_once, r_fresh, r_cells, *place_tail):
+    """How much farther placement must look around the robot grid's
+    robots: 0 when the grid matches the positions; the last move's largest
+    speed when the robots moved once since it was built (`moved_once[0]`);
+    otherwise the grid is rebuilt first (and 0)."""
+    (_, robots, robot_mask, _, r_start, r_order, _, _, _, _, _, _, _, _, _,
+     x0, y0, cs, gx, gy) = place_tail  # fmt: skip
+    slack = 0.0
+    if r_fresh[0]:
+        return slack
+    if moved_once[0]:
+        for i in range(speed.shape[0]):
+            slack = max(slack, abs(speed[i]))
+        return slack
+    fill_grid(robots, robot_mask, x0, y0, cs, gx, gy, r_start, r_order, r_cells)
+    r_fresh[0] = True
+    return slack
+
+
+@numba.njit(cache=True)
+def place_from_box(items, q, t, n_placed, uniforms, u_next, lo, span, draws,
+                   n_batches, batch, placed, slack, *place_tail):  # fmt: skip
+    """`place_items` of `items` from `items[q]` (its try t, `n_placed`
+    placed so far) with candidates uniform in the box (lo, lo + span):
+    each candidate takes the next two of `uniforms` from `u_next[0]` on,
+    as ``lo + rng.random((batch, 2)) * span`` would, and `u_next[0]` moves
+    past what was used. Returns (q, t, n_placed) where it stopped: q ==
+    len(items) when done, else the uniforms ran out (draw more, call
+    again). `draws` is scratch for whole batches.
+    """
+    m = items.shape[0]
+    cap = draws.shape[0] // batch
+    while q < m:
+        # at most one batch per item left: the uniforms used are never
+        # ahead of the order in which the items use them
+        k = min(m - q, cap, (uniforms.shape[0] - u_next[0]) // (2 * batch)) * batch
+        if k == 0:
+            break
+        u = u_next[0]
+        for c in range(k):
+            draws[c, 0] = uniforms[u + 2 * c] * span[0] + lo[0]
+            draws[c, 1] = uniforms[u + 2 * c + 1] * span[1] + lo[1]
+        q, t, b, n_placed = place_items(
+            items, q, t, draws[:k], 0, n_batches, batch, placed, n_placed,
+            *place_tail, slack,
+        )  # fmt: skip
+        u_next[0] = u + 2 * b * batch
+    return q, t, n_placed
+
+
+@numba.njit(cache=True)
 def ray_pairs(count, seen_by, seen):
     """The ray cast's (robots, robots they see), `count[0]` pairs."""
     return seen_by[: count[0]], seen[: count[0]]

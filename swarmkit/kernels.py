@@ -110,14 +110,17 @@ SWARM_STAGES = ("move", "task", "communication", "strategy")
 
 def compose_steps(stages: list[Stage]) -> tuple[Callable, tuple]:
     """A function running up to k whole steps in one call, and the
-    arguments to call it with after ``(k, t, active, n, inputs, outputs)``.
+    arguments to call it with after ``(k, t, active, rewards, n, inputs,
+    outputs)``.
 
     `stages` are a pass's (as for `compose`) followed by one stage of each
     kind in `SWARM_STAGES`, whose kernels are called once per step (see
-    `swarmkit.steps`). Each step runs the pass, the move, then asks the
-    task and the strategy whether the step is quiet; the function returns
-    the number q of whole steps done: q < k when step t + q + 1 was not
-    quiet, its pass and move done and the rest left to Python.
+    `swarmkit.steps`). Each step runs the pass, the move, the task's step
+    kernel (rewards into `rewards`), the pairs and the strategy's step
+    kernel. The function returns k when all k steps ran; q < k when the
+    task's kernel declined step t + q + 1 (its pass and move done, the rest
+    left to Python); q + k + 1 when the strategy's did (the task's part
+    done too).
     """
     kinds = tuple(s.kind for s in stages if s.kind in SWARM_STAGES)
     if kinds != SWARM_STAGES or [s.kind for s in stages[-4:]] != list(kinds):
@@ -166,7 +169,7 @@ def _source(stages: list[Stage], layout: tuple, n_args: int, steps: bool):
     same function calling them, their entry name and the names they use.
 
     A pass is `fused_pass(n, inputs, outputs, a0, ...)`; fused steps are
-    `fused_steps(k, t, active, n, inputs, outputs, a0, ...)`, the pass in
+    `fused_steps(k, t, active, rewards, n, inputs, outputs, a0, ...)`, the pass in
     a loop over steps followed by the whole-swarm stages."""
     names: dict[str, Callable] = {}
     before: list[str] = []
@@ -212,14 +215,15 @@ def _source(stages: list[Stage], layout: tuple, n_args: int, steps: bool):
         lines = ["    for q in range(k):", *one_pass(prefix, "        ")]
         lines += [
             f"        {move}(active{m_args})",
-            f"        if not {task}(active{t_args}):",
+            f"        if not {task}(active, rewards{t_args}):",
             "            return q",
             f"        senders, receivers = {comm}({c_args.removeprefix(', ')})",
-            f"        if not {strategy}(t + q + 1, senders, receivers{s_args}):",
-            "            return q",
+            f"        if not {strategy}(t + q + 1, rewards, senders, receivers"
+            f"{s_args}):",
+            "            return q + k + 1",
             "    return k",
         ]
-        head = ", ".join(["k", "t", "active", *params])
+        head = ", ".join(["k", "t", "active", "rewards", *params])
         return f"def {name}({head}):\n" + "".join(line + "\n" for line in lines)
 
     # the originals are imported as _k0, _k1, ...; k0, k1, ... are inlined

@@ -2,27 +2,31 @@
 
 At the thesis's swarm size (50 robots) a step's own work is a few
 microseconds, and calling its pieces one by one from Python costs more
-than the work. Most steps are *quiet*, though: nobody collects an item,
-nobody's phase ends, and what robots tell one another only refreshes what
-they already hold. When every piece of the assembled scenario can say so
-in compiled code, the engine runs such steps back to back in one call
+than the work. Most steps are *quiet*, though: nobody's phase ends, and
+what robots tell one another only refreshes what they already hold. When
+every piece of the assembled scenario can run in compiled code, the
+engine runs such steps back to back in one call
 (`swarmkit.kernels.compose_steps`): for each step, the fused pass (sensing
-to actuation), the world's move, then
+to actuation), the world's move (`World.move_kernel`), then
 
-- the task's `quiet_kernel`: a test that its `step` would do nothing;
+- the task's `step_kernel`: the task's step, rewards included (item
+  collection removes and places items in compiled code when the world
+  draws placements from a box, `World.placement_box`);
 - the communication's `kernel`: the step's (senders, receivers);
-- the strategy's `quiet_kernel`: the step itself when it is quiet.
+- the strategy's `step_kernel`: the strategy's step when it is quiet.
 
-The first step that is not quiet ends the call, its pass and move done;
-the engine finishes it in Python (`Task.step`, `Communication.pairs`,
-`Strategy.step`) and asks the task and the strategy for their kernels
-again, since a Python step may have replaced what they were given. Calls
-also end where the engine has something to do between steps (a sample, a
-scheduled change, a periodic call, a checkpoint, the last step) and after
-`MAX_STEPS`, so an interrupt waits that long at most.
+A step kernel that declines (it returns False, having changed nothing)
+ends the call; the engine finishes that step in Python from there (the
+task's `step` or, if only the strategy declined, `Communication.pairs` and
+`Strategy.step` with the rewards the task's kernel wrote) and asks the
+task and the strategy for their kernels again, since a Python step may
+have replaced what they were given. Calls also end where the engine has
+something to do between steps (a sample, a scheduled change, a periodic
+call, a checkpoint, the last step) and after `MAX_STEPS`, so an interrupt
+waits that long at most.
 
 The run file is the same, bit for bit, whether steps are fused or not: a
-quiet step runs the same kernels in the same order. A scenario with a
+fused step runs the same kernels in the same order. A scenario with a
 piece that has no kernel (a NumPy component, a world that overrides
 `move`, items that respawn after a delay) runs every step from Python.
 """
@@ -60,10 +64,10 @@ class FusedSteps:
     """The quiet steps of one run, run several per call (module docstring).
 
     `ready` says whether the next step may start fused; `run(t, k,
-    active)` runs steps t + 1 ... t + k while they are quiet and returns
-    how many it completed; `after_step()` follows each step that ran in
-    Python, and `refresh()` a scheduled change or anything else that may
-    have replaced a kernel's arrays.
+    active)` runs steps t + 1 ... t + k while they are quiet (see `run`);
+    `after_step()` follows each step that ran in Python, and `refresh()`
+    a scheduled change or anything else that may have replaced a kernel's
+    arrays.
     """
 
     def __init__(self, world, control, task, communication, strategy,
@@ -76,6 +80,8 @@ class FusedSteps:
         #: names every component of a fused call, for error messages
         self.role = f"the fused steps of the pass and {names}"
         self._compiled: dict[Callable, Callable] = {}
+        #: the rewards the task's kernel writes each step
+        self.rewards = np.zeros(control.n)
         self._stages = self._pieces = None  # what the steps were composed of
         self.ready = False
         self.refresh()
@@ -93,8 +99,8 @@ class FusedSteps:
         self._ask()
 
     def _ask(self) -> None:
-        task = self.task.quiet_kernel(self.world)
-        strategy = self.strategy.quiet_kernel()
+        task = self.task.step_kernel(self.world)
+        strategy = self.strategy.step_kernel()
         pieces = (self._move, task, self._pairs, strategy)
         stages = self.control.stages
         self.ready = stages is not None and all(p is not None for p in pieces)
@@ -107,30 +113,32 @@ class FusedSteps:
         fn, args = compose_steps([*stages, *swarm])
         compiled = self._compiled.get(fn)
         if compiled is None:
-            call = (1, 0, self.strategy.active, self.control.n, self.control.inputs,
-                    self.control.outputs, *args)  # fmt: skip
+            call = (1, 0, self.strategy.active, self.rewards, *self._head(), *args)
             compiled = self._compiled[fn] = compiled_for(fn, call)
         self._fn = compiled
-        self._args = (self.control.n, self.control.inputs, self.control.outputs,
-                      *args)  # fmt: skip
+        self._args = (self.rewards, *self._head(), *args)
         self._pieces, self._stages = pieces, stages
 
-    def run(self, t: int, k: int, active: np.ndarray) -> int:
-        """Steps t + 1 ... t + k while they are quiet; returns how many
-        were (if fewer than k, the next step's pass and move are done)."""
+    def _head(self) -> tuple:
+        return self.control.n, self.control.inputs, self.control.outputs
+
+    def run(self, t: int, k: int, active: np.ndarray) -> tuple[int, np.ndarray | None]:
+        """Steps t + 1 ... t + k while they are quiet. Returns (q, rewards):
+        q steps ran whole; if q < k, step t + q + 1 ran its pass and move,
+        and `rewards` is None when its task step is left to Python, else
+        the task's rewards (its pairs and strategy step are left)."""
         if self.control._stale():  # a component replaced an array
             self.control.refresh()
             self.refresh()
-            if not self.ready:
-                return _not_fused(self.control, self.world, active)
-        return self._fn(k, t, active, *self._args)
-
-
-def _not_fused(control, world, active) -> int:
-    """A step's pass and move from Python (the kernels went away)."""
-    control.run()
-    world.move(active)
-    return 0
+            if not self.ready:  # the pass and move from Python
+                self.control.run()
+                self.world.move(active)
+                return 0, None
+        self.world.top_up()
+        r = self._fn(k, t, active, *self._args)
+        if r <= k:
+            return r, None
+        return r - k - 1, self.rewards.copy()
 
 
 def _same(a: tuple[Kernel, ...], b: tuple[Kernel, ...]) -> bool:

@@ -50,6 +50,11 @@ from .kernels import Kernel
 from .params import at_least, param
 
 LAYERS = ("walls", "robots", "items")
+#: placement uniforms drawn ahead at a time (`World.placement_box`): 2 MiB,
+#: about 8,000 placements (a checkpoint saves the generator they came from)
+UNIFORMS = 262_144
+#: batches of placement candidates in compiled code's scratch
+PLACEMENT_DRAWS = 64
 
 
 @attrs.frozen
@@ -114,6 +119,12 @@ class World(Component):
             "_near_fresh",
             "_no_recent",
             "_moved_once",
+            "_uniform_box",
+            "_uniforms",
+            "_placed",
+            "_draws",
+            "_remove_args",
+            "_per_item",
         }
     )
 
@@ -129,6 +140,18 @@ class World(Component):
     def sample_points(self, k: int, rng: np.random.Generator) -> np.ndarray:
         """`k` uniform candidate positions inside the free region, (k, 2)."""
         raise NotImplementedError
+
+    def placement_box(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(lo, span) when `sample_points(k, rng)` is ``lo + rng.random((k,
+        2)) * span`` (uniform in a box), else None (the default).
+
+        A world with a box draws the uniforms of its placements during a
+        run ahead of use, from its own generator in the same order, and
+        places collected items in compiled code, so item collection can
+        join fused steps (`swarmkit.steps`); its generator must then serve
+        nothing else during the run.
+        """
+        return None
 
     def placement_area(self, clearance: float) -> float | None:
         """Area (px²) where the centre of a disc of radius `clearance` can go.
@@ -173,6 +196,13 @@ class World(Component):
         self._n_seen = np.zeros(1, np.int64)  # an array: the fused pass counts
         #: per robot: the robots, items and walls the cast found within reach
         self._near = np.zeros((n_robots, 3), np.int64)
+        #: placement uniforms drawn ahead from `rng`, UNIFORMS at a time
+        #: (worlds with a `placement_box`): the next is `_uniforms[_u_next[0]]`;
+        #: `_u_from` is `rng` as it was before the draw, so a checkpoint
+        #: saves a generator, not the uniforms
+        self._uniforms = np.zeros(UNIFORMS)
+        self._u_next = np.full(1, UNIFORMS, np.int64)
+        self._u_from = np.random.Generator(type(self.rng.bit_generator)(0))
         self.item_pos = np.zeros((items.count, 2))
         self.item_active = np.zeros(items.count, bool)
         self.item_timer = np.zeros(items.count, np.int64)
@@ -245,6 +275,15 @@ class World(Component):
         # (`_moved_once`); after the move neither grid nor near counts hold
         self._move_args = (self._r_fresh, self._near_fresh, self._moved_once,
                            *self._move_head, *self._move_tail)  # fmt: skip
+        box = self.placement_box()
+        #: the placement box (lo, span), or None: placement from Python
+        self._uniform_box = (
+            None
+            if box is None
+            else tuple(np.ascontiguousarray(b, np.float64).reshape(2) for b in box)
+        )
+        self._placed = np.zeros(m, np.int64)  # placement scratch
+        self._draws = np.zeros((PLACEMENT_DRAWS * self.placement_batch, 2))
         self._place_tail = (
             max(self.item_radius, self.item_footprint), self.pos, self._all,
             self.radius, self._r_start, self._r_order, self._no_recent,
@@ -252,6 +291,17 @@ class World(Component):
             self._segments, self._w_start, self._w_list, self._wall_margin,
             *self._grid_args(),
         )  # fmt: skip
+        self._remove_args = None
+        if self._uniform_box is not None:
+            batches = len(range(0, self.max_placement_tries, self.placement_batch))
+            self._remove_args = (
+                self.item_respawn_delay, self.item_timer, self._uniforms,
+                self._u_next, *self._uniform_box, self._draws, batches,
+                self.placement_batch, self._placed, self.speed, self._moved_once,
+                self._r_fresh, self._r_cells, self._i_cells, *self._place_tail,
+            )  # fmt: skip
+            #: uniforms one placed item may use at most
+            self._per_item = batches * self.placement_batch * 2
         self.heading[:] = self.rng.uniform(-math.pi, math.pi, self.n)
         self._place_robots()
         self._robots_grid()
@@ -336,6 +386,22 @@ class World(Component):
         """
         items = np.asarray(items, np.int64)
         if len(items) == 0:
+            return
+        if self._uniform_box is not None:  # the uniforms drawn ahead, in order
+            slack = geo.placement_slack(self.speed, self._moved_once, self._r_fresh,
+                                        self._r_cells, *self._place_tail)  # fmt: skip
+            batch = self.placement_batch  # read now, as the loop below does
+            batches = len(range(0, self.max_placement_tries, batch))
+            if len(self._draws) < batch:
+                self._draws = np.zeros((PLACEMENT_DRAWS * batch, 2))
+            q = t = n_placed = 0
+            while q < len(items):
+                self._top_up()  # when the last are used up
+                q, t, n_placed = geo.place_from_box(
+                    items, q, t, n_placed, self._uniforms, self._u_next,
+                    *self._uniform_box, self._draws, batches, batch, self._placed,
+                    slack, *self._place_tail,
+                )  # fmt: skip
             return
         slack = 0.0
         if not self._r_fresh[0]:  # robots moved since the grid was built
@@ -493,6 +559,42 @@ class World(Component):
         :return: two int arrays; one item per robot (footprints never overlap).
         """
         return geo.masked_contacts(self.on_item, self._all if mask is None else mask)
+
+    def removal_kernel(self) -> Kernel | None:
+        """`remove_items` for compiled code (a task's step kernel):
+        ``function(items, m, *args)`` removes ``items[:m]`` and returns
+        True, or returns False having changed nothing when the uniforms
+        drawn ahead might not suffice (Python then tops them up). None
+        unless the world has a `placement_box`."""
+        if self._remove_args is None:
+            return None
+        return Kernel(function=geo.remove_items, args=self._remove_args)
+
+    def top_up(self) -> None:
+        """Draw the next placement uniforms once the last are used, before
+        compiled code may need them (fused steps call this before each
+        call; a placement there that might run out is left to Python,
+        which uses the last ones up first)."""
+        if self._uniform_box is not None:
+            self._top_up()
+
+    def _top_up(self) -> None:
+        # refilled only when used up (fewer left than a batch, none with the
+        # usual batches), so the buffer is one draw of the generator
+        if UNIFORMS - self._u_next[0] >= 2 * self.placement_batch:
+            return
+        self._u_from.bit_generator.state = self.rng.bit_generator.state
+        self._uniforms[:] = self.rng.random(UNIFORMS)
+        self._u_next[0] = 0
+
+    def restore_state(self, state) -> None:
+        """The saved state, then the placement uniforms drawn again from
+        the generator they came from (`_u_from`, left as it was)."""
+        super().restore_state(state)
+        if self._uniform_box is not None and self._u_next[0] < UNIFORMS:
+            again = np.random.Generator(type(self._u_from.bit_generator)(0))
+            again.bit_generator.state = self._u_from.bit_generator.state
+            self._uniforms[:] = again.random(UNIFORMS)
 
     def remove_items(self, items: np.ndarray) -> None:
         """Collect `items`: they vanish and respawn after the delay."""

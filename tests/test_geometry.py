@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
@@ -558,11 +559,14 @@ def test_replacing_collected_items_in_one_call_is_placing_them_one_by_one(
     # a crowded arena (small batches, few tries) so batches fail and some
     # items find no place: the same places, and the generator in step
     from swarmkit import testing
+    from swarmkit_plugins.arena import RectangularArena
 
     scenario = testing.small_scenario(
         robot__count=10, world__items__count=22, scenario__seed=seed % 1000
     )
-    world = testing.build_run(scenario).world
+    with pytest.MonkeyPatch.context() as m:  # candidates from sample_points
+        m.setattr(RectangularArena, "placement_box", lambda self: None)
+        world = testing.build_run(scenario).world
     world.placement_batch = batch
     world.max_placement_tries = 3 * batch
     rng = np.random.default_rng(seed)
@@ -679,3 +683,45 @@ def test_the_cast_after_a_move_reuses_its_cos_and_sin_exactly(
     fresh = _cast(pos, heading, items, segs, first_hit=True)
     for a, b in zip(reused, fresh, strict=True):
         assert np.array_equal(a, b)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.integers(0, 2**32 - 1),
+    st.integers(1, 12),
+    st.sampled_from([1, 2, 4]),
+    st.sampled_from([64, 96, 4096]),
+)
+def test_placing_from_uniforms_drawn_ahead_is_placing_from_sample_points(
+    seed, k, batch, uniforms
+):
+    """A world with a placement box draws its placement uniforms ahead, in
+    buffers of `uniforms` (small ones run out mid-placement); it places
+    collected items where a world drawing from `sample_points` does, in a
+    crowded arena where batches fail and some items find no place."""
+    import swarmkit.world as world_module
+    from swarmkit import testing
+    from swarmkit_plugins.arena import RectangularArena
+
+    scenario = testing.small_scenario(
+        robot__count=10, world__items__count=22, scenario__seed=seed % 1000
+    )
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(world_module, "UNIFORMS", uniforms)
+        boxed = testing.build_run(scenario).world
+        m.setattr(RectangularArena, "placement_box", lambda self: None)
+        sampled = testing.build_run(scenario).world
+        assert boxed._uniform_box is not None and sampled._uniform_box is None
+        rng = np.random.default_rng(seed)
+        shift = rng.uniform(-3, 3, boxed.pos.shape)  # robots moved: stale grid
+        for _ in range(3):
+            taken = rng.choice(len(boxed.item_pos), size=k, replace=False)
+            for world in (boxed, sampled):
+                world.placement_batch = batch
+                world.max_placement_tries = 3 * batch
+                world.pos += shift
+                world._r_fresh[0] = False
+                world.remove_items(taken[world.item_active[taken]])
+            assert np.array_equal(boxed.item_pos, sampled.item_pos)
+            assert np.array_equal(boxed.item_active, sampled.item_active)
+            assert np.array_equal(boxed._i_order, sampled._i_order)

@@ -322,7 +322,9 @@ def test_overwrite_never_destroys_a_complete_run_before_the_new_one_is(tmp_path)
 
 
 def test_a_second_writer_is_refused_and_the_first_run_is_untouched(tmp_path):
-    first = cli("run", QUICK, "--out", tmp_path, *LONG)
+    # long enough to still be writing when the second process has started
+    first = cli("run", QUICK, "--out", tmp_path, "--set", "scenario.steps=200000",
+                *LONG)  # fmt: skip
     lock = tmp_path / "quickstart-seed1.h5.lock"
     deadline = time.monotonic() + 60
     while not lock.exists() and time.monotonic() < deadline:

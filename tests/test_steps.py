@@ -9,13 +9,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 import swarmkit.steps as steps_module
+import swarmkit.world as world_module
 from swarmkit import testing
 from swarmkit.scenario import set_dotted
-from swarmkit_plugins import foraging, local_lists
+from swarmkit_plugins import local_lists
+from swarmkit_plugins.arena import RectangularArena
 from swarmkit_plugins.local_lists import LocalLists
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
@@ -39,10 +41,10 @@ class _Calls:
         run = steps_module.FusedSteps.run
 
         def counted(fused, t, k, active):
-            q = run(fused, t, k, active)
+            q, rewards = run(fused, t, k, active)
             self.calls += 1
             self.quiet += q
-            return q
+            return q, rewards
 
         monkeypatch.setattr(steps_module.FusedSteps, "run", counted)
 
@@ -114,8 +116,8 @@ def test_a_fused_run_stopped_and_resumed_writes_the_same_file(tmp_path, monkeypa
     assert calls.quiet > 1000
 
 
-def test_a_piece_without_a_quiet_kernel_keeps_every_step_in_python(monkeypatch):
-    """Collaborative collection has no quiet test: nothing is fused, and a
+def test_a_piece_without_a_step_kernel_keeps_every_step_in_python(monkeypatch):
+    """Collaborative collection has no step kernel: nothing is fused, and a
     short run does not fuse (compiling would cost more than it gains)."""
     run = testing.build_run(_shipped("collaborative-foraging", 10))
     fused = steps_module.FusedSteps(run.world, run._control, run.task,
@@ -131,22 +133,85 @@ def test_a_piece_without_a_quiet_kernel_keeps_every_step_in_python(monkeypatch):
 # -- the quiet tests against the Python steps ---------------------------------
 
 
-@settings(max_examples=200, deadline=None)
+def _collection_run(seed: int, colours: int, box: bool, monkeypatch):
+    data = _shipped("selection-pressure", 10, scenario__seed=seed)
+    data["world"]["height"] = 1100  # not square: x and y are told apart
+    if colours > 1:  # sums that depend on the order of additions
+        data["world"]["items"]["colours"] = colours
+        data["task"]["colour_rewards"] = [0.1, 0.7, -1.3][:colours]
+    if not box:
+        with monkeypatch.context() as m:
+            m.setattr(RectangularArena, "placement_box", lambda self: None)
+            return testing.build_run(data)
+    return testing.build_run(data)
+
+
+def _world_state(world) -> list[np.ndarray]:
+    return [world.item_pos.copy(), world.item_active.copy(), world._i_start.copy(),
+            world._i_order.copy(), world._r_start.copy()]  # fmt: skip
+
+
+@settings(max_examples=60, deadline=None)
 @given(
-    st.integers(1, 12).flatmap(
-        lambda n: st.tuples(
-            st.lists(st.integers(-1, 4), min_size=n, max_size=n),
-            st.lists(st.booleans(), min_size=n, max_size=n),
-        )
-    )
+    seed=st.integers(0, 3),
+    colours=st.sampled_from([1, 3]),
+    on=st.lists(st.integers(-1, 149), min_size=50, max_size=50),
+    active=st.lists(st.booleans(), min_size=50, max_size=50),
+    rounds=st.integers(1, 4),
+    uniforms=st.sampled_from([4096, world_module.UNIFORMS]),
 )
-def test_no_item_taken_exactly_when_the_collection_takes_none(case):
-    on_item, active = (np.array(x) for x in case)
-    on_item = on_item.astype(np.int64)
-    n = len(on_item)
-    m = foraging._take_items(on_item, active, np.zeros(5, np.bool_),
-                             np.zeros(n, np.int64), np.zeros(n, np.int64))  # fmt: skip
-    assert foraging._nothing_taken(active, on_item) == (m == 0)
+@example(  # eight valued items: NumPy's sum of eight differs from a loop's
+    seed=0,
+    colours=3,
+    on=list(range(8)) + [-1] * 42,
+    active=[True] * 50,
+    rounds=1,
+    uniforms=world_module.UNIFORMS,
+)
+def test_the_collection_kernel_is_the_python_step_or_declines(
+    seed, colours, on, active, rounds, uniforms
+):
+    """Robots put on items (several on one, eight or more at once
+    sometimes), collected by `ItemCollection.step` in a world placing from
+    `sample_points`, and by `_collect_step` in the same world placing from
+    uniforms drawn ahead (a small buffer: refills and uniforms that run out
+    mid-placement, or the full one): the same rewards, counts, items and
+    grids, round after round, unless the kernel declines (eight or more
+    valued items, or too few uniforms left) having changed nothing."""
+    with pytest.MonkeyPatch.context() as monkeypatch:
+        monkeypatch.setattr(world_module, "UNIFORMS", uniforms)
+        python = _collection_run(seed, colours, False, monkeypatch)
+        fused = _collection_run(seed, colours, True, monkeypatch)
+        _collect_rounds(python, fused, colours, on, active, rounds)
+
+
+def _collect_rounds(python, fused, colours, on, active, rounds) -> None:
+    active = np.array(active)
+    kernel = fused.task.step_kernel(fused.world)
+    for _ in range(rounds):
+        on_item = np.array(on, np.int64)
+        on_item[on_item >= 0] %= len(python.world.item_pos)
+        for run in (python, fused):
+            run.world.on_item[:] = np.where(run.world.item_active[on_item], on_item, -1)
+        expected = python.task.step(python.world, active)
+        fused.world.top_up()  # as fused steps do before each call
+        before = _world_state(fused.world)
+        rewards = np.full(50, np.nan)
+        if not kernel.function(active, rewards, *kernel.args):
+            m = np.count_nonzero(expected)
+            left = world_module.UNIFORMS - fused.world._u_next[0]
+            assert (colours > 1 and m >= 8) or m * fused.world._per_item > left
+            assert all(np.array_equal(x, y) for x, y in zip(
+                before, _world_state(fused.world), strict=True))  # fmt: skip
+            fused.task.step(fused.world, active)  # Python does it instead
+        else:
+            assert np.array_equal(rewards, expected)
+        for x, y in zip(_world_state(python.world), _world_state(fused.world),
+                        strict=True):  # fmt: skip
+            assert np.array_equal(x, y)
+        assert python.task.sample() == fused.task.sample()
+        assert python.task.total == fused.task.total
+        on = on[7:] + on[:7]
 
 
 def _lists_state(lists: LocalLists) -> tuple:
@@ -204,16 +269,21 @@ def test_a_quiet_strategy_step_is_the_python_delivery_or_changes_nothing(
 
     python = LocalLists(n, capacity, slots=slots)
     python.restore_state(lists.checkpoint_state())
-    if len(senders):
-        python.deliver(senders, receivers, broadcasting, storing, ids, fitness,
+    if len(senders):  # the strategy adds the rewards first (see below)
+        rewarded = fitness + np.linspace(0.0, 1.0, n)
+        python.deliver(senders, receivers, broadcasting, storing, ids, rewarded,
                        genomes)  # fmt: skip
     before = _lists_state(lists)
-    kernel = lists.quiet_kernel(phase, deadline, store, ids, fitness)
-    quiet = kernel.function(step, senders, receivers, *kernel.args)
+    rewards = np.linspace(0.0, 1.0, n)
+    kernel = lists.step_kernel(phase, deadline, store, ids, fitness)
+    fitness_before = fitness.copy()
+    quiet = kernel.function(step, rewards, senders, receivers, *kernel.args)
     if quiet:
         assert step < deadline.min()
+        assert np.array_equal(fitness, fitness_before + rewards)
         assert _same_state(_lists_state(lists), _lists_state(python))
     else:
+        assert np.array_equal(fitness, fitness_before)
         assert _same_state(_lists_state(lists), before)
         kept = broadcasting[senders] & storing[receivers]
         held = [
