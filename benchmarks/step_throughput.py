@@ -24,13 +24,18 @@ fused step (`nb_serial_run`) at the same N and density, alternating with
 swarmkit's repeats in the same process, and prints its rates and the ratio
 swarmkit / reference.
 
-Set NUMBA_NUM_THREADS=1 or not: the kernels are single-threaded.
+Quiet steps run several per compiled call, as in a thesis-length run
+(`swarmkit.steps`; a timed run here is shorter than `MIN_STEPS`, so the
+benchmark sets SWARMKIT_FUSED_STEPS=1 unless it is set already; the warm-up
+then compiles the fused steps too). Set NUMBA_NUM_THREADS=1 or not: the
+kernels are single-threaded.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import resource
 import statistics
 import subprocess
@@ -185,6 +190,7 @@ def parser() -> argparse.ArgumentParser:
 
 def main() -> None:
     args = parser().parse_args()
+    os.environ.setdefault("SWARMKIT_FUSED_STEPS", "1")  # as in a long run
     if args.one:
         steps = max(200, args.robot_steps // args.one)
         measure(args.one, steps, args.repeats, args.setup, args.reference)

@@ -4,6 +4,8 @@ task and the strategy agree with their Python steps."""
 
 from __future__ import annotations
 
+import importlib
+import re
 import tomllib
 from pathlib import Path
 
@@ -12,6 +14,7 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
+import swarmkit
 import swarmkit.steps as steps_module
 import swarmkit.world as world_module
 from swarmkit import testing
@@ -293,3 +296,40 @@ def test_a_quiet_strategy_step_is_the_python_delivery_or_changes_nothing(
             for s, r in zip(senders[kept], receivers[kept], strict=True)
         ]
         assert step >= deadline.min() or not all(held)
+
+
+def _guide_example(folder: Path, monkeypatch):
+    """The plugin guide's step-kernel task, written out as a module."""
+    guide = Path(__file__).resolve().parent.parent / "docs" / "plugin-guide.md"
+    blocks = re.findall(r"```python\n(.*?)```", guide.read_text(), re.S)
+    (block,) = [b for b in blocks if "class StayLit" in b]
+    (folder / "stay_lit_guide.py").write_text(block)
+    monkeypatch.syspath_prepend(str(folder))
+    return importlib.import_module("stay_lit_guide")
+
+
+class _StayLitPlugin:
+    def __init__(self, task):
+        self.task = task
+
+    @swarmkit.hookimpl
+    def swarmkit_register_components(self):
+        return [self.task]
+
+
+def test_the_plugin_guides_step_kernel_task_joins_fused_steps(tmp_path, monkeypatch):
+    example = _guide_example(tmp_path, monkeypatch)
+    plugin = _StayLitPlugin(example.StayLit)
+    testing.check_task("stay-lit", plugins=[plugin])
+    data = _shipped("selection-pressure", 2000, task__type="stay-lit")
+    registry = testing.registry(plugin)
+    calls = _Calls(monkeypatch)
+    files = {}
+    for flag in ("1", "0"):
+        monkeypatch.setenv("SWARMKIT_FUSED_STEPS", flag)
+        path = tmp_path / f"{flag}.h5"
+        files[flag] = testing.datasets(testing.run_small(data, path, registry).path)
+    _assert_same(files["1"], files["0"])
+    assert calls.quiet > 1000  # the task never declines: only the strategy's ends
+    lit = files["1"]["samples/robot_steps_lit"]
+    assert lit[-1] > 0 and np.all(np.diff(lit) >= 0)
