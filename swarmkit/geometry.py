@@ -255,6 +255,7 @@ def cast_rays(
     seen_by,
     seen,
     near,
+    near_d2,
     near_ids,
     trig,
 ):
@@ -275,7 +276,10 @@ def cast_rays(
     (`seen_by[m]` cast the ray, `seen[m]` was hit), m < the returned count.
     `near[robot]` counts the other robots within 2 * radius + ray_range,
     the items within radius + ray_range + item_radius and the walls within
-    radius + ray_range of its centre. If `near_ids` has NEAR_COLUMNS
+    radius + ray_range of its centre, and `near_d2[robot]` the squared
+    distance from its centre to the nearest of each (centres; inf when
+    none), which lets the move skip checks that cannot find anything. If
+    `near_ids` has NEAR_COLUMNS
     columns (a large grid: `lists_pay`), it lists the first NEAR_ROBOTS,
     NEAR_ITEMS and NEAR_WALLS of them (in that order of column blocks),
     what `move_robots` reads instead of the grid, and the robots are cast
@@ -322,10 +326,13 @@ def cast_rays(
         cx, cy = _cell(px, py, x0, y0, cs, gx, gy)
         cell = cy * gx + cx
         near_w = 0
+        min_w = math.inf
         for idx in range(w_start[cell], w_start[cell + 1]):
             w = w_list[idx]
-            if _seg_dist2(px, py, segments, w) > reach_w2:
+            d2 = _seg_dist2(px, py, segments, w)
+            if d2 > reach_w2:
                 continue
+            min_w = min(min_w, d2)
             if listing and near_w < NEAR_WALLS:
                 near_ids[i, NEAR_ROBOTS + NEAR_ITEMS + near_w] = w
             near_w += 1
@@ -353,24 +360,35 @@ def cast_rays(
         # update per assignment, which dominated this kernel
         near_r = 0
         near_i = 0
+        min_r = math.inf
+        min_i = math.inf
         for ny in range(max(cy - 1, 0), min(cy + 2, gy)):
             row = ny * gx
             for idx in range(r_start[row + x_lo], r_start[row + x_hi + 1]):
                 j = r_order[idx]
                 if j != i:
                     # fmt: off
-                    near_r += _disc(pos[j, 0] - px, pos[j, 1] - py, reach_r2, rad_r2,
-                                    radius, ux, uy, half, ld, lh, 1, j)
+                    wx = pos[j, 0] - px
+                    wy = pos[j, 1] - py
+                    near_r += _disc(wx, wy, reach_r2, rad_r2, radius, ux, uy, half,
+                                    ld, lh, 1, j)
                     # fmt: on
+                    min_r = min(min_r, wx * wx + wy * wy)
             for idx in range(i_start[row + x_lo], i_start[row + x_hi + 1]):
                 j = i_order[idx]
                 # fmt: off
-                near_i += _disc(item_pos[j, 0] - px, item_pos[j, 1] - py, reach_i2,
-                                rad_i2, radius, ux, uy, half, ld, lh, 2, j)
+                wx = item_pos[j, 0] - px
+                wy = item_pos[j, 1] - py
+                near_i += _disc(wx, wy, reach_i2, rad_i2, radius, ux, uy, half, ld,
+                                lh, 2, j)
                 # fmt: on
+                min_i = min(min_i, wx * wx + wy * wy)
         near[i, 0] = near_r
         near[i, 1] = near_i
         near[i, 2] = near_w
+        near_d2[i, 0] = min_r
+        near_d2[i, 1] = min_i
+        near_d2[i, 2] = min_w
         if listing and (near_r or near_i):  # a loop of its own, on rows in cache
             # fmt: off
             _list_near(i, px, py, cx, cy, gx, gy, pos, r_start, r_order, reach_r2,
@@ -509,6 +527,7 @@ def move_robots(
     collided,
     on_item,
     near,
+    near_d2,
     near_ids,
     near_fresh,
     robot_reach,
@@ -529,14 +548,15 @@ def move_robots(
     The grids are those of the step's start; cells must be at least
     2 * radius + 2 * max speed wide, so a robot that moved is still found.
 
-    With `near_fresh` True, `near` and `near_ids` are the ray cast's counts
-    and lists at these positions of the robots within `robot_reach`, the
-    items within `item_reach` and the walls within `robot_reach - radius`
-    of each robot (`cast_rays`). Everything a robot can touch this step is
-    that near, so a robot whose lists are complete checks only them (the
-    same result as the grid scans: a collision is any overlap, whatever
-    the order; item footprints never overlap), and one with nothing near
-    skips the scans. At large N the grids' cell index does not fit in the
+    With `near_fresh` True, `near`, `near_d2` and `near_ids` are the ray
+    cast's counts, nearest squared distances and lists at these positions
+    of the robots within `robot_reach`, the items within `item_reach` and
+    the walls within `robot_reach - radius` of each robot (`cast_rays`).
+    Everything a robot can touch this step is that near, so a robot whose
+    lists are complete checks only them (the same result as the grid
+    scans: a collision is any overlap, whatever the order; item footprints
+    never overlap), and a robot whose nearest robot, item or wall is
+    farther than it can reach this step skips that scan. At large N the grids' cell index does not fit in the
     cache and robots in index order are scattered over it, while the
     lists are one row per robot: the cast fills them on large grids only
     (`near_ids` with NEAR_COLUMNS columns; none: the grid scans).
@@ -549,9 +569,10 @@ def move_robots(
     r2 = radius * radius
     fp2 = item_footprint * item_footprint
     # Robot i can touch robot j this step only if their start positions are
-    # closer than 2 r + |v_i| + |v_j|, and an item only within
-    # max(r + item radius, footprint) + |v_i|: with nothing that near at
-    # the start (the cast counted), the grid scans can find nothing.
+    # closer than 2 r + |v_i| + |v_j|, an item only within
+    # max(r + item radius, footprint) + |v_i| and a wall within r + |v_i|:
+    # with the nearest farther at the start (the cast measured), the grid
+    # scans can find nothing.
     use_near = near_fresh[0]
     v_max = 0.0
     if use_near:
@@ -566,12 +587,17 @@ def move_robots(
         actual_speed[i] = 0.0
         collided[i] = False
         v_i = abs(speed[i])
-        reach_r = use_near and 2.0 * radius + v_i + v_max + slack < robot_reach
-        reach_i = use_near and item_touch + v_i + slack < item_reach
-        scan_r = not (reach_r and near[i, 0] == 0)
-        scan_i = not (reach_i and near[i, 1] == 0)
+        touch_r = 2.0 * radius + v_i + v_max + slack
+        touch_i = item_touch + v_i + slack
+        touch_w = radius + v_i + slack
+        reach_r = use_near and touch_r < robot_reach
+        reach_i = use_near and touch_i < item_reach
+        reach_w = use_near and touch_w < wall_reach
+        scan_r = not (reach_r and near_d2[i, 0] >= touch_r * touch_r)
+        scan_i = not (reach_i and near_d2[i, 1] >= touch_i * touch_i)
+        scan_w = not (reach_w and near_d2[i, 2] >= touch_w * touch_w)
         # fmt: off
-        listed = (listing and reach_r and reach_i and radius + v_i + slack < wall_reach
+        listed = (listing and reach_r and reach_i and reach_w
                   and near[i, 0] <= NEAR_ROBOTS and near[i, 1] <= NEAR_ITEMS
                   and near[i, 2] <= NEAR_WALLS)
         # fmt: on
@@ -600,7 +626,8 @@ def move_robots(
                     blocked = False
                     cx, cy = _cell(x, y, x0, y0, cs, gx, gy)
                     cell = cy * gx + cx
-                    for idx in range(w_start[cell], w_start[cell + 1]):
+                    w_end = w_start[cell + 1] if scan_w else w_start[cell]
+                    for idx in range(w_start[cell], w_end):
                         w = w_list[idx]
                         if _seg_dist2(x, y, segments, w) < r2:
                             blocked = True

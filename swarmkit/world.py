@@ -114,6 +114,7 @@ class World(Component):
             "_move_args",
             "_place_tail",
             "_near",
+            "_near_d2",
             "_near_ids",
             "_trig",
             "_near_fresh",
@@ -196,6 +197,8 @@ class World(Component):
         self._n_seen = np.zeros(1, np.int64)  # an array: the fused pass counts
         #: per robot: the robots, items and walls the cast found within reach
         self._near = np.zeros((n_robots, 3), np.int64)
+        #: and the squared distance to the nearest of each (inf: none)
+        self._near_d2 = np.full((n_robots, 3), np.inf)
         #: placement uniforms drawn ahead from `rng`, UNIFORMS at a time
         #: (worlds with a `placement_box`): the next is `_uniforms[_u_next[0]]`;
         #: `_u_from` is `rng` as it was before the draw, so a checkpoint
@@ -267,7 +270,7 @@ class World(Component):
             self.item_active, self.item_radius if self.item_solid else 0.0,
             self.item_footprint, self._i_start, self._i_order, self._segments,
             self._w_start, self._w_list, *self._grid_args(), self.speed,
-            self.collided, self.on_item, self._near, self._near_ids,
+            self.collided, self.on_item, self._near, self._near_d2, self._near_ids,
             self._near_fresh, 2.0 * self.radius + self.ray_range,
             self.radius + self.ray_range + self.item_radius, self._trig,
         )  # fmt: skip
@@ -468,6 +471,7 @@ class World(Component):
             self._seen_by,
             self._seen,
             self._near,
+            self._near_d2,
             self._near_ids,
             self._trig,
         )

@@ -37,7 +37,8 @@ def _cast(pos, heading, items, segs, fused=False, side=SIDE, near_counts=False,
     Without `layers` the per-layer arrays are empty (as a world keeps
     them); `first_hit` appends the first-hit indices to what is returned;
     `lists` casts as on a large grid (near lists, grid order), and
-    `near_counts` appends the near counts and lists."""
+    `near_counts` appends the near counts, nearest squared distances and
+    lists."""
     segs = np.array(segs, np.float64).reshape(-1, 4)
     r_start, r_order, g = _grid(pos, side=side)
     i_start, i_order, _ = _grid(items, side=side)
@@ -51,15 +52,16 @@ def _cast(pos, heading, items, segs, fused=False, side=SIDE, near_counts=False,
     seen_by = np.zeros(n * 8, np.int64)
     seen = np.zeros(n * 8, np.int64)
     near = np.zeros((n, 3), np.int64)
+    near_d2 = np.zeros((n, 3))
     near_ids = np.full((n, geo.NEAR_COLUMNS if lists else 0), -1, np.int64)
     trig = np.full((n, 3), np.nan) if trig is None else trig
     cos, sin = geo.ray_directions(8)
     if fused:
         out = _cast_fused(pos, heading, items, segs, i_start, i_order,
                           w_start, w_list, g, dist, hit, fd, fl, fh, seen_by,
-                          seen, near, near_ids, trig)  # fmt: skip
+                          seen, near, near_d2, near_ids, trig)  # fmt: skip
         if near_counts:
-            return (*out, near, near_ids)
+            return (*out, near, near_d2, near_ids)
         return (*out, fh) if first_hit else out
     count = geo.cast_rays(
         pos,
@@ -86,17 +88,19 @@ def _cast(pos, heading, items, segs, fused=False, side=SIDE, near_counts=False,
         seen_by,
         seen,
         near,
+        near_d2,
         near_ids,
         trig,
     )
     if near_counts:
-        return dist, hit, fd, fl, seen_by[:count], seen[:count], segs, near, near_ids
+        out = dist, hit, fd, fl, seen_by[:count], seen[:count], segs
+        return (*out, near, near_d2, near_ids)
     out = dist, hit, fd, fl, seen_by[:count], seen[:count], segs
     return (*out, fh) if first_hit else out
 
 
 def _cast_fused(pos, heading, items, segs, i_start, i_order, w_start, w_list, g,
-                dist, hit, fd, fl, fh, seen_by, seen, near, near_ids,
+                dist, hit, fd, fl, fh, seen_by, seen, near, near_d2, near_ids,
                 trig):  # fmt: skip
     n = len(pos)
     r_start = np.zeros(g[3] * g[4] + 1, np.int64)
@@ -106,7 +110,7 @@ def _cast_fused(pos, heading, items, segs, i_start, i_order, w_start, w_list, g,
     cos, sin = geo.ray_directions(8)
     cast = (pos, heading, RADIUS, cos, sin, RANGE, r_start, r_order, items, ITEM_R,
             i_start, i_order, segs, w_start, w_list, *g, dist, hit, fd, fl, fh,
-            seen_by, seen, near, near_ids, trig)  # fmt: skip
+            seen_by, seen, near, near_d2, near_ids, trig)  # fmt: skip
     kernel = Kernel(
         before=geo.sense,
         before_args=(pos, np.ones(n, bool), *g, r_start, r_order, r_cells, fresh,
@@ -221,9 +225,10 @@ def test_ray_hits_wall_at_known_distance():
 
 def _move(pos, heading, speed, turn, items, segs, near=None, item_r=ITEM_R,
           near_ids=None, trig=None):  # fmt: skip
-    """`move_robots` on grids built here; with `near` (the cast's counts at
-    these positions) the move may use them, as after a step's sensing, and
-    with `near_ids` (the cast's lists) read the lists."""
+    """`move_robots` on grids built here; with `near` (the cast's counts
+    and nearest squared distances at these positions) the move may use
+    them, as after a step's sensing, and with `near_ids` (the cast's lists)
+    read the lists."""
     segs = np.array(segs, np.float64).reshape(-1, 4)
     r_start, r_order, g = _grid(pos)
     i_start, i_order, _ = _grid(items)
@@ -253,7 +258,8 @@ def _move(pos, heading, speed, turn, items, segs, near=None, item_r=ITEM_R,
         actual,
         collided,
         on_item,
-        np.zeros((n, 3), np.int64) if near is None else near,
+        np.zeros((n, 3), np.int64) if near is None else near[0],
+        np.zeros((n, 3)) if near is None else near[1],
         np.zeros((n, 0), np.int64) if near_ids is None else near_ids,
         np.array([near is not None]),
         2 * RADIUS + RANGE,
@@ -338,13 +344,15 @@ def test_a_move_after_sensing_skips_only_what_it_could_not_reach(
     items = _apart(_non_overlapping(raw_items, 2 * 12.0), pos, RADIUS + ITEM_R)
     n = len(pos)
     heading = np.array(turns[:n]) * 6
-    *_, near, _ = _cast(pos, heading, items, segs, near_counts=True)
-    *_, listed, ids = _cast(pos, heading, items, segs, near_counts=True, lists=True)
-    assert np.array_equal(near, listed)
+    *_, near, near_d2, _ = _cast(pos, heading, items, segs, near_counts=True)
+    *_, listed, listed_d2, ids = _cast(pos, heading, items, segs, near_counts=True,
+                                       lists=True)  # fmt: skip
+    assert np.array_equal(near, listed) and np.array_equal(near_d2, listed_d2)
     item_r = ITEM_R if solid else 0.0
     out = []
     # the grid scans, the scans skipped by the counts, and the near lists
-    for counts, lists in ((None, None), (near, None), (near, ids)):
+    cast = (near, near_d2)
+    for counts, lists in ((None, None), (cast, None), (cast, ids)):
         p, h = pos.copy(), heading.copy()
         moved = _move(p, h, np.array(speeds[:n]), np.array(turns[:n]), items,
                       segs, counts, item_r, lists)  # fmt: skip
@@ -362,7 +370,13 @@ def test_a_move_after_sensing_skips_only_what_it_could_not_reach(
     assert (near[:, 1] == near_items.sum(1)).all()
     walls = np.array(segs, np.float64).reshape(-1, 4)
     wd = np.array([geo.point_segment_distance(pos, w) for w in walls]).T
-    assert (near[:, 2] == (wd.reshape(n, -1) <= RADIUS + RANGE + 1e-6).sum(1)).all()
+    wd = wd.reshape(n, -1)
+    assert (near[:, 2] == (wd <= RADIUS + RANGE + 1e-6).sum(1)).all()
+    # and the nearest of each within reach, squared (inf: none)
+    for k, (dd, within) in enumerate(((d, robots), (_dist(pos, items), near_items),
+                                      (wd, wd <= RADIUS + RANGE + 1e-6))):  # fmt: skip
+        nearest = np.where(within, dd, np.inf).min(1, initial=np.inf) ** 2
+        np.testing.assert_allclose(near_d2[:, k], nearest, rtol=1e-9, atol=1e-9)
     blocks = (
         (0, geo.NEAR_ROBOTS, robots),
         (geo.NEAR_ROBOTS, geo.NEAR_ITEMS, near_items),
@@ -381,10 +395,13 @@ def test_robots_out_of_the_casts_reach_still_collide_when_fast():
     pos = np.array([[50.0, 100.0], [84.0, 100.0], [150.0, 60.0]])
     heading = np.array([0.0, math.pi, 0.0])
     items = np.array([[182.0, 60.0]])  # 32 px ahead of robot 2: out of reach
-    *_, near, ids = _cast(pos, heading, items, [], near_counts=True, lists=True)
+    *_, near, near_d2, ids = _cast(pos, heading, items, [], near_counts=True,
+                                   lists=True)  # fmt: skip
     assert near.tolist() == [[0, 0, 0], [0, 0, 0], [0, 0, 0]]
+    assert np.isinf(near_d2).all()
     speed = np.array([12.0, 12.0, 25.0])
-    for counts, lists in ((None, None), (near, None), (near, ids)):
+    cast = (near, near_d2)
+    for counts, lists in ((None, None), (cast, None), (cast, ids)):
         p = pos.copy()
         actual, collided, on_item = _move(p, heading.copy(), speed, np.zeros(3),
                                           items, [], counts,
@@ -615,14 +632,14 @@ def test_a_crowded_robot_whose_lists_overflow_scans_the_grid():
     for turn_to in range(7):
         heading = np.zeros(n + 1)
         heading[0] = 2 * math.pi * turn_to / 7
-        *_, near, ids = _cast(pos, heading, items, walls, near_counts=True,
-                              lists=True)  # fmt: skip
+        *_, near, near_d2, ids = _cast(pos, heading, items, walls, near_counts=True,
+                                       lists=True)  # fmt: skip
         assert near[0, 0] == 21 > geo.NEAR_ROBOTS
         assert near[n, 2] == 5 > geo.NEAR_WALLS
         speed = np.zeros(n + 1)
         speed[0] = speed[n] = 4.0
         out = []
-        for counts, lists in ((None, None), (near, ids)):
+        for counts, lists in ((None, None), ((near, near_d2), ids)):
             p = pos.copy()
             moved = _move(p, heading.copy(), speed, np.zeros(n + 1), items, walls,
                           counts, near_ids=lists)  # fmt: skip
