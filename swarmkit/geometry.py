@@ -556,9 +556,10 @@ def move_robots(
     lists are complete checks only them (the same result as the grid
     scans: a collision is any overlap, whatever the order; item footprints
     never overlap), and a robot whose nearest robot, item or wall is
-    farther than it can reach this step skips that scan. At large N the grids' cell index does not fit in the
-    cache and robots in index order are scattered over it, while the
-    lists are one row per robot: the cast fills them on large grids only
+    farther than it can reach this step skips that scan. At large N the
+    grids' cell index does not fit in the cache and robots in index order
+    are scattered over it, while the lists are one row per robot: the cast
+    fills them on large grids only
     (`near_ids` with NEAR_COLUMNS columns; none: the grid scans).
     """
     n = pos.shape[0]
