@@ -12,7 +12,10 @@ more memory than the entries themselves.
 Hearing again a genome a robot already holds is the common case: a whole
 step's refreshes of slot entries are one numba pass. Only the rest goes
 through Python: a new entry, the capacity rule, an older genome moved
-aside, an entry in `overflow`.
+aside, an entry in `overflow` — except in fused steps (`step_kernel`),
+where a new entry that takes a free slot under the capacity is added in
+compiled code too, its genome noted by id and sender and taken from the
+sender's genome before any robot's genome changes (`flush`).
 
 Selection sees a list in a fixed order, the same as the earlier N x N
 layout gave: current entries by sender index, then the older genomes in
@@ -48,6 +51,12 @@ class LocalLists:
         self.capacity = capacity
         self._new_r = np.empty(0, np.int64)  # `deliver`'s scratch
         self._new_s = np.empty(0, np.int64)
+        #: entries the step kernel added, whose genomes `flush` stores:
+        #: (genome id, sender) for the first `_added[0]` rows
+        self._added = np.zeros(1, np.int64)
+        self._added_rows = np.zeros((max(64, 2 * n), 2), np.int64)
+        self._pending = np.zeros(n, np.int64)  # the step kernel's scratch
+        self._genomes: list | None = None  # the senders' genomes, for `flush`
 
     def receive(self, receivers, senders, gids, fitness, genomes) -> None:
         """Store (gid, fitness) sent by `senders` to `receivers` (arrays)."""
@@ -64,6 +73,7 @@ class LocalLists:
         `fitness`, `genomes` per robot) tells each storing receiver: one
         pass filters the pairs and refreshes the entries already held, so a
         step where robots only hear again what they hold costs one call."""
+        self.flush(genomes)
         n = senders.shape[0]
         if len(self._new_r) < n:
             self._new_r = np.empty(2 * n, np.int64)
@@ -77,17 +87,42 @@ class LocalLists:
             self._receive_new(self._new_r[:m], sent, ids[sent], fitness[sent],
                               genomes)  # fmt: skip
 
-    def step_kernel(self, phase, deadline, store: int, ids, fitness) -> Kernel:
+    def step_kernel(self, phase, deadline, store: int, ids, fitness,
+                    genomes: list) -> Kernel:  # fmt: skip
         """A step of the mEDEA family as a kernel (`Strategy.step_kernel`)
         when it comes before every robot's `deadline` and `deliver` would
-        only refresh slot entries: ``function(step, rewards, senders,
-        receivers, *args)`` adds the rewards to `fitness` and delivers. A
-        robot broadcasts while evaluating (`phase` 0) and stores while
-        evaluating (`store` 0), listening (phase 1, `store` 1) or always
-        (`store` 2)."""
+        only refresh slot entries or add entries to free slots under the
+        capacity: ``function(step, rewards, senders, receivers, *args)``
+        adds the rewards to `fitness` and delivers. A robot broadcasts
+        while evaluating (`phase` 0) and stores while evaluating (`store`
+        0), listening (phase 1, `store` 1) or always (`store` 2). The
+        genomes of added entries are `genomes[sender]` (the list itself is
+        held: `flush` reads it)."""
+        self._genomes = genomes
         args = (phase, deadline, store, ids, fitness, self.sender, self.gid,
-                self.fitness, self.fill)  # fmt: skip
+                self.fitness, self.fill, self.count, self.capacity, self._pending,
+                self._added, self._added_rows)  # fmt: skip
         return Kernel(function=_quiet_deliver, args=args)
+
+    def flush(self, genomes: list | None = None) -> None:
+        """Store the genomes of the entries the step kernel added (from
+        `genomes`, or the list `step_kernel` was given). Called before
+        anything reads the lists and before any sender's genome changes
+        (the strategy's step, a checkpoint)."""
+        m = int(self._added[0])
+        if not m:
+            return
+        genomes = self._genomes if genomes is None else genomes
+        for g, s in self._added_rows[:m].tolist():
+            self.genome[g] = genomes[s]
+        self._added[0] = 0
+        self._collect()
+
+    def _collect(self) -> None:
+        """Forget genomes no list holds once there are many."""
+        if len(self.genome) > 4 * len(self.count) + 64:
+            live = self._current_gids()
+            self.genome = {g: v for g, v in self.genome.items() if g in live}
 
     def _receive_new(self, receivers, senders, gids, fitness, genomes) -> None:
         """The pairs the slot pass did not refresh, in order: refreshes of
@@ -103,9 +138,7 @@ class LocalLists:
         for m in rest:
             r, s, g = int(receivers[m]), int(senders[m]), int(gids[m])
             self._receive_one(r, s, g, float(fitness[m]), genomes[s])
-        if len(self.genome) > 4 * len(self.count) + 64:
-            live = self._current_gids()
-            self.genome = {g: v for g, v in self.genome.items() if g in live}
+        self._collect()
 
     def _current_gids(self) -> set[int]:
         live = set(self.gid[self.gid >= 0].tolist())
@@ -201,6 +234,7 @@ class LocalLists:
 
     def entries(self, r) -> tuple[list[int], list[float], list[np.ndarray]]:
         """Robot r's list as (genome ids, fitness values, genomes)."""
+        self.flush()
         _, gids, fitness = self._current(r)
         gids, fitness = gids.tolist(), fitness.tolist()
         genomes = [self.genome[g] for g in gids]
@@ -225,6 +259,7 @@ class LocalLists:
 
     def checkpoint_state(self) -> dict:
         """Everything the lists hold, as plain data (for checkpoints)."""
+        self.flush()
         overflow = [{s: tuple(v) for s, v in o.items()} for o in self.overflow]
         return {
             "sender": self.sender,
@@ -259,6 +294,7 @@ class LocalLists:
 
     def clear_all(self) -> None:
         """Empty every list."""
+        self._added[0] = 0
         for r in range(len(self.count)):
             self.clear(r)
 
@@ -311,28 +347,69 @@ def _deliver(senders, receivers, broadcasting, storing, ids, fitness, sender, gi
 
 @numba.njit(cache=True)
 def _quiet_deliver(step, rewards, senders, receivers, phase, deadline, store, ids,
-                   fitness, sender, gid, fit, fill):  # fmt: skip
+                   fitness, sender, gid, fit, fill, count, capacity, pending,
+                   added, added_rows):  # fmt: skip
     """``fitness += rewards`` and `deliver` in a step before every
-    deadline, if every pair it keeps refreshes a slot entry held (True);
-    else False, nothing written."""
+    deadline (True), if every pair it keeps refreshes a slot entry held or
+    adds one to a free slot under the capacity (noted in `added_rows`);
+    else False, nothing written. `pending` is zero between calls."""
     for r in range(deadline.shape[0]):  # noqa: SIM110 (numba: no generators)
         if deadline[r] <= step:
             return False
-    for p in range(senders.shape[0]):
-        s = senders[p]
-        r = receivers[p]
-        if _keeps(phase, store, s, r):
-            k = _slot_of(sender, fill, r, s)
-            if k < 0 or gid[r, k] != ids[s]:
-                return False
+    if not _fits(senders, receivers, phase, store, ids, sender, gid, fill, count,
+                 capacity, pending, added, added_rows):  # fmt: skip
+        return False
     for r in range(fitness.shape[0]):
         fitness[r] += rewards[r]
     for p in range(senders.shape[0]):
         s = senders[p]
         r = receivers[p]
-        if _keeps(phase, store, s, r):
-            _refresh_held(sender, gid, fit, fill, r, s, ids[s], fitness[s])
+        if _keeps(phase, store, s, r) and not _refresh_held(
+            sender, gid, fit, fill, r, s, ids[s], fitness[s]
+        ):  # a new entry (`LocalLists._receive_one` with room: a free slot)
+            k = fill[r]
+            fill[r] = k + 1
+            sender[r, k] = s
+            gid[r, k] = ids[s]
+            fit[r, k] = fitness[s]
+            count[r] += 1
+            a = added[0]
+            added_rows[a, 0] = ids[s]
+            added_rows[a, 1] = s
+            added[0] = a + 1
     return True
+
+
+@numba.njit(cache=True)
+def _fits(senders, receivers, phase, store, ids, sender, gid, fill, count,
+          capacity, pending, added, added_rows):  # fmt: skip
+    """Whether every kept pair refreshes a slot entry (the same genome) or
+    can add one: a free slot (so no `overflow`), room under the capacity
+    and in `added_rows`, counting each new pair as a new entry (a pair
+    repeated in the step is counted twice: the test errs towards Python)."""
+    fits = True
+    new = 0
+    for p in range(senders.shape[0]):
+        s = senders[p]
+        r = receivers[p]
+        if not _keeps(phase, store, s, r):
+            continue
+        k = _slot_of(sender, fill, r, s)
+        if k >= 0:
+            if gid[r, k] != ids[s]:  # a newer genome: the older goes aside
+                fits = False
+                break
+            continue
+        pending[r] += 1
+        new += 1
+        if (fill[r] + pending[r] > sender.shape[1]
+                or count[r] + pending[r] > capacity
+                or added[0] + new > added_rows.shape[0]):  # fmt: skip
+            fits = False
+            break
+    for p in range(senders.shape[0]):
+        pending[receivers[p]] = 0
+    return fits
 
 
 @numba.njit(cache=True, inline="always")

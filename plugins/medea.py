@@ -247,6 +247,7 @@ class EmbodiedEvolution(Strategy):
     def step(self, step, rewards, senders, receivers) -> StrategyEvents:
         # the task rewards active (evaluating) robots only
         self.fitness += rewards
+        self.lists.flush(self.genomes)  # before any genome changes
         if len(senders):
             self.lists.deliver(senders, receivers, self.broadcasting, self.storing,
                                self.ids, self.fitness, self.genomes)  # fmt: skip
@@ -259,7 +260,8 @@ class EmbodiedEvolution(Strategy):
 
     def step_kernel(self) -> Kernel:
         """A step before every robot's deadline whose deliveries only
-        refresh entries the lists hold (`LocalLists.step_kernel`). Who
+        refresh entries the lists hold or add entries to free slots
+        (`LocalLists.step_kernel`). Who
         broadcasts and stores follows from `phase` (as `_set_masks`), so
         the kernel's arrays stay the same from one step to the next."""
         cached = getattr(self, "_quiet", None)  # the same object: cheap to compare
@@ -267,7 +269,7 @@ class EmbodiedEvolution(Strategy):
             return cached[1]
         store = ("evaluation", "listening", "always").index(self.params.store_during)
         kernel = self.lists.step_kernel(self.phase, self.deadline, store, self.ids,
-                                         self.fitness)  # fmt: skip
+                                         self.fitness, self.genomes)  # fmt: skip
         self._quiet = (self.params, kernel)
         return kernel
 
@@ -435,6 +437,7 @@ class EmbodiedEvolution(Strategy):
         for child, (parent, _, f) in zip(ids.tolist(), parents, strict=True):
             h[child] = np.append(h[parent], f)
         if len(h) > 4 * self.n + 64:  # keep what robots carry or may select
+            self.lists.flush(self.genomes)
             live = set(self.ids.tolist()) | set(self.lists.genome)
             for extra in self.lists.extra:
                 live |= set(extra)

@@ -228,7 +228,10 @@ def _lists_state(lists: LocalLists) -> tuple:
 
 def _same_state(a: tuple, b: tuple) -> bool:
     arrays = all(np.array_equal(x, y) for x, y in zip(a[:5], b[:5], strict=True))
-    return arrays and a[5:7] == b[5:7] and a[7].keys() == b[7].keys()
+    genomes = a[7].keys() == b[7].keys() and all(
+        np.array_equal(a[7][g], b[7][g]) for g in a[7]
+    )
+    return arrays and a[5:7] == b[5:7] and genomes
 
 
 @settings(max_examples=300, deadline=None)
@@ -249,8 +252,10 @@ def test_a_quiet_strategy_step_is_the_python_delivery_or_changes_nothing(
 ):
     """Lists filled by earlier deliveries (small slots: some overflow, some
     senders changed genome), then one step's pairs: `_quiet_deliver` either
-    does exactly what `deliver` does, or returns False, writes nothing, and
-    the step is not quiet (a deadline has come or a pair is new)."""
+    does exactly what `deliver` does (new entries' genomes once flushed),
+    or returns False, writes nothing, and the step needs Python (a deadline
+    has come, a sender changed genome, or a new entry finds no free slot or
+    no room under the capacity)."""
     lists = LocalLists(n, capacity, slots=slots)
     genomes = [np.full(2, float(r)) for r in range(n)]
     everyone = np.ones(n, bool)
@@ -278,24 +283,27 @@ def test_a_quiet_strategy_step_is_the_python_delivery_or_changes_nothing(
                        genomes)  # fmt: skip
     before = _lists_state(lists)
     rewards = np.linspace(0.0, 1.0, n)
-    kernel = lists.step_kernel(phase, deadline, store, ids, fitness)
+    kept = broadcasting[senders] & storing[receivers]
+    slot = [local_lists._slot_of(lists.sender, lists.fill, r, s)
+            for s, r in zip(senders[kept], receivers[kept], strict=True)]  # fmt: skip
+    changed = any(k >= 0 and lists.gid[r, k] != ids[s] for k, s, r in
+                  zip(slot, senders[kept], receivers[kept], strict=True))  # fmt: skip
+    new = np.bincount(receivers[kept][np.array(slot, int) < 0], minlength=n)
+    room = (new == 0) | (
+        (lists.fill + new <= lists.sender.shape[1]) & (lists.count + new <= capacity)
+    )
+    kernel = lists.step_kernel(phase, deadline, store, ids, fitness, genomes)
     fitness_before = fitness.copy()
     quiet = kernel.function(step, rewards, senders, receivers, *kernel.args)
+    # declined exactly when Python is needed (a repeated new pair counts twice)
+    assert quiet == (step < deadline.min() and not changed and room.all())
     if quiet:
-        assert step < deadline.min()
         assert np.array_equal(fitness, fitness_before + rewards)
+        lists.flush()
         assert _same_state(_lists_state(lists), _lists_state(python))
     else:
         assert np.array_equal(fitness, fitness_before)
         assert _same_state(_lists_state(lists), before)
-        kept = broadcasting[senders] & storing[receivers]
-        held = [
-            local_lists._slot_of(lists.sender, lists.fill, r, s) >= 0
-            and lists.gid[r, local_lists._slot_of(lists.sender, lists.fill, r, s)]
-            == ids[s]
-            for s, r in zip(senders[kept], receivers[kept], strict=True)
-        ]
-        assert step >= deadline.min() or not all(held)
 
 
 def _guide_example(folder: Path, monkeypatch):
