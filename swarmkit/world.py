@@ -99,7 +99,10 @@ class World(Component):
 
     Subclasses implement `segments()`, `bounds()` and
     `sample_points(k, rng)`; their `Params` should include an `items`
-    field of type `ItemLayer`.
+    field of type `ItemLayer`. Optional: `placement_area(clearance)`
+    (scenarios whose robots cannot fit are refused) and `placement_box()`
+    (when `sample_points` is uniform in a box, so that item respawn joins
+    fused steps, `swarmkit.steps`).
     """
 
     kind = "world"
