@@ -276,9 +276,11 @@ def cast_rays(
     (`seen_by[m]` cast the ray, `seen[m]` was hit), m < the returned count.
     `near[robot]` counts the other robots within 2 * radius + ray_range,
     the items within radius + ray_range + item_radius and the walls within
-    radius + ray_range of its centre, and `near_d2[robot]` the squared
-    distance from its centre to the nearest of each (centres; inf when
-    none), which lets the move skip checks that cannot find anything. If
+    radius + ray_range of its centre, and `near_d2[robot]` a squared
+    distance from its centre for each: that of the nearest robot or item
+    centre its grid cells hold, and of the nearest wall within reach (inf
+    when none) — never more than the nearest within reach, which is what
+    lets the move skip checks that cannot find anything. If
     `near_ids` has NEAR_COLUMNS
     columns (a large grid: `lists_pay`), it lists the first NEAR_ROBOTS,
     NEAR_ITEMS and NEAR_WALLS of them (in that order of column blocks),

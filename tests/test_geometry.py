@@ -372,11 +372,14 @@ def test_a_move_after_sensing_skips_only_what_it_could_not_reach(
     wd = np.array([geo.point_segment_distance(pos, w) for w in walls]).T
     wd = wd.reshape(n, -1)
     assert (near[:, 2] == (wd <= RADIUS + RANGE + 1e-6).sum(1)).all()
-    # and the nearest of each within reach, squared (inf: none)
+    # and a squared distance to one of each: at most the nearest within
+    # reach (inf: none), at least the nearest of all
     for k, (dd, within) in enumerate(((d, robots), (_dist(pos, items), near_items),
                                       (wd, wd <= RADIUS + RANGE + 1e-6))):  # fmt: skip
-        nearest = np.where(within, dd, np.inf).min(1, initial=np.inf) ** 2
-        np.testing.assert_allclose(near_d2[:, k], nearest, rtol=1e-9, atol=1e-9)
+        in_reach = np.where(within, dd, np.inf).min(1, initial=np.inf) ** 2
+        nearest = dd.min(1, initial=np.inf) ** 2
+        assert (near_d2[:, k] <= in_reach * (1 + 1e-9) + 1e-9).all()
+        assert (near_d2[:, k] >= nearest * (1 - 1e-9) - 1e-9).all()
     blocks = (
         (0, geo.NEAR_ROBOTS, robots),
         (geo.NEAR_ROBOTS, geo.NEAR_ITEMS, near_items),
@@ -398,7 +401,7 @@ def test_robots_out_of_the_casts_reach_still_collide_when_fast():
     *_, near, near_d2, ids = _cast(pos, heading, items, [], near_counts=True,
                                    lists=True)  # fmt: skip
     assert near.tolist() == [[0, 0, 0], [0, 0, 0], [0, 0, 0]]
-    assert np.isinf(near_d2).all()
+    assert (near_d2[:, 0] >= 34.0**2 * (1 - 1e-12)).all()  # nothing nearer
     speed = np.array([12.0, 12.0, 25.0])
     cast = (near, near_d2)
     for counts, lists in ((None, None), (cast, None), (cast, ids)):
