@@ -22,7 +22,7 @@ from .plugins import register_observer
 from .scenario import Scenario
 from .schedule import Scheduler, evolve_path
 from .state import CheckpointError, check_tree, expand
-from .steps import MAX_STEPS, FusedSteps, steps_enabled
+from .steps import FusedSteps, steps_enabled, steps_per_call
 
 
 class ComponentFailed(Exception):
@@ -449,6 +449,7 @@ class Run:
         fused = None
         if not respawn and steps_enabled(self.steps - self.step):
             fused = FusedSteps(world, control, task, comm, strategy, self._labels)
+            per_call = steps_per_call(self.n_robots)
         t0 = time.perf_counter() - self._wall_before
         t = self.step
         try:
@@ -466,7 +467,7 @@ class Run:
                 if fused is not None and fused.ready:
                     stop = min(self.steps, next_checkpoint, next_change, next_call,
                                (t // sample_every + 1) * sample_every)  # fmt: skip
-                    k = min(int(stop) - t, MAX_STEPS)
+                    k = min(int(stop) - t, per_call)
                     role = "fused"
                     q, rewards = fused.run(t, k, active)
                     t += q

@@ -22,8 +22,9 @@ task's `step` or, if only the strategy declined, `Communication.pairs` and
 task and the strategy for their kernels again, since a Python step may
 have replaced what they were given. Calls also end where the engine has
 something to do between steps (a sample, a scheduled change, a periodic
-call, a checkpoint, the last step) and after `MAX_STEPS`, so an interrupt
-waits that long at most.
+call, a checkpoint, the last step) and after `steps_per_call(n)` steps
+(1,024 at most, and about `MAX_ROBOT_STEPS` robot-steps), so an interrupt
+waits a few tens of milliseconds at most, whatever the swarm's size.
 
 The run file is the same, bit for bit, whether steps are fused or not: a
 fused step runs the same kernels in the same order. A scenario with a
@@ -40,12 +41,20 @@ import numpy as np
 
 from .kernels import SWARM_STAGES, Kernel, Stage, compiled_for, compose_steps
 
-#: steps per call at most (about 10 ms at 50 robots): the interrupt check
+#: steps per call at most (about 15 ms at 50 robots): the interrupt check
 MAX_STEPS = 1024
+#: robot-steps per call at most, so that a large swarm's call is as short
+#: (tens of milliseconds at a few hundred nanoseconds per robot-step)
+MAX_ROBOT_STEPS = 65_536
 #: a run fuses steps only with at least this many steps to go: composing
 #: and compiling the fused steps costs seconds once per machine and
 #: scenario layout, more than a short run gains
 MIN_STEPS = 20_000
+
+
+def steps_per_call(n_robots: int) -> int:
+    """How many steps one fused call runs at most for `n_robots` robots."""
+    return max(1, min(MAX_STEPS, MAX_ROBOT_STEPS // max(1, n_robots)))
 
 
 def steps_enabled(steps_left: int) -> bool:

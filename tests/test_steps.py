@@ -112,6 +112,22 @@ def test_fused_steps_stop_for_schedules_samples_and_periodic_calls(
     assert calls.quiet > 1000
 
 
+def test_a_large_swarms_calls_are_short_and_the_file_the_same(tmp_path, monkeypatch):
+    """Calls stop after about MAX_ROBOT_STEPS robot-steps (an interrupt
+    waits for the call): 20 robots and a bound of 140 give calls of 7."""
+    assert steps_module.steps_per_call(10**6) == 1
+    assert steps_module.steps_per_call(1) == steps_module.MAX_STEPS
+    monkeypatch.setattr(steps_module, "MAX_ROBOT_STEPS", 140)
+    asked = []
+    run = steps_module.FusedSteps.run
+    monkeypatch.setattr(steps_module.FusedSteps, "run",
+                        lambda f, t, k, a: (asked.append(k), run(f, t, k, a))[1])  # fmt: skip
+    data = _shipped("quickstart", 1500)
+    fused, stepwise, calls = _fused_and_stepwise(data, tmp_path, monkeypatch)
+    _assert_same(fused, stepwise)
+    assert max(asked) == 7 and calls.quiet > 700
+
+
 def test_a_fused_run_stopped_and_resumed_writes_the_same_file(tmp_path, monkeypatch):
     monkeypatch.setenv("SWARMKIT_FUSED_STEPS", "1")
     calls = _Calls(monkeypatch)
