@@ -120,8 +120,12 @@ def test_a_large_swarms_calls_are_short_and_the_file_the_same(tmp_path, monkeypa
     monkeypatch.setattr(steps_module, "MAX_ROBOT_STEPS", 140)
     asked = []
     run = steps_module.FusedSteps.run
-    monkeypatch.setattr(steps_module.FusedSteps, "run",
-                        lambda f, t, k, a: (asked.append(k), run(f, t, k, a))[1])  # fmt: skip
+
+    def asking(fused, t, k, active):
+        asked.append(k)
+        return run(fused, t, k, active)
+
+    monkeypatch.setattr(steps_module.FusedSteps, "run", asking)
     data = _shipped("quickstart", 1500)
     fused, stepwise, calls = _fused_and_stepwise(data, tmp_path, monkeypatch)
     _assert_same(fused, stepwise)
