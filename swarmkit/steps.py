@@ -47,9 +47,11 @@ MAX_STEPS = 1024
 #: (tens of milliseconds at a few hundred nanoseconds per robot-step)
 MAX_ROBOT_STEPS = 65_536
 #: a run fuses steps only with at least this many steps to go: composing
-#: and compiling the fused steps costs seconds once per machine and
-#: scenario layout, more than a short run gains
-MIN_STEPS = 20_000
+#: and compiling the fused steps costs about 5 s once per machine and
+#: scenario layout, which a run gains back only at about this length (at 50
+#: robots a fused step saves some 10 us); the quickstart's first run on a
+#: new machine is not made slower by it
+MIN_STEPS = 100_000
 
 
 def steps_per_call(n_robots: int) -> int:
