@@ -361,3 +361,30 @@ def test_the_plugin_guides_step_kernel_task_joins_fused_steps(tmp_path, monkeypa
     assert calls.quiet > 1000  # the task never declines: only the strategy's ends
     lit = files["1"]["samples/robot_steps_lit"]
     assert lit[-1] > 0 and np.all(np.diff(lit) >= 0)
+
+
+def test_the_quiet_step_declines_when_its_record_of_added_entries_is_full():
+    """Entries added in compiled code wait in a fixed-size record until the
+    strategy's next Python step flushes it: a step that would overfill it
+    is left to Python, and after a flush it fits."""
+    n = 3
+    lists = LocalLists(n, capacity=10)
+    lists._added_rows = np.zeros((1, 2), np.int64)  # room for one entry
+    genomes = [np.full(2, float(r)) for r in range(n)]
+    phase = np.zeros(n, np.int8)  # everyone evaluates: sends and stores
+    ids, fitness = np.array([10, 20, 30]), np.ones(n)
+    deadline = np.full(n, 100, np.int64)
+    kernel = lists.step_kernel(phase, deadline, 0, ids, fitness, genomes)
+    step = kernel.function
+    two_new = (np.array([0, 1]), np.array([2, 2]))  # robot 2 hears 0 and 1
+    assert not step(1, np.zeros(n), *two_new, *kernel.args)
+    assert lists.fill.tolist() == [0, 0, 0] and lists._added[0] == 0
+    assert step(1, np.zeros(n), two_new[0][:1], two_new[1][:1], *kernel.args)
+    assert lists._added[0] == 1 and lists.fill[2] == 1
+    assert not step(2, np.zeros(n), two_new[0][1:], two_new[1][1:], *kernel.args)
+    lists.flush()
+    assert list(lists.genome) == [10] and lists.genome[10] is genomes[0]
+    assert lists._added[0] == 0
+    assert step(2, np.zeros(n), two_new[0][1:], two_new[1][1:], *kernel.args)
+    lists.flush()
+    assert sorted(lists.entries(2)[0]) == [10, 20]
