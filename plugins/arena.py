@@ -120,8 +120,11 @@ class RectangularArena(World):
         points += lo  # lo + u * (hi - lo), as two in-place operations
         return points
 
-    def placement_box(self) -> tuple[np.ndarray, np.ndarray]:
-        """The placement rectangle: `sample_points` is uniform in it."""
+    def placement_box(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The placement rectangle: `sample_points` is uniform in it (None
+        for a subclass that draws its points otherwise)."""
+        if type(self).sample_points is not RectangularArena.sample_points:
+            return None
         return self._box()
 
     def _box(self) -> tuple[np.ndarray, np.ndarray]:

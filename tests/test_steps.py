@@ -337,6 +337,8 @@ def _guide_example(folder: Path, monkeypatch):
 
 
 class _StayLitPlugin:
+    """Registers one component (the guide's task, a test's world)."""
+
     def __init__(self, task):
         self.task = task
 
@@ -388,3 +390,24 @@ def test_the_quiet_step_declines_when_its_record_of_added_entries_is_full():
     assert step(2, np.zeros(n), two_new[0][1:], two_new[1][1:], *kernel.args)
     lists.flush()
     assert sorted(lists.entries(2)[0]) == [10, 20]
+
+
+def test_an_arena_that_draws_its_own_points_places_items_from_python():
+    """A subclass of the rectangular arena with its own `sample_points` is
+    not uniform in the box any more: no placement box, so no removal
+    kernel, and item collection keeps its steps in Python."""
+
+    class Corner(RectangularArena):
+        name = "corner-arena"
+
+        def sample_points(self, k, rng):
+            return 100.0 + 200.0 * rng.random((k, 2))
+
+    data = _shipped("selection-pressure", 10)
+    data["world"]["type"] = "corner-arena"  # the same table, the subclass
+    run = testing.build_run(data, testing.registry(_StayLitPlugin(Corner)))
+    assert type(run.world) is Corner and run.world.placement_box() is None
+    assert run.world.removal_kernel() is None
+    assert run.task.step_kernel(run.world) is None
+    plain = testing.build_run(_shipped("selection-pressure", 10))
+    assert plain.task.step_kernel(plain.world) is not None
