@@ -200,7 +200,7 @@ class World(Component):
         self._n_seen = np.zeros(1, np.int64)  # an array: the fused pass counts
         #: per robot: the robots, items and walls the cast found within reach
         self._near = np.zeros((n_robots, 3), np.int64)
-        #: and the squared distance to the nearest of each (inf: none)
+        #: and a squared distance no larger than the nearest of each (inf: none)
         self._near_d2 = np.full((n_robots, 3), np.inf)
         #: placement uniforms drawn ahead from `rng`, UNIFORMS at a time
         #: (worlds with a `placement_box`): the next is `_uniforms[_u_next[0]]`;
@@ -393,32 +393,25 @@ class World(Component):
         items = np.asarray(items, np.int64)
         if len(items) == 0:
             return
+        # robots moved since the grid was built: by one move, look that much
+        # farther; else the grid is rebuilt
+        slack = geo.placement_slack(self.speed, self._moved_once, self._r_fresh,
+                                    self._r_cells, *self._place_tail)  # fmt: skip
+        batch = self.placement_batch
+        n_batches = len(range(0, self.max_placement_tries, batch))
+        q = t = n_placed = 0
         if self._uniform_box is not None:  # the uniforms drawn ahead, in order
-            slack = geo.placement_slack(self.speed, self._moved_once, self._r_fresh,
-                                        self._r_cells, *self._place_tail)  # fmt: skip
-            batch = self.placement_batch  # read now, as the loop below does
-            batches = len(range(0, self.max_placement_tries, batch))
             if len(self._draws) < batch:
                 self._draws = np.zeros((PLACEMENT_DRAWS * batch, 2))
-            q = t = n_placed = 0
             while q < len(items):
                 self._top_up()  # when the last are used up
                 q, t, n_placed = geo.place_from_box(
                     items, q, t, n_placed, self._uniforms, self._u_next,
-                    *self._uniform_box, self._draws, batches, batch, self._placed,
+                    *self._uniform_box, self._draws, n_batches, batch, self._placed,
                     slack, *self._place_tail,
                 )  # fmt: skip
             return
-        slack = 0.0
-        if not self._r_fresh[0]:  # robots moved since the grid was built
-            if self._moved_once[0]:  # by one move: look that much farther
-                slack = float(np.abs(self.speed).max(initial=0.0))
-            else:
-                self._robots_grid()
-        batch = self.placement_batch
-        n_batches = len(range(0, self.max_placement_tries, batch))
         placed = np.empty(len(items), np.int64)
-        q = t = n_placed = 0
         while q < len(items):
             draws = [self.sample_points(batch, self.rng) for _ in range(len(items) - q)]
             draws = np.ascontiguousarray(
