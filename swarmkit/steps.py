@@ -3,7 +3,8 @@
 At the thesis's swarm size (50 robots) a step's own work is a few
 microseconds, and calling its pieces one by one from Python costs more
 than the work. Most steps are *quiet*, though: nobody's phase ends, and
-what robots tell one another only refreshes what they already hold. When
+what robots tell one another only refreshes what they hold or fills a free
+slot of their lists. When
 every piece of the assembled scenario can run in compiled code, the
 engine runs such steps back to back in one call
 (`swarmkit.kernels.compose_steps`): for each step, the fused pass (sensing
