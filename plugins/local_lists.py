@@ -27,7 +27,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from swarmkit import Kernel
+from swarmkit import STEP_EVENTS, Kernel
 
 #: current entries per robot held in arrays; more go to `overflow` (lists
 #: are short in the thesis's settings: 1.5 genomes on average in ch. 5)
@@ -87,21 +87,30 @@ class LocalLists:
             self._receive_new(self._new_r[:m], sent, ids[sent], fitness[sent],
                               genomes)  # fmt: skip
 
-    def step_kernel(self, phase, deadline, store: int, ids, fitness,
-                    genomes: list) -> Kernel:  # fmt: skip
+    def step_kernel(self, phase, deadline, store: int, ids, fitness, genomes: list,
+                    listening: int = 0, ended=None) -> Kernel:  # fmt: skip
         """A step of the mEDEA family as a kernel (`Strategy.step_kernel`)
-        when it comes before every robot's `deadline` and `deliver` would
-        only refresh slot entries or add entries to free slots under the
-        capacity: ``function(step, rewards, senders, receivers, *args)``
-        adds the rewards to `fitness` and delivers. A robot broadcasts
-        while evaluating (`phase` 0) and stores while evaluating (`store`
-        0), listening (phase 1, `store` 1) or always (`store` 2). The
-        genomes of added entries are `genomes[sender]` (the list itself is
-        held: `flush` reads it)."""
+        when `deliver` would only refresh slot entries or add entries to
+        free slots under the capacity, and the step comes before every
+        robot's `deadline`: ``function(step, rewards, senders, receivers,
+        *args)`` adds the rewards to `fitness`, delivers and returns 1. A
+        robot broadcasts while evaluating (`phase` 0) and stores while
+        evaluating (`store` 0), listening (phase 1, `store` 1) or always
+        (`store` 2). The genomes of added entries are `genomes[sender]`
+        (the list itself is held: `flush` reads it).
+
+        With `listening` > 0, a step at which only evaluations end (each
+        robot at its deadline has phase 0) is done too, after the
+        delivery: those robots listen from then on (phase 1, deadline
+        step + `listening`), `ended` (an (N + 1,) int64 array) gets their
+        number and then their indices in order, and the kernel returns
+        `STEP_EVENTS` (the strategy reports the evaluations)."""
         self._genomes = genomes
-        args = (phase, deadline, store, ids, fitness, self.sender, self.gid,
-                self.fitness, self.fill, self.count, self.capacity, self._pending,
-                self._added, self._added_rows)  # fmt: skip
+        if ended is None:
+            ended = np.zeros(1, np.int64)
+        args = (phase, deadline, store, listening, ended, ids, fitness, self.sender,
+                self.gid, self.fitness, self.fill, self.count, self.capacity,
+                self._pending, self._added, self._added_rows)  # fmt: skip
         return Kernel(function=_quiet_deliver, args=args)
 
     def flush(self, genomes: list | None = None) -> None:
@@ -346,19 +355,24 @@ def _deliver(senders, receivers, broadcasting, storing, ids, fitness, sender, gi
 
 
 @numba.njit(cache=True)
-def _quiet_deliver(step, rewards, senders, receivers, phase, deadline, store, ids,
-                   fitness, sender, gid, fit, fill, count, capacity, pending,
-                   added, added_rows):  # fmt: skip
+def _quiet_deliver(step, rewards, senders, receivers, phase, deadline, store,
+                   listening, ended, ids, fitness, sender, gid, fit, fill, count,
+                   capacity, pending, added, added_rows):  # fmt: skip
     """``fitness += rewards`` and `deliver` in a step before every
-    deadline (True), if every pair it keeps refreshes a slot entry held or
-    adds one to a free slot under the capacity (noted in `added_rows`);
-    else False, nothing written. `pending` is zero between calls."""
-    for r in range(deadline.shape[0]):  # noqa: SIM110 (numba: no generators)
+    deadline (1), or at which only evaluations end, with `listening` > 0
+    (`STEP_EVENTS`, the transitions done: `LocalLists.step_kernel`), if
+    every pair it keeps refreshes a slot entry held or adds one to a free
+    slot under the capacity (noted in `added_rows`); else 0, nothing
+    written. `pending` is zero between calls."""
+    due = 0
+    for r in range(deadline.shape[0]):
         if deadline[r] <= step:
-            return False
+            if phase[r] != 0 or listening <= 0:
+                return 0
+            due += 1
     if not _fits(senders, receivers, phase, store, ids, sender, gid, fill, count,
                  capacity, pending, added, added_rows):  # fmt: skip
-        return False
+        return 0
     for r in range(fitness.shape[0]):
         fitness[r] += rewards[r]
     for p in range(senders.shape[0]):
@@ -377,7 +391,17 @@ def _quiet_deliver(step, rewards, senders, receivers, phase, deadline, store, id
             added_rows[a, 0] = ids[s]
             added_rows[a, 1] = s
             added[0] = a + 1
-    return True
+    if due == 0:
+        return 1
+    m = 0
+    for r in range(deadline.shape[0]):  # `MEDEA._transitions`: listen next
+        if deadline[r] <= step:
+            m += 1
+            ended[m] = r
+            phase[r] = 1
+            deadline[r] = step + listening
+    ended[0] = m
+    return STEP_EVENTS
 
 
 @numba.njit(cache=True)

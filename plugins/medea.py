@@ -162,8 +162,9 @@ class EmbodiedEvolution(Strategy):
     since the last sample.
     """
 
-    #: the step kernel, rebuilt when asked again (not saved)
-    transient = frozenset({"_quiet"})
+    #: the step kernel and its record of ended evaluations, rebuilt when
+    #: asked again (not saved)
+    transient = frozenset({"_quiet", "_ended"})
     measure_meanings = {
         "selection_list_size": (
             "mean local-list size at the selections since the previous sample",
@@ -259,35 +260,39 @@ class EmbodiedEvolution(Strategy):
         return events
 
     def step_kernel(self) -> Kernel:
-        """A step before every robot's deadline whose deliveries only
-        refresh entries the lists hold or add entries to free slots
-        (`LocalLists.step_kernel`). Who
-        broadcasts and stores follows from `phase` (as `_set_masks`), so
-        the kernel's arrays stay the same from one step to the next."""
+        """A step whose deliveries only refresh entries the lists hold or
+        add entries to free slots (`LocalLists.step_kernel`), before every
+        robot's deadline or, with a listening phase, at which evaluations
+        end (`kernel_events` reports them). Who broadcasts and stores
+        follows from `phase` (as `_set_masks`), so the kernel's arrays stay
+        the same from one step to the next."""
         cached = getattr(self, "_quiet", None)  # the same object: cheap to compare
         if cached is not None and cached[0] is self.params:
             return cached[1]
-        store = ("evaluation", "listening", "always").index(self.params.store_during)
+        p = self.params
+        store = ("evaluation", "listening", "always").index(p.store_during)
+        self._ended = np.zeros(self.n + 1, np.int64)
         kernel = self.lists.step_kernel(self.phase, self.deadline, store, self.ids,
-                                         self.fitness, self.genomes)  # fmt: skip
-        self._quiet = (self.params, kernel)
+                                         self.fitness, self.genomes,
+                                         p.listening_steps, self._ended)  # fmt: skip
+        self._quiet = (p, kernel)
         return kernel
+
+    def kernel_events(self, step) -> StrategyEvents:
+        """The evaluations that ended at `step` in the step kernel (their
+        robots now listen)."""
+        m = int(self._ended[0])
+        ended = self._ended[1 : m + 1].copy()
+        self._ended[0] = 0
+        evaluations = self._end_evaluations(step, ended)
+        self._next_due = int(self.deadline.min())
+        self._set_masks()
+        return StrategyEvents(evaluations=evaluations)
 
     def _transitions(self, step, due) -> StrategyEvents:
         was_evaluating = self.phase[due] == EVALUATING
         ended = due[was_evaluating]
-        evaluations = None
-        if len(ended):
-            evaluations = Evaluations(
-                ended,
-                self.generation[ended],
-                self.ids[ended],
-                self.fitness[ended],
-                step,
-            )  # fancy indexing copies: the arrays are the event's own
-            self.last_fitness[ended] = self.fitness[ended]
-            self.generation[ended] += 1
-            self.generations_completed = int(self.generation.min())
+        evaluations = self._end_evaluations(step, ended) if len(ended) else None
         if self.params.listening_steps > 0:
             self.phase[ended] = LISTENING
             self.deadline[ended] = step + self.params.listening_steps
@@ -298,6 +303,20 @@ class EmbodiedEvolution(Strategy):
         self._set_masks()
         loaded = births.robots if births is not None else None
         return StrategyEvents(births=births, evaluations=evaluations, loaded=loaded)
+
+    def _end_evaluations(self, step, ended) -> Evaluations:
+        """The bookkeeping of the evaluations of `ended` that end at `step`."""
+        evaluations = Evaluations(
+            ended,
+            self.generation[ended],
+            self.ids[ended],
+            self.fitness[ended],
+            step,
+        )  # fancy indexing copies: the arrays are the event's own
+        self.last_fitness[ended] = self.fitness[ended]
+        self.generation[ended] += 1
+        self.generations_completed = int(self.generation.min())
+        return evaluations
 
     def _reproduce(self, step, robots) -> Births | None:
         chosen, parents, copied, seen = [], [], [], []

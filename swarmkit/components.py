@@ -428,6 +428,11 @@ class Evaluations:
     step: int
 
 
+#: what a strategy's step kernel returns for a step it did that has events
+#: (`Strategy.step_kernel`)
+STEP_EVENTS = 2
+
+
 @attrs.frozen
 class StrategyEvents:
     """What a strategy step changed: births, evaluations, new controllers."""
@@ -485,16 +490,27 @@ class Strategy(Component):
         raise NotImplementedError
 
     def step_kernel(self) -> Kernel | None:
-        """A quiet `step`, for fused steps (`swarmkit.steps`):
-        ``function(step, rewards, senders, receivers, *args)`` does what
-        `step(step, rewards, senders, receivers)` does and returns True
-        when that step has no events (no births, evaluations or loads;
-        `active` unchanged) and needs no Python; otherwise it returns False
-        having changed nothing, and the engine calls `step`. Asked at the
-        start of fused steps and again after each step `step` ran (return
-        the same object while nothing changed); None (the default) means
-        every step needs `step`."""
+        """`step`, for fused steps (`swarmkit.steps`): ``function(step,
+        rewards, senders, receivers, *args)`` does what `step(step,
+        rewards, senders, receivers)` does and returns
+
+        - 1 (or True) when that step has no events (no births, evaluations
+          or loads; `active` unchanged): the next step follows in the call;
+        - `STEP_EVENTS` (2) when it has: the call ends after this step and
+          the engine emits what `kernel_events(step)` returns, as it would
+          emit `step`'s events (the observers see the world of that step);
+        - 0 (or False) having changed nothing: the engine calls `step`.
+
+        Asked at the start of fused steps and again after each step that
+        ran in Python or had events (return the same object while nothing
+        changed); None (the default) means every step needs `step`."""
         return None
+
+    def kernel_events(self, step: int) -> StrategyEvents:
+        """The events of a step the step kernel did and returned
+        `STEP_EVENTS` for (bring the Python side, such as `active`, up to
+        date here). Only called after such a step."""
+        raise NotImplementedError
 
     def sample(self) -> dict[str, float]:
         """Strategy measures logged with every sample (name -> value).

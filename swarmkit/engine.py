@@ -471,7 +471,15 @@ class Run:
                     role = "fused"
                     q, rewards = fused.run(t, k, active)
                     t += q
-                    moved = q < k
+                    if isinstance(rewards, StrategyEvents):  # step t's events
+                        self.step = t
+                        role = "observers"
+                        self._emit(rewards)
+                        role = "fused"
+                        fused.after_step()
+                        rewards = None
+                    else:
+                        moved = q < k
                 if moved or fused is None or not fused.ready:
                     if not moved:
                         role = "control"  # sensing, control, actuation

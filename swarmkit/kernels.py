@@ -120,7 +120,9 @@ def compose_steps(stages: list[Stage]) -> tuple[Callable, tuple]:
     kernel. The function returns k when all k steps ran; q < k when the
     task's kernel declined step t + q + 1 (its pass and move done, the rest
     left to Python); q + k + 1 when the strategy's did (the task's part
-    done too).
+    done too); q + 2k + 1 when the strategy's kernel did step t + q + 1
+    with events (it returned `swarmkit.components.STEP_EVENTS`: the step is
+    whole, the engine emits its events).
     """
     kinds = tuple(s.kind for s in stages if s.kind in SWARM_STAGES)
     if kinds != SWARM_STAGES or [s.kind for s in stages[-4:]] != list(kinds):
@@ -218,9 +220,12 @@ def _source(stages: list[Stage], layout: tuple, n_args: int, steps: bool):
             f"        if not {task}(active, rewards{t_args}):",
             "            return q",
             f"        senders, receivers = {comm}({c_args.removeprefix(', ')})",
-            f"        if not {strategy}(t + q + 1, rewards, senders, receivers"
-            f"{s_args}):",
+            f"        done = {strategy}(t + q + 1, rewards, senders, receivers"
+            f"{s_args})",
+            "        if done == 0:",
             "            return q + k + 1",
+            "        if done == 2:",
+            "            return q + 2 * k + 1",
             "    return k",
         ]
         head = ", ".join(["k", "t", "active", "rewards", *params])

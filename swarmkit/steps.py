@@ -16,8 +16,12 @@ to actuation), the world's move (`World.move_kernel`), then
 - the communication's `kernel`: the step's (senders, receivers);
 - the strategy's `step_kernel`: the strategy's step when it is quiet.
 
-A step kernel that declines (it returns False, having changed nothing)
-ends the call; the engine finishes that step in Python from there (the
+A strategy's step kernel may also do a step with events (an evaluation
+that ends, say) and say so (`swarmkit.components.STEP_EVENTS`): the call
+ends after that step and the engine emits the events the strategy
+recorded, so observers see them at their step, as from Python. A step
+kernel that declines (it returns False, having changed nothing) ends the
+call; the engine finishes that step in Python from there (the
 task's `step` or, if only the strategy declined, `Communication.pairs` and
 `Strategy.step` with the rewards the task's kernel wrote) and asks the
 task and the strategy for their kernels again, since a Python step may
@@ -134,11 +138,16 @@ class FusedSteps:
     def _head(self) -> tuple:
         return self.control.n, self.control.inputs, self.control.outputs
 
-    def run(self, t: int, k: int, active: np.ndarray) -> tuple[int, np.ndarray | None]:
-        """Steps t + 1 ... t + k while they are quiet. Returns (q, rewards):
-        q steps ran whole; if q < k, step t + q + 1 ran its pass and move,
-        and `rewards` is None when its task step is left to Python, else
-        the task's rewards (its pairs and strategy step are left)."""
+    def run(self, t: int, k: int, active: np.ndarray) -> tuple[int, object]:
+        """Steps t + 1 ... t + k while they are quiet. Returns (q, more):
+        q steps ran whole, and `more` is
+
+        - a `StrategyEvents` when step t + q (the last that ran) had events
+          the strategy's kernel recorded (`Strategy.kernel_events`);
+        - else, if q < k, None when step t + q + 1 ran its pass and move
+          and its task step is left to Python, or the task's rewards when
+          only its pairs and strategy step are left;
+        - else None."""
         if self.control._stale():  # a component replaced an array
             self.control.refresh()
             self.refresh()
@@ -150,7 +159,10 @@ class FusedSteps:
         r = self._fn(k, t, active, *self._args)
         if r <= k:
             return r, None
-        return r - k - 1, self.rewards.copy()
+        if r <= 2 * k:
+            return r - k - 1, self.rewards.copy()
+        q = r - 2 * k  # steps t + 1 ... t + q, the last with events
+        return q, self.strategy.kernel_events(t + q)
 
 
 def _same(a: tuple[Kernel, ...], b: tuple[Kernel, ...]) -> bool:

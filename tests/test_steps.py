@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 import swarmkit
 import swarmkit.steps as steps_module
 import swarmkit.world as world_module
-from swarmkit import testing
+from swarmkit import STEP_EVENTS, testing
 from swarmkit.scenario import set_dotted
 from swarmkit_plugins import local_lists
 from swarmkit_plugins.arena import RectangularArena
@@ -266,16 +266,20 @@ def _same_state(a: tuple, b: tuple) -> bool:
     due=st.integers(0, 3),
     capacity=st.integers(1, 4),
     slots=st.integers(1, 3),
+    listening=st.sampled_from([0, 3]),
 )
 def test_a_quiet_strategy_step_is_the_python_delivery_or_changes_nothing(
-    n, history, pairs, phase, store, due, capacity, slots
+    n, history, pairs, phase, store, due, capacity, slots, listening
 ):
     """Lists filled by earlier deliveries (small slots: some overflow, some
     senders changed genome), then one step's pairs: `_quiet_deliver` either
-    does exactly what `deliver` does (new entries' genomes once flushed),
-    or returns False, writes nothing, and the step needs Python (a deadline
-    has come, a sender changed genome, or a new entry finds no free slot or
-    no room under the capacity)."""
+    does exactly what `deliver` does (new entries' genomes once flushed)
+    and, with a listening phase, ends the evaluations due as
+    `MEDEA._transitions` would (robot 0's deadline may have come), or
+    returns 0, writes nothing, and the step needs Python (a deadline has
+    come for a robot that does not evaluate or with no listening phase, a
+    sender changed genome, or a new entry finds no free slot or no room
+    under the capacity)."""
     lists = LocalLists(n, capacity, slots=slots)
     genomes = [np.full(2, float(r)) for r in range(n)]
     everyone = np.ones(n, bool)
@@ -312,17 +316,35 @@ def test_a_quiet_strategy_step_is_the_python_delivery_or_changes_nothing(
     room = (new == 0) | (
         (lists.fill + new <= lists.sender.shape[1]) & (lists.count + new <= capacity)
     )
-    kernel = lists.step_kernel(phase, deadline, store, ids, fitness, genomes)
-    fitness_before = fitness.copy()
-    quiet = kernel.function(step, rewards, senders, receivers, *kernel.args)
+    ended = np.zeros(n + 1, np.int64)
+    kernel = lists.step_kernel(phase, deadline, store, ids, fitness, genomes,
+                               listening, ended)  # fmt: skip
+    fitness_before, phase_before = fitness.copy(), phase.copy()
+    deadline_before = deadline.copy()
+    done = kernel.function(step, rewards, senders, receivers, *kernel.args)
     # declined exactly when Python is needed (a repeated new pair counts twice)
-    assert quiet == (step < deadline.min() and not changed and room.all())
-    if quiet:
+    due_robots = np.flatnonzero(deadline_before <= step)
+    ends_only = not len(due_robots) or (
+        listening > 0 and bool(np.all(phase_before[due_robots] == 0))
+    )
+    assert bool(done) == (ends_only and not changed and room.all())
+    if done:
         assert np.array_equal(fitness, fitness_before + rewards)
         lists.flush()
         assert _same_state(_lists_state(lists), _lists_state(python))
+        assert done == (STEP_EVENTS if len(due_robots) else 1)
+        assert ended[1 : ended[0] + 1].tolist() == due_robots.tolist()
+        assert np.all(phase[due_robots] == 1)
+        assert np.all(deadline[due_robots] == step + listening)
+        kept = np.ones(n, bool)
+        kept[due_robots] = False
+        assert np.array_equal(phase[kept], phase_before[kept])
+        assert np.array_equal(deadline[kept], deadline_before[kept])
     else:
         assert np.array_equal(fitness, fitness_before)
+        assert np.array_equal(phase, phase_before)
+        assert np.array_equal(deadline, deadline_before)
+        assert ended[0] == 0
         assert _same_state(_lists_state(lists), before)
 
 
