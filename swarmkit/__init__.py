@@ -10,6 +10,7 @@ from __future__ import annotations
 from importlib.metadata import PackageNotFoundError, version
 
 from .components import (
+    STEP_EVENTS,
     Actuator,
     Aggregate,
     Births,
@@ -24,7 +25,6 @@ from .components import (
     Selection,
     Sensor,
     Strategy,
-    STEP_EVENTS,
     StrategyEvents,
     Task,
     Variation,
