@@ -14,8 +14,8 @@ step's refreshes of slot entries are one numba pass. Only the rest goes
 through Python: a new entry, the capacity rule, an older genome moved
 aside, an entry in `overflow` — except in fused steps (`step_kernel`),
 where a new entry that takes a free slot under the capacity is added in
-compiled code too, its genome noted by id and sender and taken from the
-sender's genome before any robot's genome changes (`flush`).
+compiled code too, its genome copied from the sender's row into a record
+that `flush` stores (the sender may change genome before that).
 
 Selection sees a list in a fixed order, the same as the earlier N x N
 layout gave: current entries by sender index, then the older genomes in
@@ -48,6 +48,9 @@ class LocalLists:
         self.overflow: list[dict[int, list]] = [{} for _ in range(n)]
         self.extra: list[dict[int, tuple[float, np.ndarray]]] = [{} for _ in range(n)]
         self.genome: dict[int, np.ndarray] = {}  # genomes of current entries
+        #: per robot, how many entries `overflow` and `extra` hold (a
+        #: compiled birth takes a list held in the slots alone)
+        self.aside = np.zeros(n, np.int64)
         self.capacity = capacity
         self._new_r = np.empty(0, np.int64)  # `deliver`'s scratch
         self._new_s = np.empty(0, np.int64)
@@ -56,7 +59,9 @@ class LocalLists:
         self._added = np.zeros(1, np.int64)
         self._added_rows = np.zeros((max(64, 2 * n), 2), np.int64)
         self._pending = np.zeros(n, np.int64)  # the step kernel's scratch
-        self._genomes: list | None = None  # the senders' genomes, for `flush`
+        #: the genomes of those entries, copied when they were added (the
+        #: sender's row may change before `flush`)
+        self._added_genomes = np.zeros((len(self._added_rows), 0))
 
     def receive(self, receivers, senders, gids, fitness, genomes) -> None:
         """Store (gid, fitness) sent by `senders` to `receivers` (arrays)."""
@@ -73,7 +78,7 @@ class LocalLists:
         `fitness`, `genomes` per robot) tells each storing receiver: one
         pass filters the pairs and refreshes the entries already held, so a
         step where robots only hear again what they hold costs one call."""
-        self.flush(genomes)
+        self.flush()
         n = senders.shape[0]
         if len(self._new_r) < n:
             self._new_r = np.empty(2 * n, np.int64)
@@ -96,8 +101,9 @@ class LocalLists:
         *args)`` adds the rewards to `fitness`, delivers and returns 1. A
         robot broadcasts while evaluating (`phase` 0) and stores while
         evaluating (`store` 0), listening (phase 1, `store` 1) or always
-        (`store` 2). The genomes of added entries are `genomes[sender]`
-        (the list itself is held: `flush` reads it).
+        (`store` 2). The genomes of added entries are copied from
+        `genomes[sender]` (`genomes` an (N, L) float array) as they are
+        added, and stored by `flush`.
 
         With `listening` > 0, a step at which only evaluations end (each
         robot at its deadline has phase 0) is done too, after the
@@ -105,25 +111,25 @@ class LocalLists:
         step + `listening`), `ended` (an (N + 1,) int64 array) gets their
         number and then their indices in order, and the kernel returns
         `STEP_EVENTS` (the strategy reports the evaluations)."""
-        self._genomes = genomes
+        if self._added_genomes.shape[1] != genomes.shape[1]:
+            self._added_genomes = np.zeros((len(self._added_rows), genomes.shape[1]))
         if ended is None:
             ended = np.zeros(1, np.int64)
         args = (phase, deadline, store, listening, ended, ids, fitness, self.sender,
                 self.gid, self.fitness, self.fill, self.count, self.capacity,
-                self._pending, self._added, self._added_rows)  # fmt: skip
+                self._pending, self._added, self._added_rows, self._added_genomes,
+                genomes)  # fmt: skip
         return Kernel(function=_quiet_deliver, args=args)
 
-    def flush(self, genomes: list | None = None) -> None:
-        """Store the genomes of the entries the step kernel added (from
-        `genomes`, or the list `step_kernel` was given). Called before
-        anything reads the lists and before any sender's genome changes
-        (the strategy's step, a checkpoint)."""
+    def flush(self) -> None:
+        """Store the genomes of the entries the step kernel added. Called
+        before anything reads the lists (the strategy's step, a
+        checkpoint) and whenever the record may be full."""
         m = int(self._added[0])
         if not m:
             return
-        genomes = self._genomes if genomes is None else genomes
-        for g, s in self._added_rows[:m].tolist():
-            self.genome[g] = genomes[s]
+        for a, g in enumerate(self._added_rows[:m, 0].tolist()):
+            self.genome[g] = self._added_genomes[a].copy()
         self._added[0] = 0
         self._collect()
 
@@ -147,6 +153,8 @@ class LocalLists:
         for m in rest:
             r, s, g = int(receivers[m]), int(senders[m]), int(gids[m])
             self._receive_one(r, s, g, float(fitness[m]), genomes[s])
+        for r in {int(receivers[m]) for m in rest}:
+            self.aside[r] = len(self.overflow[r]) + len(self.extra[r])
         self._collect()
 
     def _current_gids(self) -> set[int]:
@@ -178,7 +186,7 @@ class LocalLists:
         else:
             self.count[r] += 1
         self._set(r, s, self._find(r, s), gid, fitness)
-        self.genome[gid] = genome
+        self.genome[gid] = np.array(genome)  # a copy: rows are rewritten
 
     def _set(self, r, s, k, gid, fitness) -> None:
         """Make (gid, fitness) sender s's current entry (slot k, or a new one)."""
@@ -265,6 +273,7 @@ class LocalLists:
         self.overflow[r].clear()
         self.extra[r].clear()
         self.count[r] = 0
+        self.aside[r] = 0
 
     def checkpoint_state(self) -> dict:
         """Everything the lists hold, as plain data (for checkpoints)."""
@@ -300,6 +309,8 @@ class LocalLists:
         self.count[...] = state["count"]
         self.extra = [dict(e) for e in state["extra"]]
         self.genome = dict(state["genome"])
+        for r in range(len(self.count)):
+            self.aside[r] = len(self.overflow[r]) + len(self.extra[r])
 
     def clear_all(self) -> None:
         """Empty every list."""
@@ -357,7 +368,8 @@ def _deliver(senders, receivers, broadcasting, storing, ids, fitness, sender, gi
 @numba.njit(cache=True)
 def _quiet_deliver(step, rewards, senders, receivers, phase, deadline, store,
                    listening, ended, ids, fitness, sender, gid, fit, fill, count,
-                   capacity, pending, added, added_rows):  # fmt: skip
+                   capacity, pending, added, added_rows, added_genomes,
+                   genomes):  # fmt: skip
     """``fitness += rewards`` and `deliver` in a step before every
     deadline (1), or at which only evaluations end, with `listening` > 0
     (`STEP_EVENTS`, the transitions done: `LocalLists.step_kernel`), if
@@ -370,9 +382,27 @@ def _quiet_deliver(step, rewards, senders, receivers, phase, deadline, store,
             if phase[r] != 0 or listening <= 0:
                 return 0
             due += 1
+    if not deliver_quietly(rewards, senders, receivers, phase, store, ids, fitness,
+                           sender, gid, fit, fill, count, capacity, pending, added,
+                           added_rows, added_genomes, genomes):  # fmt: skip
+        return 0
+    if due == 0:
+        return 1
+    end_evaluations(step, phase, deadline, listening, ended)
+    return STEP_EVENTS
+
+
+@numba.njit(cache=True)
+def deliver_quietly(rewards, senders, receivers, phase, store, ids, fitness, sender,
+                    gid, fit, fill, count, capacity, pending, added, added_rows,
+                    added_genomes, genomes):  # fmt: skip
+    """``fitness += rewards`` and `deliver` (True) if every pair it keeps
+    refreshes a slot entry held or adds one to a free slot under the
+    capacity (noted in `added_rows`); else False, nothing written. For a
+    strategy's own step kernel (`_quiet_deliver` is two-phase mEDEA's)."""
     if not _fits(senders, receivers, phase, store, ids, sender, gid, fill, count,
                  capacity, pending, added, added_rows):  # fmt: skip
-        return 0
+        return False
     for r in range(fitness.shape[0]):
         fitness[r] += rewards[r]
     for p in range(senders.shape[0]):
@@ -390,18 +420,24 @@ def _quiet_deliver(step, rewards, senders, receivers, phase, deadline, store,
             a = added[0]
             added_rows[a, 0] = ids[s]
             added_rows[a, 1] = s
+            added_genomes[a] = genomes[s]
             added[0] = a + 1
-    if due == 0:
-        return 1
+    return True
+
+
+@numba.njit(cache=True)
+def end_evaluations(step, phase, deadline, listening, ended):
+    """The robots evaluating at their deadline listen from now on (phase
+    1 for `listening` steps, as `MEDEA._transitions`): ended[0] = their
+    number, then their indices."""
     m = 0
-    for r in range(deadline.shape[0]):  # `MEDEA._transitions`: listen next
-        if deadline[r] <= step:
+    for r in range(deadline.shape[0]):
+        if deadline[r] <= step and phase[r] == 0:
             m += 1
             ended[m] = r
             phase[r] = 1
             deadline[r] = step + listening
     ended[0] = m
-    return STEP_EVENTS
 
 
 @numba.njit(cache=True)

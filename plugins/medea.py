@@ -42,6 +42,7 @@ from __future__ import annotations
 from typing import Literal
 
 import attrs
+import numba
 import numpy as np
 
 from swarmkit import (
@@ -57,7 +58,10 @@ from swarmkit import (
     param,
 )
 from swarmkit_plugins.faea import aggregated, history_probability
-from swarmkit_plugins.local_lists import LocalLists
+from swarmkit_plugins.local_lists import (
+    LocalLists,
+    deliver_quietly,
+)
 
 EVALUATING, LISTENING, INACTIVE = 0, 1, 2
 _NOTHING = StrategyEvents()
@@ -164,7 +168,9 @@ class EmbodiedEvolution(Strategy):
 
     #: the step kernel and its record of ended evaluations, rebuilt when
     #: asked again (not saved)
-    transient = frozenset({"_quiet", "_ended"})
+    transient = frozenset({"_quiet", "_ended", "_log", "_ev", "_ev_fitness", "_bo",
+                           "_bo_fitness", "_bo_genomes", "_bo_selections",
+                           "_children"})  # fmt: skip
     measure_meanings = {
         "selection_list_size": (
             "mean local-list size at the selections since the previous sample",
@@ -197,7 +203,8 @@ class EmbodiedEvolution(Strategy):
         self.generation = np.zeros(n, np.int64)
         self.fitness = np.zeros(n)
         self.last_fitness = np.zeros(n)
-        self.genomes = list(self.controller.random_genomes(n))
+        # one array: a compiled birth rewrites a robot's row in place
+        self.genomes = np.array(self.controller.random_genomes(n))
         self.ids = run.new_genome_ids(n)
         self.lists = LocalLists(n, p.capacity)
         self.histories = (
@@ -210,7 +217,7 @@ class EmbodiedEvolution(Strategy):
         self.active = np.ones(n, bool)
         self._set_masks()
         self.controller.load(np.arange(n), np.asarray(self.genomes))
-        births = Births.founders(self.ids, self.genomes)
+        births = Births.founders(self.ids, self.genomes.copy())  # rows change
         return StrategyEvents(births=births, loaded=np.arange(n))
 
     @property
@@ -234,8 +241,8 @@ class EmbodiedEvolution(Strategy):
         return max(1, p.evaluation_steps - jitter)
 
     def _set_masks(self) -> None:
-        evaluating = self.phase == EVALUATING
-        self.active = evaluating
+        # in place: the step kernel that gives birth updates `active` too
+        evaluating = np.equal(self.phase, EVALUATING, out=self.active)
         self.broadcasting = evaluating
         store = self.params.store_during
         if store == "evaluation":
@@ -248,7 +255,7 @@ class EmbodiedEvolution(Strategy):
     def step(self, step, rewards, senders, receivers) -> StrategyEvents:
         # the task rewards active (evaluating) robots only
         self.fitness += rewards
-        self.lists.flush(self.genomes)  # before any genome changes
+        self.lists.flush()  # before any genome changes
         if len(senders):
             self.lists.deliver(senders, receivers, self.broadcasting, self.storing,
                                self.ids, self.fitness, self.genomes)  # fmt: skip
@@ -263,31 +270,115 @@ class EmbodiedEvolution(Strategy):
         """A step whose deliveries only refresh entries the lists hold or
         add entries to free slots (`LocalLists.step_kernel`), before every
         robot's deadline or, with a listening phase, at which evaluations
-        end (`kernel_events` reports them). Who broadcasts and stores
-        follows from `phase` (as `_set_masks`), so the kernel's arrays stay
-        the same from one step to the next."""
-        cached = getattr(self, "_quiet", None)  # the same object: cheap to compare
-        if cached is not None and cached[0] is self.params:
-            return cached[1]
+        end — and, when the run defers events (`Run.defer_events`) and the
+        selection, variation and controller have kernels, at which
+        listening phases end in births (`_medea_step`). `kernel_events`
+        reports what it did. Who broadcasts and stores follows from
+        `phase` (as `_set_masks`), so the kernel's arrays stay the same
+        from one step to the next."""
+        cached = getattr(self, "_quiet", None)  # the same objects: cheap to compare
+        key = (self.params, self.selection.params, self.variation.params,
+               bool(getattr(self.run, "defer_events", False)))  # fmt: skip
+        if cached is None or not all(a is b or a == b for a, b in
+                                     zip(cached[0], key, strict=True)):  # fmt: skip
+            cached = self._quiet = (key, self._build_kernel(defer=key[-1]))
+        return cached[1]
+
+    def _build_kernel(self, defer: bool) -> Kernel:
         p = self.params
         store = ("evaluation", "listening", "always").index(p.store_during)
         self._ended = np.zeros(self.n + 1, np.int64)
-        kernel = self.lists.step_kernel(self.phase, self.deadline, store, self.ids,
-                                         self.fitness, self.genomes,
-                                         p.listening_steps, self._ended)  # fmt: skip
-        self._quiet = (p, kernel)
-        return kernel
+        self._log = None
+        quiet = self.lists.step_kernel(self.phase, self.deadline, store, self.ids,
+                                        self.fitness, self.genomes,
+                                        p.listening_steps, self._ended)  # fmt: skip
+        pieces = self._birth_kernels() if defer else None
+        if pieces is None:
+            return quiet
+        return Kernel(_medea_step, (*quiet.args, *self._birth_args(*pieces)))
 
-    def kernel_events(self, step) -> StrategyEvents:
-        """The evaluations that ended at `step` in the step kernel (their
-        robots now listen)."""
+    def _birth_kernels(self) -> tuple[Kernel, Kernel, Kernel] | None:
+        """The selection's, variation's and controller's kernels when a
+        birth at the end of a listening phase can be compiled too (no
+        lineage histories), else None."""
+        p = self.params
+        if p.listening_steps <= 0 or p.history_probability > 0:
+            return None
+        if self.genomes.dtype != np.float64:
+            return None
+        pieces = (self.selection.select_kernel(), self.variation.mutate_kernel(),
+                  self.controller.load_kernel())  # fmt: skip
+        return None if any(k is None for k in pieces) else pieces
+
+    def _birth_args(self, select: Kernel, mutate: Kernel, load: Kernel) -> tuple:
+        """The arrays `_medea_step` records its events in, and the rest."""
+        p, n = self.params, self.n
+        rows = _event_rows(n)  # a call with more events ends early (then Python)
+        self._log = np.zeros(2, np.int64)  # evaluations, births recorded
+        self._ev = np.zeros((rows, 4), np.int64)  # robot, generation, genome, step
+        self._ev_fitness = np.zeros(rows)
+        self._bo = np.zeros((rows, 4), np.int64)  # robot, genome, parent, step
+        self._bo_fitness = np.zeros(rows)  # the parent entry's fitness
+        self._bo_genomes = np.zeros((rows, self.genomes.shape[1]))
+        self._bo_selections = np.zeros((rows, len(SELECTION_COLUMNS)), np.int64)
+        self._children = np.zeros_like(self.genomes)  # scratch
+        lists = self.lists
+        return (
+            lists.aside, self.last_fitness, self.generation, self.active,
+            bool(p.self_insemination), p.evaluation_steps, p.evaluation_jitter,
+            self.rng, self.run.genome_counter, self._log, self._ev,
+            self._ev_fitness, self._bo, self._bo_fitness, self._bo_genomes,
+            self._bo_selections, self._children, select, mutate, load,
+        )  # fmt: skip
+
+    def kernel_events(self, step) -> list[tuple[int, StrategyEvents]]:
+        """What the step kernel did up to `step`: evaluations that ended
+        (those robots now listen) and births, by step."""
+        out: dict[int, dict] = {}
         m = int(self._ended[0])
-        ended = self._ended[1 : m + 1].copy()
-        self._ended[0] = 0
-        evaluations = self._end_evaluations(step, ended)
+        if m:  # the kernel without births: evaluations at `step`
+            ended = self._ended[1 : m + 1].copy()
+            self._ended[0] = 0
+            out[step] = {"evaluations": self._end_evaluations(step, ended)}
+        if self._log is not None and (self._log[0] or self._log[1]):
+            self._drain(out)
+        if not out:
+            return []
+        self.generations_completed = int(self.generation.min())
         self._next_due = int(self.deadline.min())
         self._set_masks()
-        return StrategyEvents(evaluations=evaluations)
+        self.lists.flush()
+        events = []
+        for t in sorted(out):
+            births, ended = out[t].get("births"), out[t].get("evaluations")
+            loaded = births.robots if births is not None else None
+            events.append(
+                (t, StrategyEvents(births=births, evaluations=ended, loaded=loaded))
+            )
+        return events
+
+    def _drain(self, out: dict[int, dict]) -> None:
+        """The events `_medea_step` recorded, into `out` by step."""
+        ne, nb = int(self._log[0]), int(self._log[1])
+        self._log[:] = 0
+        ev, fit = self._ev[:ne], self._ev_fitness[:ne]
+        for t, a, b in _runs(ev[:, 3]):
+            out.setdefault(t, {})["evaluations"] = Evaluations(
+                ev[a:b, 0].copy(), ev[a:b, 1].copy(), ev[a:b, 2].copy(),
+                fit[a:b].copy(), t,
+            )  # fmt: skip
+        bo = self._bo[:nb]
+        genomes = self._bo_genomes[:nb].copy()
+        for t, a, b in _runs(bo[:, 3]):
+            out.setdefault(t, {})["births"] = Births(
+                bo[a:b, 1].copy(), bo[a:b, 0].copy(),
+                tuple((p,) for p in bo[a:b, 2].tolist()), tuple(genomes[a:b]), t,
+                parent_fitness=self._bo_fitness[a:b].copy(),
+            )  # fmt: skip
+        if nb:
+            self._record_selections(
+                [tuple(row) for row in self._bo_selections[:nb].tolist()]
+            )
 
     def _transitions(self, step, due) -> StrategyEvents:
         was_evaluating = self.phase[due] == EVALUATING
@@ -456,7 +547,7 @@ class EmbodiedEvolution(Strategy):
         for child, (parent, _, f) in zip(ids.tolist(), parents, strict=True):
             h[child] = np.append(h[parent], f)
         if len(h) > 4 * self.n + 64:  # keep what robots carry or may select
-            self.lists.flush(self.genomes)
+            self.lists.flush()
             live = set(self.ids.tolist()) | set(self.lists.genome)
             for extra in self.lists.extra:
                 live |= set(extra)
@@ -501,3 +592,171 @@ class Medea(EmbodiedEvolution):
 @hookimpl
 def swarmkit_register_components():
     return [VanillaEE, TwoPhaseMedea, Medea]
+
+
+@numba.njit(cache=True)
+def _medea_step(step, rewards, senders, receivers, phase, deadline, store, listening,
+                ended, ids, fitness, sender, gid, fit, fill, count, capacity, pending,
+                added, added_rows, added_genomes, genomes, aside, last_fitness,
+                generation, active, self_insemination, evaluation_steps, jitter, rng,
+                counter, log, ev, ev_fitness, bo, bo_fitness, bo_genomes,
+                bo_selections, children, select, select_args, mutate, mutate_args,
+                load, load_args):  # fmt: skip
+    """Two-phase mEDEA's step kernel when the run defers events
+    (`EmbodiedEvolution.step_kernel`): the quiet delivery
+    (`deliver_quietly`), then, as `_transitions` and `_reproduce`, the
+    evaluations that end (recorded in `ev`, the robots listen) and the
+    births at the end of listening phases: every selection first (from
+    the lists as they are), then, robot by robot, the mutation, the new
+    genome id, the next deadline and the controller's load (recorded in
+    `bo`). Returns 1, or 0 having written nothing: a birth is left to
+    Python when the robot's list is not all in its slots, is empty, or
+    holds a genome that is neither a robot's current one nor among the
+    entries added since the last `flush`; and a step whose events would
+    overfill the record."""
+    n = deadline.shape[0]
+    ends = 0
+    births = 0
+    for r in range(n):
+        if deadline[r] > step:
+            continue
+        if phase[r] == 0:
+            if listening <= 0:
+                return 0
+            ends += 1
+            continue
+        if phase[r] != 1 or aside[r] or fill[r] + self_insemination == 0:
+            return 0
+        for k in range(fill[r]):
+            if (
+                ids[sender[r, k]] != gid[r, k]
+                and _added(added, added_rows, gid[r, k]) < 0
+            ):
+                return 0
+        births += 1
+    if log[0] + ends > ev.shape[0] or log[1] + births > bo.shape[0]:
+        return 0
+    if not deliver_quietly(rewards, senders, receivers, phase, store, ids, fitness,
+                           sender, gid, fit, fill, count, capacity, pending, added,
+                           added_rows, added_genomes, genomes):  # fmt: skip
+        return 0
+    if ends + births == 0:
+        return 1
+    born = np.empty(births, np.int64)
+    b = 0
+    for r in range(n):  # listening robots at their deadline, before it moves
+        if deadline[r] <= step and phase[r] == 1:
+            born[b] = r
+            b += 1
+    for r in range(n):  # `_end_evaluations`, then the robot listens
+        if deadline[r] <= step and phase[r] == 0:
+            e = log[0]
+            ev[e, 0] = r
+            ev[e, 1] = generation[r]
+            ev[e, 2] = ids[r]
+            ev[e, 3] = step
+            ev_fitness[e] = fitness[r]
+            log[0] = e + 1
+            last_fitness[r] = fitness[r]
+            generation[r] += 1
+            phase[r] = 1
+            deadline[r] = step + listening
+            active[r] = False
+    if births == 0:
+        return 1
+    # the births (the kernels of the selection, variation and controller
+    # are called here, not from a helper: a function passed on as a value
+    # would keep numba from caching the fused call)
+    order = np.empty(sender.shape[1], np.int64)
+    values = np.empty(sender.shape[1] + 1)
+    first = log[1]
+    for j in range(born.shape[0]):  # the selections (`_reproduce`'s first loop)
+        r = born[j]
+        m = _by_sender(sender, fill, r, order)
+        for i in range(m):
+            values[i] = fit[r, order[i]]
+        if self_insemination:
+            values[m] = last_fitness[r]
+        size = m + self_insemination
+        pick, entrants = select(values, size, *select_args)
+        if pick < m:
+            k = order[pick]
+            parent = gid[r, k]
+            if ids[sender[r, k]] == parent:
+                children[j] = genomes[sender[r, k]]
+            else:  # the sender has a newer genome: the copy made on adding
+                children[j] = added_genomes[_added(added, added_rows, parent)]
+        else:
+            parent = ids[r]
+            children[j] = genomes[r]
+        b = first + j
+        bo[b, 0] = r
+        bo[b, 2] = parent
+        bo[b, 3] = step
+        bo_fitness[b] = values[pick]
+        bo_selections[b, 0] = step
+        bo_selections[b, 1] = r
+        bo_selections[b, 2] = generation[r]
+        bo_selections[b, 3] = size
+        bo_selections[b, 4] = entrants
+    for j in range(born.shape[0]):  # the lists are emptied (`LocalLists.clear`)
+        r = born[j]
+        for k in range(fill[r]):
+            sender[r, k] = -1
+            gid[r, k] = -1
+        fill[r] = 0
+        count[r] = 0
+    for j in range(born.shape[0]):
+        mutate(children[j], *mutate_args)
+    for j in range(born.shape[0]):
+        r = born[j]
+        b = first + j
+        genomes[r] = children[j]
+        bo_genomes[b] = children[j]
+        ids[r] = counter[0]
+        bo[b, 1] = counter[0]
+        counter[0] += 1
+        deadline[r] = step + max(1, evaluation_steps - rng.integers(0, jitter + 1))
+        phase[r] = 0
+        fitness[r] = 0.0
+        active[r] = True
+        load(r, genomes[r], *load_args)
+    log[1] = first + born.shape[0]
+    return 1
+
+
+@numba.njit(cache=True)
+def _added(added, added_rows, g):
+    """The row of genome g among the entries added since `flush`, or -1."""
+    for a in range(added[0]):
+        if added_rows[a, 0] == g:
+            return a
+    return -1
+
+
+def _event_rows(n: int) -> int:
+    """Rows of each record of `_medea_step`'s events (a few per robot)."""
+    return 2 * n + 64
+
+
+def _runs(steps: np.ndarray):
+    """(step, start, end) of each run of equal values in `steps`."""
+    start = 0
+    for i in range(1, len(steps) + 1):
+        if i == len(steps) or steps[i] != steps[start]:
+            yield int(steps[start]), start, i
+            start = i
+
+
+@numba.njit(cache=True)
+def _by_sender(sender, fill, r, order):
+    """Robot r's slots in sender order (`LocalLists._current`), into
+    `order`; returns their number."""
+    m = fill[r]
+    for k in range(m):
+        j = k
+        while j > 0 and sender[r, order[j - 1]] > sender[r, k]:
+            order[j] = order[j - 1]
+            j -= 1
+        order[j] = k
+    return m

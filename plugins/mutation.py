@@ -10,9 +10,10 @@ from __future__ import annotations
 from typing import Literal
 
 import attrs
+import numba
 import numpy as np
 
-from swarmkit import Variation, at_least, hookimpl, param
+from swarmkit import Kernel, Variation, at_least, hookimpl, param
 
 
 @attrs.frozen
@@ -59,6 +60,27 @@ class Gaussian(Variation):
         if self.params.boundary == "clip":
             return np.clip(child, lo, hi)
         return child
+
+    def mutate_kernel(self) -> Kernel:
+        """`mutate` of one genome, in place, with the same draws."""
+        p = self.params
+        boundary = ("reflect", "clip", "none").index(p.boundary)
+        return Kernel(_mutate_one, (self.rng, p.sigma, *p.bounds, boundary))
+
+
+@numba.njit(cache=True)
+def _mutate_one(genome, rng, sigma, lo, hi, boundary):
+    """genome + N(0, sigma^2) per gene, then reflected (0), clipped (1) or
+    left (2), value for value as `Gaussian.mutate` and `reflect`."""
+    span = hi - lo
+    for i in range(genome.shape[0]):
+        w = genome[i] + rng.normal(0.0, sigma)
+        if boundary == 0:
+            o = np.mod(w - lo, 2 * span)
+            w = lo + o if o <= span else hi - (o - span)
+        elif boundary == 1:
+            w = min(max(w, lo), hi)
+        genome[i] = w
 
 
 @hookimpl

@@ -98,6 +98,10 @@ class RecurrentPerceptron(Controller):
         self.weights[robots] = w.transpose(0, 2, 1)
         self._prev[robots] = 0.0
 
+    def load_kernel(self) -> Kernel:
+        """`load` of one robot: its weights and its recurrent outputs."""
+        return Kernel(_load_robot, (self.weights, self._prev))
+
     def forward(self, inputs: np.ndarray) -> np.ndarray:
         _forward(inputs, self._out, *self.kernel(None).args)
         return self._out
@@ -105,6 +109,16 @@ class RecurrentPerceptron(Controller):
     def kernel(self, world) -> Kernel:
         p = self.params
         return Kernel(_forward_robot, (p.bias, p.recurrent, self._prev, self.weights))
+
+
+@numba.njit(cache=True)
+def _load_robot(r, genome, weights, prev):
+    """Robot r's weights from its genome (inputs-major, as `load`)."""
+    n_out, n_in = weights.shape[1], weights.shape[2]
+    for i in range(n_in):
+        for j in range(n_out):
+            weights[r, j, i] = genome[i * n_out + j]
+    prev[r, :] = 0.0
 
 
 @numba.njit(cache=True)

@@ -23,9 +23,10 @@ import math
 from typing import Literal
 
 import attrs
+import numba
 import numpy as np
 
-from swarmkit import NoParams, Selection, between, hookimpl, param
+from swarmkit import Kernel, NoParams, Selection, between, hookimpl, param
 
 #: theta * |l| within this of an integer counts as that integer (0.29 * 100
 #: is 28.999999999999996 in floating point) for "ceil" and "round"
@@ -79,6 +80,37 @@ class Tournament(Selection):
         """The tournament's size for a list of n."""
         return tournament_size(self.params.pressure, n, self.params.rounding)
 
+    def select_kernel(self) -> Kernel:
+        """`select` and `entrants` in compiled code, with the same draws."""
+        rounding = ("floor", "ceil", "round").index(self.params.rounding)
+        return Kernel(_tournament, (self.rng, float(self.params.pressure), rounding))
+
+
+@numba.njit(cache=True)
+def _tournament(fitness, m, rng, pressure, rounding):
+    """(`Tournament.select`, `entrants`) of fitness[:m]: the first of the
+    largest (a NaN first, as np.argmax) among the first `size` of a
+    permutation."""
+    x = pressure * m
+    if rounding == 0:
+        size = int(x)
+    elif rounding == 1:
+        size = math.ceil(x - _EPS)
+    else:
+        size = math.floor(x + 0.5 + _EPS)
+    size = min(m, max(1, size))
+    if m == 1:
+        return 0, size
+    order = rng.permutation(m)
+    best = order[0]
+    for j in range(1, size):
+        if np.isnan(fitness[best]):
+            break
+        e = order[j]
+        if np.isnan(fitness[e]) or fitness[e] > fitness[best]:
+            best = e
+    return best, size
+
 
 class Best(Selection):
     """The fittest entry; ties broken uniformly at random."""
@@ -103,6 +135,16 @@ class Random(Selection):
     def entrants(self, n: int) -> int:
         """One: the pick ignores fitness."""
         return 1
+
+    def select_kernel(self) -> Kernel:
+        """`select` and `entrants` in compiled code, with the same draw."""
+        return Kernel(_random_pick, (self.rng,))
+
+
+@numba.njit(cache=True)
+def _random_pick(fitness, m, rng):
+    """(`Random.select`, 1) of fitness[:m]."""
+    return rng.integers(0, m), 1
 
 
 @attrs.frozen

@@ -260,6 +260,14 @@ class Controller(Component):
         """Install `genomes[i]` as the controller of robot `robots[i]`."""
         raise NotImplementedError
 
+    def load_kernel(self) -> Kernel | None:
+        """`load` of one robot in compiled code, for a strategy's step
+        kernel that gives birth (`Strategy.step_kernel`):
+        ``function(robot, genome, *args)`` does what ``load([robot],
+        genome[None])`` does (`genome` a 1-D float64 array). None (the
+        default): births need Python."""
+        return None
+
     def forward(self, inputs: np.ndarray) -> np.ndarray:
         """One control step for every robot."""
         raise NotImplementedError
@@ -315,6 +323,15 @@ class Selection(Component):
         The default, `n`, suits operators that look at every entry."""
         return n
 
+    def select_kernel(self) -> Kernel | None:
+        """`select` in compiled code, for a strategy's step kernel that
+        gives birth (`Strategy.step_kernel`): ``function(fitness, m,
+        *args)`` returns ``(select(fitness[:m]), entrants(m))``, drawing
+        what `select` draws from the same generator (numba's
+        `np.random.Generator` methods draw as NumPy's do). None (the
+        default): births need Python."""
+        return None
+
 
 class Variation(Component):
     """Produces offspring genomes from parent genomes."""
@@ -324,6 +341,15 @@ class Variation(Component):
     def mutate(self, genomes: np.ndarray) -> np.ndarray:
         """Return mutated copies of the `(k, L)` parent genomes."""
         raise NotImplementedError
+
+    def mutate_kernel(self) -> Kernel | None:
+        """`mutate` of one genome in compiled code, for a strategy's step
+        kernel that gives birth (`Strategy.step_kernel`):
+        ``function(genome, *args)`` changes the 1-D float64 `genome` in
+        place into what ``mutate(genome[None])[0]`` returns, with the same
+        draws (genome after genome, as `mutate` of several rows draws).
+        None (the default): births need Python."""
+        return None
 
 
 class Task(Component):
@@ -494,23 +520,29 @@ class Strategy(Component):
         rewards, senders, receivers, *args)`` does what `step(step,
         rewards, senders, receivers)` does and returns
 
-        - 1 (or True) when that step has no events (no births, evaluations
-          or loads; `active` unchanged): the next step follows in the call;
-        - `STEP_EVENTS` (2) when it has: the call ends after this step and
-          the engine emits what `kernel_events(step)` returns, as it would
-          emit `step`'s events (the observers see the world of that step);
+        - 1 (or True) when the step is done and the next may follow in the
+          call: a step without events (no births, evaluations or loads;
+          `active` unchanged), or, when the run defers events
+          (`Run.defer_events`), one whose events it recorded, `active`
+          updated in place (robots that start or stop evaluating move or
+          stand still from the next step on);
+        - `STEP_EVENTS` (2) when the step is done, had events it recorded,
+          and the run does not defer them: the call ends after this step;
         - 0 (or False) having changed nothing: the engine calls `step`.
 
-        Asked at the start of fused steps and again after each step that
-        ran in Python or had events (return the same object while nothing
-        changed); None (the default) means every step needs `step`."""
+        After every call the engine emits what `kernel_events` returns, as
+        it would emit `step`'s events. The kernel is asked for at the
+        start of fused steps and again after each step that ran in Python
+        or had events (return the same object while nothing changed); None
+        (the default) means every step needs `step`."""
         return None
 
-    def kernel_events(self, step: int) -> StrategyEvents:
-        """The events of a step the step kernel did and returned
-        `STEP_EVENTS` for (bring the Python side, such as `active`, up to
-        date here). Only called after such a step."""
-        raise NotImplementedError
+    def kernel_events(self, step: int) -> list[tuple[int, StrategyEvents]]:
+        """The events the step kernel recorded since the last call, as
+        (step, events) in step order; `step` is the last step the call did.
+        Bring the Python side (masks, counters) up to date here. The
+        default: none."""
+        return []
 
     def sample(self) -> dict[str, float]:
         """Strategy measures logged with every sample (name -> value).

@@ -8,6 +8,7 @@ or displays — the HDF5 store and the progress bar are observers.
 
 from __future__ import annotations
 
+import os
 import time
 import zlib
 from collections.abc import Iterable
@@ -89,7 +90,15 @@ class Run:
         self.genomes_born = 0
         self.status = "created"
         self.pm = scenario.registry.pm
-        self._next_id = 0
+        #: the next genome id, as a (1,) int64 array a step kernel that
+        #: gives birth takes its ids from (and advances)
+        self.genome_counter = np.zeros(1, np.int64)
+        #: whether a strategy's step kernel may do steps with births and
+        #: evaluations and go on, its events emitted after the call, each
+        #: with `step` at its step but the world some steps later: set when
+        #: fused steps start, true when every observer of those events
+        #: accepts that (see `Strategy.step_kernel`)
+        self.defer_events = False
         self._observers = list(observers)
         setup = scenario.setup
         self.body = setup.robot.params
@@ -140,8 +149,9 @@ class Run:
 
     def new_genome_ids(self, k: int) -> np.ndarray:
         """`k` fresh run-unique genome ids (int64)."""
-        ids = np.arange(self._next_id, self._next_id + k, dtype=np.int64)
-        self._next_id += k
+        first = int(self.genome_counter[0])
+        ids = np.arange(first, first + k, dtype=np.int64)
+        self.genome_counter[0] = first + k
         return ids
 
     # -- set-up ---------------------------------------------------------------
@@ -235,7 +245,7 @@ class Run:
         """
         engine = {
             "step": self.step,
-            "next_id": self._next_id,
+            "next_id": int(self.genome_counter[0]),
             "genomes_born": self.genomes_born,
             "wall_time": float(self.wall_time),
             "schedule_applied": dict(self._schedule_applied),
@@ -273,7 +283,7 @@ class Run:
         for role, component in self.components.items():
             self._guard(role, component.restore_state, saved[role])
         self.step = int(engine["step"])
-        self._next_id = int(engine["next_id"])
+        self.genome_counter[0] = int(engine["next_id"])
         self.genomes_born = int(engine["genomes_born"])
         self._wall_before = float(engine["wall_time"])
         self.wall_time = self._wall_before
@@ -364,6 +374,23 @@ class Run:
         except Exception as exc:
             raise ComponentFailed(self._labels.get(role, role), exc, role) from exc
 
+    def _events_deferrable(self, by_generation: bool) -> bool:
+        """Whether fused steps may record births and evaluations and emit
+        them after the call (`defer_events`): every observer of them
+        accepts that (`accepts_deferred_events`), no component listens
+        to evaluations, no change waits for a generation count, and
+        ``SWARMKIT_DEFER_EVENTS`` is not 0."""
+        if os.environ.get("SWARMKIT_DEFER_EVENTS", "") == "0":
+            return False
+        if self._listeners or by_generation:
+            return False
+        hooks = (self.pm.hook.swarmkit_births, self.pm.hook.swarmkit_evaluations)
+        return all(
+            getattr(impl.plugin, "accepts_deferred_events", False)
+            for hook in hooks
+            for impl in hook.get_hookimpls()
+        )
+
     def _emit(self, events: StrategyEvents) -> None:
         if events.births is not None and len(events.births.ids):
             self.genomes_born += len(events.births.ids)
@@ -448,6 +475,7 @@ class Run:
         # the engine acts (sample, change, call, checkpoint) ends a call
         fused = None
         if not respawn and steps_enabled(self.steps - self.step):
+            self.defer_events = self._events_deferrable(by_generation)
             fused = FusedSteps(world, control, task, comm, strategy, self._labels)
             per_call = steps_per_call(self.n_robots)
         t0 = time.perf_counter() - self._wall_before
@@ -464,22 +492,27 @@ class Run:
                     world.respawn_items()
                 active = strategy.active  # inactive robots stand still
                 moved = False  # the pass and move of step t + 1 are done
+                # the mask the sample counts is the one its step began with
+                sample_at = min(self.steps, (t // sample_every + 1) * sample_every)
+                if t + 1 == sample_at:
+                    sampled = active.copy()
                 if fused is not None and fused.ready:
-                    stop = min(self.steps, next_checkpoint, next_change, next_call,
-                               (t // sample_every + 1) * sample_every)  # fmt: skip
+                    stop = min(sample_at, next_checkpoint, next_change, next_call)
                     k = min(int(stop) - t, per_call)
                     role = "fused"
-                    q, rewards = fused.run(t, k, active)
+                    # a sampled step runs alone: a kernel may change `active`
+                    # in place, and the sample counts the mask it began with
+                    if k > 1 and t + k == sample_at:
+                        k -= 1
+                    q, moved, rewards, events = fused.run(t, k, active)
                     t += q
-                    if isinstance(rewards, StrategyEvents):  # step t's events
-                        self.step = t
+                    if events:  # each at its step (the world is at step t)
                         role = "observers"
-                        self._emit(rewards)
+                        for self.step, ev in events:
+                            self._emit(ev)
+                        self.step = t
                         role = "fused"
                         fused.after_step()
-                        rewards = None
-                    else:
-                        moved = q < k
                 if moved or fused is None or not fused.ready:
                     if not moved:
                         role = "control"  # sensing, control, actuation
@@ -510,7 +543,7 @@ class Run:
                 role = "observers"
                 if t % sample_every == 0 or t == self.steps:
                     self.wall_time = time.perf_counter() - t0
-                    self._sample(active)
+                    self._sample(sampled)
                 if t >= next_change or (
                     by_generation and strategy.generations_completed != generations
                 ):  # after the sample: it describes the step just taken

@@ -67,7 +67,11 @@ def swarmkit_births(run, births):
         genomes, step); founders are reported with no parents before
         `swarmkit_run_start`.
 
-    Fires once per step in which at least one genome was born.
+    Fires once per step in which at least one genome was born, with
+    `run.step` at that step. An observer whose class sets
+    `accepts_deferred_events = True` (it records what the event carries
+    and reads nothing else of the run) may get it after the fused call
+    that did the step, the world some steps on (`Run.defer_events`).
     """
 
 
@@ -79,7 +83,9 @@ def swarmkit_evaluations(run, evaluations):
     :param evaluations: a `swarmkit.components.Evaluations` (robots, their
         0-based generation, genome ids, fitness, step).
 
-    Fires once per step in which at least one evaluation ended.
+    Fires once per step in which at least one evaluation ended, with
+    `run.step` at that step (later for an observer that accepts deferred
+    events: see `swarmkit_births`).
     """
 
 

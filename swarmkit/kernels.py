@@ -76,12 +76,30 @@ class Kernel:
     `before`, if given, is a `numba.njit` function called once per pass,
     before the first robot, as ``before(*before_args)``; the world casts
     every robot's rays there and has no per-robot `function`.
+
+    An item of `args` may itself be a `Kernel` (another component's: a
+    strategy's step kernel calls the selection's, say): `function` then
+    receives it as two arguments, the kernel's function and the tuple of
+    its args, and calls ``f(..., *f_args)``. The fused call passes the
+    callee's args one by one and its function by name (`call_args` gives
+    the same two for a direct call, at the cost of numba's dispatch).
     """
 
     function: Callable | None = None
     args: tuple = ()
     before: Callable | None = None
     before_args: tuple = ()
+
+    def call_args(self) -> tuple:
+        """`args` with each Kernel among them as (function, its args),
+        for calling `function` directly (tests, a Python fallback)."""
+        out: list = []
+        for a in self.args:
+            if isinstance(a, Kernel):
+                out += [a.function, a.call_args()]
+            else:
+                out.append(a)
+        return tuple(out)
 
 
 @attrs.frozen
@@ -106,6 +124,8 @@ def compose(stages: list[Stage]) -> tuple[Callable, tuple]:
 
 #: the whole-swarm stages of fused steps (`compose_steps`), in step order
 SWARM_STAGES = ("move", "task", "communication", "strategy")
+#: how many arguments come before a swarm stage's args (see `swarmkit.steps`)
+SWARM_HEADS = {"move": 1, "task": 2, "communication": 0, "strategy": 4}
 
 
 def compose_steps(stages: list[Stage]) -> tuple[Callable, tuple]:
@@ -150,7 +170,10 @@ def _layout(stages: list[Stage]) -> tuple[tuple, tuple]:
     index: dict[int, int] = {}
     args: list = []
 
-    def number(value) -> int:
+    def number(value):
+        """An argument's number; for a Kernel, (its function, its numbers)."""
+        if isinstance(value, Kernel):
+            return (value.function, tuple(number(a) for a in value.args))
         if isinstance(value, np.ndarray) and id(value) in index:
             return index[id(value)]
         args.append(value)
@@ -166,6 +189,74 @@ def _layout(stages: list[Stage]) -> tuple[tuple, tuple]:
     return layout, tuple(args)
 
 
+def _arguments(own: tuple, prefix: str = "", tuples: list | None = None
+               ) -> tuple[list[str], dict[int, Callable]]:  # fmt: skip
+    """The call's argument expressions for a stage's layout `own` (``a3``
+    for an argument; for a kernel among the args, the tuple of its args,
+    ``(a4, a5, )``), and, by its position among the function's parameters
+    after the head, the function of each such kernel (bound into a copy of
+    the stage's function by `bind`: a function passed as a value would
+    stop numba from caching the fused call)."""
+    out: list[str] = []
+    bound: dict[int, Callable] = {}
+    for item in own:
+        if isinstance(item, tuple):
+            fn, numbers = item
+            inner, deeper = _arguments(numbers)
+            if deeper:
+                raise ValueError("a kernel that another kernel calls takes no kernels")
+            bound[len(out) + len(bound)] = fn
+            packed = "(" + "".join(f"{x}, " for x in inner) + ")"
+            if tuples is not None:  # packed once per call, before the steps
+                name = f"{prefix}_{len(tuples)}"
+                tuples.append(f"{name} = {packed}")
+                packed = name
+            out.append(packed)
+        else:
+            out.append(f"a{item}")
+    return out, bound
+
+
+def bind(fn: Callable, head: int, bound: dict[int, Callable]) -> Callable:
+    """A compiled copy of the numba function `fn` whose parameters at
+    `head` + each key of `bound` (each the function of a kernel `fn`
+    takes) are gone, every use of them calling that key's function
+    instead; written to the cache folder like a composed pass (so numba
+    caches it), from `fn`'s source and its module's globals."""
+    import ast
+    import textwrap
+
+    py = getattr(fn, "py_func", fn)
+    params = list(inspect.signature(py).parameters)
+    renamed = {params[head + j]: f"_callee{j}" for j in bound}
+    tree = ast.parse(textwrap.dedent(inspect.getsource(py)))
+    node = tree.body[0]
+    node.decorator_list = []
+    node.args.args = [a for a in node.args.args if a.arg not in renamed]
+
+    class Rename(ast.NodeTransformer):
+        def visit_Name(self, n):  # noqa: N802 (ast's naming)
+            if n.id in renamed:
+                n.id = renamed[n.id]
+            return n
+
+    node = Rename().visit(node)
+    module, _ = _where(fn)
+    callees = {f"_callee{j}": f for j, f in bound.items()}
+    where = [_where(f) for f in callees.values()]
+    if module is None or any(m is None for m, _ in where):
+        raise ValueError(f"{py.__qualname__} and the kernels it calls must be "
+                         "numba functions defined at module level")  # fmt: skip
+    used = sorted(n for n in py.__code__.co_names if n in py.__globals__)
+    lines = ['"""A kernel with its callees bound, by swarmkit.kernels.bind."""',
+             "import numba"]  # fmt: skip
+    lines += [f"from {module} import {n}" for n in used]
+    lines += [f"from {m} import {q} as {name}"
+              for name, (m, q) in zip(callees, where, strict=True)]  # fmt: skip
+    source = "\n".join(lines) + "\n\n\n@numba.njit(cache=True)\n" + ast.unparse(node)
+    return getattr(_load(source + "\n", {"fn": fn, **callees}), node.name)
+
+
 def _source(stages: list[Stage], layout: tuple, n_args: int, steps: bool):
     """The source of the composed function (the kernels inlined) and of the
     same function calling them, their entry name and the names they use.
@@ -177,16 +268,26 @@ def _source(stages: list[Stage], layout: tuple, n_args: int, steps: bool):
     before: list[str] = []
     calls: list[tuple[str, str]] = []  # (kernel name, its arguments)
     swarm: dict[str, tuple[str, str]] = {}  # kind -> (name, its arguments)
+    packs: list[str] = []  # the args tuples of kernels that kernels call
     for k, (stage, (own, pre)) in enumerate(zip(stages, layout, strict=True)):
         if stage.kernel.before is not None:
             names[f"b{k}"] = stage.kernel.before
-            before.append(f"b{k}({', '.join(f'a{m}' for m in pre)})")
+            given, bound = _arguments(pre)
+            if bound:
+                raise ValueError("a `before` function takes no kernels")
+            before.append(f"b{k}({', '.join(given)})")
         if stage.kernel.function is None:
             continue
+        given, bound = _arguments(own, f"p{k}", packs)
         if stage.kind in SWARM_STAGES:  # once per step: called, not inlined
-            names[f"s{k}"] = stage.kernel.function
-            swarm[stage.kind] = (f"s{k}", "".join(f", a{m}" for m in own))
+            fn = stage.kernel.function
+            if bound:
+                fn = bind(fn, SWARM_HEADS[stage.kind], bound)
+            names[f"s{k}"] = fn
+            swarm[stage.kind] = (f"s{k}", "".join(f", {x}" for x in given))
             continue
+        if bound:
+            raise ValueError("only a step kernel may take kernels among its args")
         names[f"k{k}"] = stage.kernel.function
         a, b = stage.columns
         head = {
@@ -195,7 +296,7 @@ def _source(stages: list[Stage], layout: tuple, n_args: int, steps: bool):
             "controller": ["i", "inputs[i]", "outputs[i]"],
             "actuator": ["i", f"outputs[i, {a}:{b}]"],
         }[stage.kind]
-        calls.append((f"k{k}", ", ".join(head + [f"a{m}" for m in own])))
+        calls.append((f"k{k}", ", ".join(head + given)))
     params = ["n", "inputs", "outputs", *(f"a{m}" for m in range(n_args))]
     entry = "fused_steps" if steps else "fused_pass"
 
@@ -214,7 +315,8 @@ def _source(stages: list[Stage], layout: tuple, n_args: int, steps: bool):
             )
         (move, m_args), (task, t_args) = swarm["move"], swarm["task"]
         (comm, c_args), (strategy, s_args) = swarm["communication"], swarm["strategy"]
-        lines = ["    for q in range(k):", *one_pass(prefix, "        ")]
+        lines = [*(f"    {x}" for x in packs), "    for q in range(k):",
+                 *one_pass(prefix, "        ")]  # fmt: skip
         lines += [
             f"        {move}(active{m_args})",
             f"        if not {task}(active, rewards{t_args}):",

@@ -209,8 +209,9 @@ class StatefulState:
 def restore_into(current: Any, saved: Any, where: str) -> Any:
     """Return `saved` put into `current` (in place where the types match).
 
-    Arrays of the same shape and dtype are copied into the live array, dicts
-    and lists are refilled, generators get their saved bit-generator state,
+    Arrays of the same shape and dtype are copied into the live array (so
+    is a list of equal rows saved where the live object is now one array),
+    dicts and lists are refilled, generators get their saved bit-generator state,
     and stateful objects their `restore_state(tree)`; anything else is replaced.
     """
     if isinstance(saved, StatefulState):
@@ -231,6 +232,11 @@ def restore_into(current: Any, saved: Any, where: str) -> Any:
             current[...] = saved
             return current
         return saved
+    if isinstance(saved, list) and isinstance(current, np.ndarray) and saved:
+        rows = _as_array(saved)  # a list of rows saved before they became one array
+        if rows is not None and rows.shape == current.shape:
+            current[...] = rows
+            return current
     if isinstance(saved, np.random.Generator):
         if isinstance(current, np.random.Generator) and type(
             current.bit_generator
@@ -267,6 +273,16 @@ def restore_into(current: Any, saved: Any, where: str) -> Any:
             for i, v in enumerate(saved)
         )
     return saved
+
+
+def _as_array(rows: list) -> np.ndarray | None:
+    """`rows` (equal-length numeric arrays) as one array, else None."""
+    if not all(isinstance(r, np.ndarray) and r.dtype.kind in "fiub" for r in rows):
+        return None
+    try:
+        return np.stack(rows)
+    except ValueError:  # rows of different lengths
+        return None
 
 
 def default_restore(obj: Any, state: dict[str, Any], label: str) -> None:

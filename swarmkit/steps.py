@@ -16,12 +16,14 @@ to actuation), the world's move (`World.move_kernel`), then
 - the communication's `kernel`: the step's (senders, receivers);
 - the strategy's `step_kernel`: the strategy's step when it is quiet.
 
-A strategy's step kernel may also do a step with events (an evaluation
-that ends, say) and say so (`swarmkit.components.STEP_EVENTS`): the call
-ends after that step and the engine emits the events the strategy
-recorded, so observers see them at their step, as from Python. A step
-kernel that declines (it returns False, having changed nothing) ends the
-call; the engine finishes that step in Python from there (the
+A strategy's step kernel may also do steps with events (evaluations that
+end, births) and record them: after the call the engine emits them, each
+at its step (`Strategy.kernel_events`). When every observer of those
+events accepts them late (`Run.defer_events`) a call runs on through
+them; otherwise the kernel ends the call at such a step
+(`swarmkit.components.STEP_EVENTS`), so observers see the world of the
+event's step, as from Python. A step kernel that declines (it returns
+False, having changed nothing) ends the call; the engine finishes that step in Python from there (the
 task's `step` or, if only the strategy declined, `Communication.pairs` and
 `Strategy.step` with the rewards the task's kernel wrote) and asks the
 task and the strategy for their kernels again, since a Python step may
@@ -138,31 +140,30 @@ class FusedSteps:
     def _head(self) -> tuple:
         return self.control.n, self.control.inputs, self.control.outputs
 
-    def run(self, t: int, k: int, active: np.ndarray) -> tuple[int, object]:
-        """Steps t + 1 ... t + k while they are quiet. Returns (q, more):
-        q steps ran whole, and `more` is
-
-        - a `StrategyEvents` when step t + q (the last that ran) had events
-          the strategy's kernel recorded (`Strategy.kernel_events`);
-        - else, if q < k, None when step t + q + 1 ran its pass and move
-          and its task step is left to Python, or the task's rewards when
-          only its pairs and strategy step are left;
-        - else None."""
+    def run(self, t: int, k: int, active: np.ndarray) -> tuple[int, bool, object, list]:
+        """Steps t + 1 ... t + k while they are quiet. Returns (q, partial,
+        rewards, events): q steps ran whole; if `partial`, step t + q + 1
+        ran its pass and move, and `rewards` is None when its task step is
+        left to Python, or the task's rewards when only its pairs and
+        strategy step are left; `events` are the (step, StrategyEvents)
+        the strategy's kernel recorded (`Strategy.kernel_events`)."""
         if self.control._stale():  # a component replaced an array
             self.control.refresh()
             self.refresh()
             if not self.ready:  # the pass and move from Python
                 self.control.run()
                 self.world.move(active)
-                return 0, None
+                return 0, True, None, []
         self.world.top_up()
         r = self._fn(k, t, active, *self._args)
         if r <= k:
-            return r, None
-        if r <= 2 * k:
-            return r - k - 1, self.rewards.copy()
-        q = r - 2 * k  # steps t + 1 ... t + q, the last with events
-        return q, self.strategy.kernel_events(t + q)
+            q, partial, rewards = r, r < k, None
+        elif r <= 2 * k:
+            q, partial, rewards = r - k - 1, True, self.rewards.copy()
+        else:  # steps t + 1 ... t + q, the last with events
+            q, partial, rewards = r - 2 * k, False, None
+        events = self.strategy.kernel_events(t + q) if q else []
+        return q, partial, rewards, events
 
 
 def _same(a: tuple[Kernel, ...], b: tuple[Kernel, ...]) -> bool:
@@ -170,12 +171,28 @@ def _same(a: tuple[Kernel, ...], b: tuple[Kernel, ...]) -> bool:
     for x, y in zip(a, b, strict=True):
         if x is y:
             continue
-        if x.function is not y.function or len(x.args) != len(y.args):
+        if x.function is not y.function or not _same_args(x.args, y.args):
             return False
-        for u, v in zip(x.args, y.args, strict=True):
-            if isinstance(u, np.ndarray) or isinstance(v, np.ndarray):
-                if u is not v:
-                    return False
-            elif type(u) is not type(v) or u != v:
+    return True
+
+
+def _same_args(a: tuple, b: tuple) -> bool:
+    """Arrays and other objects by identity, numbers and text by value,
+    tuples item by item."""
+    if len(a) != len(b):
+        return False
+    for u, v in zip(a, b, strict=True):
+        if type(u) is not type(v):
+            return False
+        if isinstance(u, tuple):
+            if not _same_args(u, v):
                 return False
+        elif isinstance(u, Kernel):
+            if u.function is not v.function or not _same_args(u.args, v.args):
+                return False
+        elif isinstance(u, (bool, int, float, str, np.number, np.bool_)):
+            if u != v:
+                return False
+        elif u is not v:
+            return False
     return True

@@ -360,3 +360,32 @@ def test_near_lists_and_grid_order_write_the_same_run_file(
     assert run.world._near_ids.shape[1] == geometry.NEAR_COLUMNS
     large = testing.datasets(testing.run_small(data, tmp_path / "l.h5").path)
     _assert_same(small, large)
+
+
+@numba.njit(cache=True)
+def _scaled(x, factor, offset):
+    return x * factor + offset
+
+
+@numba.njit(cache=True)
+def _calls_a_kernel(step, values, callee, callee_args):
+    total = 0.0
+    for v in values:
+        total += callee(v, *callee_args)
+    return total + step
+
+
+def test_a_kernel_among_the_args_is_bound_by_name():
+    """A step kernel may take another component's kernel: directly it
+    gets (function, args) from `call_args`; bound, the function is a
+    global of a cached copy and only its args are passed."""
+    from swarmkit.kernels import bind
+
+    inner = swarmkit.Kernel(_scaled, (2.0, 1.0))
+    outer = swarmkit.Kernel(_calls_a_kernel, (np.arange(3.0), inner))
+    assert outer.call_args()[1:] == (_scaled, (2.0, 1.0))
+    direct = _calls_a_kernel(5, *outer.call_args())
+    assert direct == 5 + (1 + 3 + 5)
+    bound = bind(_calls_a_kernel, 1, {1: _scaled})  # after `step`: values, callee
+    assert bound(5, np.arange(3.0), (2.0, 1.0)) == direct
+    assert "callee" not in bound.py_func.__code__.co_varnames

@@ -33,7 +33,9 @@ def same_lists(new: LocalLists, old: NxNLocalLists, n: int) -> None:
         want_gids, want_fitness, want_genomes = old.entries(r)
         assert gids == want_gids, r
         assert fitness == want_fitness, r
-        assert all(a is b for a, b in zip(genomes, want_genomes, strict=True))
+        assert all(
+            np.array_equal(a, b) for a, b in zip(genomes, want_genomes, strict=True)
+        )
     assert new.count.tolist() == old.count.tolist()
 
 

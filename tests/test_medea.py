@@ -35,7 +35,7 @@ def test_local_list_deduplicates_by_genome_id_latest_fitness_wins():
     entries = s.lists.as_dict(0)
     assert list(entries) == [int(s.ids[1])]
     assert entries[int(s.ids[1])][0] == 4.0  # the sender's current fitness
-    assert entries[int(s.ids[1])][1] is s.genomes[1]
+    assert np.array_equal(entries[int(s.ids[1])][1], s.genomes[1])  # a copy
 
 
 def test_self_insemination_and_list_emptied_each_generation():
@@ -152,12 +152,15 @@ def test_local_lists_keep_an_older_genome_of_the_same_sender():
     genomes = [np.zeros(2), np.ones(2), np.full(2, 2.0)]
     r, s = np.array([0, 0]), np.array([1, 1])  # robot 1 heard twice in one step
     lists.receive(r, s, np.array([11, 11]), np.array([1.0, 2.0]), genomes)
-    assert lists.as_dict(0) == {11: (2.0, genomes[1])}
+    (held,) = lists.as_dict(0).items()
+    assert held[0] == 11 and held[1][0] == 2.0
+    assert np.array_equal(held[1][1], genomes[1])
     newer = [genomes[0], np.full(2, 9.0), genomes[2]]
     lists.receive(np.array([0]), np.array([1]), np.array([12]), np.array([0.5]), newer)
     entries = lists.as_dict(0)
     assert set(entries) == {11, 12} and entries[11][0] == 2.0 and entries[12][0] == 0.5
-    assert entries[12][1] is newer[1] and entries[11][1] is genomes[1]
+    assert np.array_equal(entries[12][1], newer[1])
+    assert np.array_equal(entries[11][1], genomes[1])
     lists.clear(0)
     assert lists.as_dict(0) == {}
 

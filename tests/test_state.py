@@ -178,3 +178,15 @@ def test_an_array_reference_outside_its_buffer_is_refused(tmp_path):
         g["tree"] = np.frombuffer(json.dumps(body).encode(), np.uint8)
     with h5py.File(path, "r") as f, pytest.raises(RunFileError, match="outside"):
         read_tree(f["g"], "test")
+
+
+def test_rows_saved_as_a_list_go_into_the_live_array():
+    """A checkpoint from before a component kept its rows in one array
+    (mEDEA's genomes were a list of arrays) restores into that array in
+    place; rows that do not fit the live array replace it, as before."""
+    live = np.zeros((3, 2))
+    rows = [np.full(2, float(i)) for i in range(3)]
+    assert restore_into(live, rows, "test") is live
+    assert np.array_equal(live, [[0, 0], [1, 1], [2, 2]])
+    ragged = restore_into(np.zeros((2, 2)), [np.zeros(2), np.ones(3)], "test")
+    assert isinstance(ragged, list) and [len(r) for r in ragged] == [2, 3]

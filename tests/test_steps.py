@@ -44,10 +44,10 @@ class _Calls:
         run = steps_module.FusedSteps.run
 
         def counted(fused, t, k, active):
-            q, rewards = run(fused, t, k, active)
+            out = run(fused, t, k, active)
             self.calls += 1
-            self.quiet += q
-            return q, rewards
+            self.quiet += out[0]
+            return out
 
         monkeypatch.setattr(steps_module.FusedSteps, "run", counted)
 
@@ -281,7 +281,7 @@ def test_a_quiet_strategy_step_is_the_python_delivery_or_changes_nothing(
     sender changed genome, or a new entry finds no free slot or no room
     under the capacity)."""
     lists = LocalLists(n, capacity, slots=slots)
-    genomes = [np.full(2, float(r)) for r in range(n)]
+    genomes = np.array([np.full(2, float(r)) for r in range(n)])
     everyone = np.ones(n, bool)
     for s, r, g in history:
         s, r = s % n, r % n
@@ -394,7 +394,7 @@ def test_the_quiet_step_declines_when_its_record_of_added_entries_is_full():
     n = 3
     lists = LocalLists(n, capacity=10)
     lists._added_rows = np.zeros((1, 2), np.int64)  # room for one entry
-    genomes = [np.full(2, float(r)) for r in range(n)]
+    genomes = np.array([np.full(2, float(r)) for r in range(n)])
     phase = np.zeros(n, np.int8)  # everyone evaluates: sends and stores
     ids, fitness = np.array([10, 20, 30]), np.ones(n)
     deadline = np.full(n, 100, np.int64)
@@ -407,7 +407,8 @@ def test_the_quiet_step_declines_when_its_record_of_added_entries_is_full():
     assert lists._added[0] == 1 and lists.fill[2] == 1
     assert not step(2, np.zeros(n), two_new[0][1:], two_new[1][1:], *kernel.args)
     lists.flush()
-    assert list(lists.genome) == [10] and lists.genome[10] is genomes[0]
+    assert list(lists.genome) == [10]
+    assert np.array_equal(lists.genome[10], genomes[0])
     assert lists._added[0] == 0
     assert step(2, np.zeros(n), two_new[0][1:], two_new[1][1:], *kernel.args)
     lists.flush()
@@ -433,3 +434,76 @@ def test_an_arena_that_draws_its_own_points_places_items_from_python():
     assert run.task.step_kernel(run.world) is None
     plain = testing.build_run(_shipped("selection-pressure", 10))
     assert plain.task.step_kernel(plain.world) is not None
+
+
+class _Births:
+    """Sees every births event and the step the run says it is at, and
+    counts the robots born after the founders."""
+
+    def __init__(self, accepts: bool):
+        self.accepts_deferred_events = accepts
+        self.seen: list[tuple[int, int]] = []
+
+    @swarmkit.hookimpl
+    def swarmkit_births(self, run, births):
+        self.seen.append((births.step, run.step))
+        self.robots = getattr(self, "robots", -len(births.ids)) + len(births.ids)
+
+
+def _run_with(data, path, observer):
+    from swarmkit.engine import Run
+    from swarmkit.scenario import load_scenario
+    from swarmkit.store.writer import RunWriter
+
+    run = Run(load_scenario(data), observers=[RunWriter(path), observer])
+    run.execute()
+    return run
+
+
+@pytest.mark.parametrize("accepts", [True, False])
+def test_births_in_compiled_code_are_the_python_births(accepts, tmp_path, monkeypatch):
+    """With every observer of births accepting deferred events, two-phase
+    mEDEA gives birth inside fused calls and the events come after the
+    call, each at its step; an observer that does not accept them keeps
+    the calls ending at every event, so it sees the world of the event's
+    step. The file is the step-by-step loop's either way."""
+    monkeypatch.setenv("SWARMKIT_FUSED_STEPS", "1")
+    data = _shipped("selection-pressure", 3000)
+    from swarmkit_plugins import medea
+
+    in_python = []
+    reproduce = medea.EmbodiedEvolution._reproduce
+
+    def counted(strategy, step, robots):
+        in_python.extend(robots.tolist())
+        return reproduce(strategy, step, robots)
+
+    monkeypatch.setattr(medea.EmbodiedEvolution, "_reproduce", counted)
+    seen = _Births(accepts)
+    run = _run_with(data, tmp_path / "f.h5", seen)
+    assert run.defer_events is accepts
+    fused_in_python = len(in_python)
+    monkeypatch.setenv("SWARMKIT_FUSED_STEPS", "0")
+    stepwise = testing.datasets(testing.run_small(data, tmp_path / "s.h5").path)
+    _assert_same(testing.datasets(tmp_path / "f.h5"), stepwise)
+    born = [step for step, _ in seen.seen[1:]]  # after the founders
+    assert len(born) > 20 and born == sorted(born)
+    assert all(step == now for step, now in seen.seen)  # the run's step is each's
+    if accepts:  # most births in compiled code
+        assert fused_in_python < seen.robots / 4
+    else:  # births in Python: the world is at the event's step
+        assert fused_in_python == seen.robots
+
+
+def test_a_full_record_of_compiled_events_leaves_the_step_to_python(
+    tmp_path, monkeypatch
+):
+    """A step whose events would not fit the kernel's record is done in
+    Python (after the recorded ones are emitted): room for one event."""
+    from swarmkit_plugins import medea
+
+    monkeypatch.setattr(medea, "_event_rows", lambda n: 1)
+    data = _shipped("selection-pressure", 3000)
+    fused, stepwise, calls = _fused_and_stepwise(data, tmp_path, monkeypatch)
+    _assert_same(fused, stepwise)
+    assert calls.quiet > 1500

@@ -42,6 +42,11 @@ class RunWriter:
         heartbeat at every flush (optional).
     """
 
+    #: it records what each births and evaluations event carries and reads
+    #: nothing else of the run then: fused steps may emit those events after
+    #: their call (`Run.defer_events`)
+    accepts_deferred_events = True
+
     def __init__(self, path: str | Path, flush_seconds: float = 2.0, *, lock=None):
         self.files = RunFiles.of(path)
         self.path = self.files.final
@@ -149,7 +154,8 @@ class RunWriter:
         )
         for child, parents in zip(births.ids.tolist(), births.parents, strict=True):
             self._edges.extend((int(p), child) for p in parents)
-        self._genomes.extend(np.asarray(g, np.float64).ravel() for g in births.genomes)
+        # copies: a strategy may rewrite the arrays it reported
+        self._genomes.extend(np.array(g, np.float64).ravel() for g in births.genomes)
 
     @hookimpl
     def swarmkit_evaluations(self, run, evaluations):
