@@ -23,11 +23,12 @@ events accepts them late (`Run.defer_events`) a call runs on through
 them; otherwise the kernel ends the call at such a step
 (`swarmkit.components.STEP_EVENTS`), so observers see the world of the
 event's step, as from Python. A step kernel that declines (it returns
-False, having changed nothing) ends the call; the engine finishes that step in Python from there (the
-task's `step` or, if only the strategy declined, `Communication.pairs` and
-`Strategy.step` with the rewards the task's kernel wrote) and asks the
-task and the strategy for their kernels again, since a Python step may
-have replaced what they were given. Calls also end where the engine has
+False, having changed nothing) ends the call; the engine finishes that
+step in Python from there (the task's `step` or, if only the strategy
+declined, `Communication.pairs` and `Strategy.step` with the rewards the
+task's kernel wrote) and asks the task and the strategy for their
+kernels again, since a Python step may have replaced what they were
+given. Calls also end where the engine has
 something to do between steps (a sample, a scheduled change, a periodic
 call, a checkpoint, the last step) and after `steps_per_call(n)` steps
 (1,024 at most, and about `MAX_ROBOT_STEPS` robot-steps), so an interrupt
