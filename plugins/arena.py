@@ -22,7 +22,7 @@ from typing import Literal
 import attrs
 import numpy as np
 
-from swarmkit import ItemLayer, World, at_least, hookimpl, param
+from swarmkit import ItemLayer, World, at_least, geometry, hookimpl, param
 
 #: Roborobo's littleEnvironment: centreline x1, y1, x2, y2 and width, px of
 #: the 512 x 512 image (measured from the image; see the module docstring)
@@ -205,13 +205,26 @@ class CircularArena(World):
         return 0.0, 0.0, self.params.size, self.params.size
 
     def sample_points(self, k: int, rng: np.random.Generator) -> np.ndarray:
-        """Uniform in the disc shrunk by `margin` (and inside the polygon)."""
+        """Uniform in the disc shrunk by `margin` (and inside the polygon):
+        `geometry.disc_points` of 2k uniforms, in compiled code in either
+        path so that placement from Python and from fused steps agree."""
+        centre, radius = self._disc()
+        points = np.empty((k, 2))
+        geometry.disc_points(rng.random(2 * k), centre[0], centre[1], radius, points)
+        return points
+
+    def placement_disc(self) -> tuple[np.ndarray, float] | None:
+        """The placement disc: `sample_points` is uniform in it (None for a
+        subclass that draws its points otherwise)."""
+        if type(self).sample_points is not CircularArena.sample_points:
+            return None
+        return self._disc()
+
+    def _disc(self) -> tuple[np.ndarray, float]:
+        """(centre, radius): the polygon's inscribed disc less `margin`."""
         p = self.params
-        inner = p.radius * np.cos(np.pi / p.segments) - p.margin
-        r = inner * np.sqrt(rng.random(k))
-        a = rng.uniform(0, 2 * np.pi, k)
         c = p.size / 2
-        return np.stack([c + r * np.cos(a), c + r * np.sin(a)], axis=1)
+        return np.array([c, c]), p.radius * np.cos(np.pi / p.segments) - p.margin
 
     def placement_area(self, clearance: float) -> float:
         """The inscribed disc less the band a disc cannot enter."""

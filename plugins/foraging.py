@@ -242,6 +242,49 @@ def _collaborative(on_item, active, led, colour, min_robots, present, matching,
     return contacts, possible, m, winners
 
 
+#: what `CollaborativeCollection._counts` holds, in order
+_COUNTS = ("total", "collected", "steps", "rewarded_robots")
+
+
+@numba.njit(cache=True)
+def _tally(contacts, possible, m, winners, min_robots, taken, colour, n_items,
+           counts, sums, by_colour):  # fmt: skip
+    """Counts one step of `_collaborative` (its four results) into the
+    collaborative task's counters (`_COUNTS`, the sums of the possible
+    ratio and of the efficiency, the items per colour), in the order the
+    sample's means are summed."""
+    counts[2] += 1
+    if contacts < min_robots:
+        return
+    sums[0] += possible / n_items
+    if m:
+        for k in range(m):
+            by_colour[colour[taken[k]]] += 1
+        counts[3] += winners
+        counts[1] += m
+        counts[0] += m
+        sums[1] += m / max(possible, 1)
+
+
+@numba.njit(cache=True)
+def _collaborative_step(active, rewards, on_item, led, colour, min_robots, present,
+                        matching, taken, n_items, counts, sums, by_colour,
+                        *removal):  # fmt: skip
+    """`CollaborativeCollection.step` with `rewards` written in place and
+    the items removed by `geometry.remove_items(taken, m, *removal)`;
+    False, with the counters unchanged, when the removal cannot run here
+    (the engine then calls `step`, which does the step again)."""
+    rewards[:] = 0.0
+    contacts, possible, m, winners = _collaborative(
+        on_item, active, led, colour, min_robots, present, matching, taken, rewards
+    )
+    if m and not geometry.remove_items(taken, m, *removal):
+        return False
+    _tally(contacts, possible, m, winners, min_robots, taken, colour, n_items,
+           counts, sums, by_colour)  # fmt: skip
+    return True
+
+
 @numba.njit(cache=True)
 def _take_items(on_item, active, taken, takers, items):
     """Which active robots take which items this step: for every item under
@@ -315,7 +358,8 @@ class CollaborativeCollection(Task):
         },  # fmt: skip
     }
     Params = CollaborativeParams
-    transient = frozenset({"_present", "_matching", "_taken"})  # scratch
+    #: `_collaborative`'s scratch and the step kernel
+    transient = frozenset({"_present", "_matching", "_taken", "_kernel"})
 
     def setup(self, world) -> None:
         if len(world.item_pos) == 0:
@@ -325,56 +369,80 @@ class CollaborativeCollection(Task):
         self.n_items = len(world.item_pos)
         self.colours = world.item_colours
         self._rewards = np.zeros(world.n)
-        self.total = 0
-        self._reset_window()
+        # in arrays, so the step kernel counts in place (`_tally`): items
+        # collected in the run; since the last sample the items collected,
+        # the steps and the robots rewarded, and the sums of the possible
+        # ratio and the efficiency; items collected per colour
+        self._counts = np.zeros(len(_COUNTS), np.int64)
+        self._sums = np.zeros(2)
+        self._by_colour = np.zeros(self.colours, np.int64)
         # `_collaborative`'s scratch: robots per item, matching robots per
         # item, the items collected
         self._present = np.zeros(self.n_items, np.int64)
         self._matching = np.zeros(self.n_items, np.int64)
         self._taken = np.zeros(self.n_items, np.int64)
 
+    @property
+    def total(self) -> int:
+        """Items collected in the run so far."""
+        return int(self._counts[_COUNTS.index("total")])
+
     def _reset_window(self) -> None:
-        self._collected = 0
-        self._steps = 0
-        self._possible = 0.0
-        self._efficiency = 0.0
-        self._rewarded_robots = 0
-        self._by_colour = np.zeros(self.colours, np.int64)
+        self._counts[1:] = 0
+        self._sums[:] = 0.0
+        self._by_colour[:] = 0
 
     def step(self, world, active: np.ndarray) -> np.ndarray:
         self._rewards[:] = 0.0
-        self._steps += 1
+        led = world.robot_state["led"]
         # fmt: off
         contacts, possible, m, winners = _collaborative(
-            world.on_item, active, world.robot_state["led"], world.item_colour,
-            self.params.min_robots, self._present, self._matching, self._taken,
-            self._rewards,
+            world.on_item, active, led, world.item_colour, self.params.min_robots,
+            self._present, self._matching, self._taken, self._rewards,
         )
+        _tally(contacts, possible, m, winners, self.params.min_robots, self._taken,
+               world.item_colour, self.n_items, self._counts, self._sums,
+               self._by_colour)
         # fmt: on
-        if contacts < self.params.min_robots:
-            return self._rewards
-        self._possible += possible / self.n_items
         if m:
-            collected = self._taken[:m].copy()
-            self._by_colour += np.bincount(
-                world.item_colour[collected], minlength=self.colours
-            )
-            self._rewarded_robots += winners
-            self._collected += m
-            self.total += m
-            self._efficiency += m / max(possible, 1)
-            world.remove_items(collected)
+            world.remove_items(self._taken[:m].copy())
         return self._rewards
 
+    def step_kernel(self, world) -> Kernel | None:
+        """`step` in compiled code (`_collaborative_step`), for a world that
+        removes items in compiled code (`World.removal_kernel`)."""
+        cached = getattr(self, "_kernel", None)  # the same object: cheap to compare
+        if cached is not None and cached[0] is self.params:
+            return cached[1]
+        removal = world.removal_kernel()
+        if removal is None or removal.function is not geometry.remove_items:
+            return None
+        kernel = Kernel(function=_collaborative_step, args=(
+            world.on_item, world.robot_state["led"], world.item_colour,
+            self.params.min_robots, self._present, self._matching, self._taken,
+            self.n_items, self._counts, self._sums, self._by_colour,
+            *removal.args,
+        ))  # fmt: skip
+        self._kernel = (self.params, kernel)
+        return kernel
+
+    def restore_state(self, state) -> None:
+        """Also reads a checkpoint written before the counters were arrays."""
+        state = dict(state)
+        if "total" in state:
+            old = ("total", "_collected", "_steps", "_rewarded_robots")
+            self._counts[:] = [state.pop(k) for k in old]
+            self._sums[:] = (state.pop("_possible"), state.pop("_efficiency"))
+        super().restore_state(state)
+
     def sample(self) -> dict[str, float]:
-        steps = max(self._steps, 1)
+        _, collected, steps, rewarded = (int(c) for c in self._counts)
+        steps = max(steps, 1)
         out = {
-            "items_collected": float(self._collected),
-            "possible_ratio": self._possible / steps,
-            "efficiency": self._efficiency / steps,
-            "reward_per_robot": self._collected / self._rewarded_robots
-            if self._rewarded_robots
-            else float("nan"),
+            "items_collected": float(collected),
+            "possible_ratio": float(self._sums[0]) / steps,
+            "efficiency": float(self._sums[1]) / steps,
+            "reward_per_robot": collected / rewarded if rewarded else float("nan"),
         }
         out.update(
             {f"collected_colour_{k}": float(c) for k, c in enumerate(self._by_colour)}

@@ -716,12 +716,13 @@ def move_step(active, fresh, near_fresh, moved_once, pos, heading, speed, turn,
 
 
 @numba.njit(cache=True)
-def remove_items(items, m, delay, item_timer, uniforms, u_next, lo, span, draws,
+def remove_items(items, m, delay, item_timer, uniforms, u_next, kind, region, draws,
                  n_batches, batch, placed, speed, moved_once, r_fresh, r_cells,
                  i_cells, *place_tail):  # fmt: skip
     """`World.remove_items(items[:m])` for a world whose candidates are
-    uniform in the box (lo, lo + span): the items vanish; with `delay` 0
-    they are placed anew (`place_from_box`); the item grid follows
+    uniform in a box or a disc (`kind`, `region`: see `candidates`): the
+    items vanish; with `delay` 0 they are placed anew
+    (`place_from_uniforms`); the item grid follows
     (`update_grid`). Returns False, having changed nothing, when fewer
     uniforms are left than the placement might use.
 
@@ -737,8 +738,9 @@ def remove_items(items, m, delay, item_timer, uniforms, u_next, lo, span, draws,
         item_timer[items[q]] = delay
     if delay == 0:
         slack = placement_slack(speed, moved_once, r_fresh, r_cells, *place_tail)
-        place_from_box(items[:m], 0, 0, 0, uniforms, u_next, lo, span, draws,
-                       n_batches, batch, placed, slack, *place_tail)  # fmt: skip
+        place_from_uniforms(items[:m], 0, 0, 0, uniforms, u_next, kind, region,
+                            draws, n_batches, batch, placed, slack,
+                            *place_tail)  # fmt: skip
     (_, _, _, _, _, _, _, item_pos, item_active, i_start, i_order, _, _, _, _,
      x0, y0, cs, gx, gy) = place_tail  # fmt: skip
     update_grid(item_pos, item_active, items[:m], x0, y0, cs, gx, gy, i_start,
@@ -766,16 +768,58 @@ def placement_slack(speed, moved_once, r_fresh, r_cells, *place_tail):
     return slack
 
 
+#: the kinds of placement region (`World.placement_box`, `placement_disc`)
+REGION_BOX, REGION_DISC = 0, 1
+
+
 @numba.njit(cache=True)
-def place_from_box(items, q, t, n_placed, uniforms, u_next, lo, span, draws,
-                   n_batches, batch, placed, slack, *place_tail):  # fmt: skip
+def candidates(uniforms, u, k, batch, kind, region, draws):
+    """The k candidates (k / `batch` batches) that `uniforms[u:u + 2k]`
+    make, into `draws[:k]`, as the world's `sample_points(batch, rng)`
+    would from the same uniforms, batch after batch:
+
+    - `REGION_BOX`, region (lo_x, lo_y, span_x, span_y): ``lo +
+      rng.random((batch, 2)) * span`` (two uniforms per candidate);
+    - `REGION_DISC`, region (centre_x, centre_y, radius, 0): `disc_points`
+      of the batch's 2 * batch uniforms.
+    """
+    if kind == REGION_BOX:
+        for c in range(k):
+            draws[c, 0] = uniforms[u + 2 * c] * region[2] + region[0]
+            draws[c, 1] = uniforms[u + 2 * c + 1] * region[3] + region[1]
+        return
+    for b in range(k // batch):
+        first = u + 2 * b * batch
+        # fmt: off
+        disc_points(uniforms[first:first + 2 * batch], region[0], region[1],
+                    region[2], draws[b * batch:(b + 1) * batch])
+        # fmt: on
+
+
+@numba.njit(cache=True)
+def disc_points(u, cx, cy, radius, out):
+    """Points uniform in the disc of `radius` about (cx, cy) from the 2k
+    uniforms `u` into `out[:k]`: the radius from the first k (radius *
+    sqrt(u)), the angle from the next k (2 pi u), as ``rng.random(k)``
+    then ``rng.uniform(0, 2 * np.pi, k)`` would draw them."""
+    k = u.shape[0] // 2
+    for j in range(k):
+        r = radius * math.sqrt(u[j])
+        a = 2.0 * math.pi * u[k + j]
+        out[j, 0] = cx + r * math.cos(a)
+        out[j, 1] = cy + r * math.sin(a)
+
+
+@numba.njit(cache=True)
+def place_from_uniforms(items, q, t, n_placed, uniforms, u_next, kind, region, draws,
+                        n_batches, batch, placed, slack, *place_tail):  # fmt: skip
     """`place_items` of `items` from `items[q]` (its try t, `n_placed`
-    placed so far) with candidates uniform in the box (lo, lo + span):
-    each candidate takes the next two of `uniforms` from `u_next[0]` on,
-    as ``lo + rng.random((batch, 2)) * span`` would, and `u_next[0]` moves
-    past what was used. Returns (q, t, n_placed) where it stopped: q ==
-    len(items) when done, else the uniforms ran out (draw more, call
-    again). `draws` is scratch for whole batches.
+    placed so far) with candidates uniform in a box or a disc: each
+    candidate takes the next two of `uniforms` from `u_next[0]` on, as
+    `candidates` maps them, and `u_next[0]` moves past what was used.
+    Returns (q, t, n_placed) where it stopped: q == len(items) when done,
+    else the uniforms ran out (draw more, call again). `draws` is scratch
+    for whole batches.
     """
     m = items.shape[0]
     cap = draws.shape[0] // batch
@@ -786,9 +830,7 @@ def place_from_box(items, q, t, n_placed, uniforms, u_next, lo, span, draws,
         if k == 0:
             break
         u = u_next[0]
-        for c in range(k):
-            draws[c, 0] = uniforms[u + 2 * c] * span[0] + lo[0]
-            draws[c, 1] = uniforms[u + 2 * c + 1] * span[1] + lo[1]
+        candidates(uniforms, u, k, batch, kind, region, draws)
         q, t, b, n_placed = place_items(
             items, q, t, draws[:k], 0, n_batches, batch, placed, n_placed,
             *place_tail, slack,

@@ -50,7 +50,8 @@ from .kernels import Kernel
 from .params import at_least, param
 
 LAYERS = ("walls", "robots", "items")
-#: placement uniforms drawn ahead at a time (`World.placement_box`): 2 MiB,
+#: placement uniforms drawn ahead at a time (`World.placement_box`,
+#: `World.placement_disc`): 2 MiB,
 #: about 8,000 placements (a checkpoint saves the generator they came from)
 UNIFORMS = 262_144
 #: batches of placement candidates in compiled code's scratch
@@ -101,8 +102,8 @@ class World(Component):
     `sample_points(k, rng)`; their `Params` should include an `items`
     field of type `ItemLayer`. Optional: `placement_area(clearance)`
     (scenarios whose robots cannot fit are refused) and `placement_box()`
-    (when `sample_points` is uniform in a box, so that item respawn joins
-    fused steps, `swarmkit.steps`).
+    or `placement_disc()` (when `sample_points` is uniform in a box or a
+    disc, so that item respawn joins fused steps, `swarmkit.steps`).
     """
 
     kind = "world"
@@ -123,7 +124,7 @@ class World(Component):
             "_near_fresh",
             "_no_recent",
             "_moved_once",
-            "_uniform_box",
+            "_uniform_region",
             "_uniforms",
             "_placed",
             "_draws",
@@ -155,6 +156,14 @@ class World(Component):
         join fused steps (`swarmkit.steps`); its generator must then serve
         nothing else during the run.
         """
+        return None
+
+    def placement_disc(self) -> tuple[np.ndarray, float] | None:
+        """(centre, radius) when `sample_points(k, rng)` is uniform in a
+        disc, drawn as `swarmkit.geometry.disc_points` maps
+        ``rng.random(2 * k)`` (the radius from the first k uniforms, the
+        angle from the next k), else None (the default). As with
+        `placement_box`, placement then joins fused steps."""
         return None
 
     def placement_area(self, clearance: float) -> float | None:
@@ -203,7 +212,7 @@ class World(Component):
         #: and a squared distance no larger than the nearest of each (inf: none)
         self._near_d2 = np.full((n_robots, 3), np.inf)
         #: placement uniforms drawn ahead from `rng`, UNIFORMS at a time
-        #: (worlds with a `placement_box`): the next is `_uniforms[_u_next[0]]`;
+        #: (worlds with a placement region): the next is `_uniforms[_u_next[0]]`;
         #: `_u_from` is `rng` as it was before the draw, so a checkpoint
         #: saves a generator, not the uniforms
         self._uniforms = np.zeros(UNIFORMS)
@@ -281,13 +290,9 @@ class World(Component):
         # (`_moved_once`); after the move neither grid nor near counts hold
         self._move_args = (self._r_fresh, self._near_fresh, self._moved_once,
                            *self._move_head, *self._move_tail)  # fmt: skip
-        box = self.placement_box()
-        #: the placement box (lo, span), or None: placement from Python
-        self._uniform_box = (
-            None
-            if box is None
-            else tuple(np.ascontiguousarray(b, np.float64).reshape(2) for b in box)
-        )
+        #: the placement region (`geometry.candidates`' kind and region),
+        #: or None: placement from Python
+        self._uniform_region = self._placement_region()
         self._placed = np.zeros(m, np.int64)  # placement scratch
         self._draws = np.zeros((PLACEMENT_DRAWS * self.placement_batch, 2))
         self._place_tail = (
@@ -298,11 +303,11 @@ class World(Component):
             *self._grid_args(),
         )  # fmt: skip
         self._remove_args = None
-        if self._uniform_box is not None:
+        if self._uniform_region is not None:
             batches = len(range(0, self.max_placement_tries, self.placement_batch))
             self._remove_args = (
                 self.item_respawn_delay, self.item_timer, self._uniforms,
-                self._u_next, *self._uniform_box, self._draws, batches,
+                self._u_next, *self._uniform_region, self._draws, batches,
                 self.placement_batch, self._placed, self.speed, self._moved_once,
                 self._r_fresh, self._r_cells, self._i_cells, *self._place_tail,
             )  # fmt: skip
@@ -381,6 +386,19 @@ class World(Component):
         self.item_active[j] = True
         return True
 
+    def _placement_region(self) -> tuple[int, np.ndarray] | None:
+        """(kind, region) for `geometry.candidates` from `placement_box`
+        or `placement_disc`, or None when the world declares neither."""
+        box = self.placement_box()
+        if box is not None:
+            lo, span = (np.asarray(b, np.float64).reshape(2) for b in box)
+            return geo.REGION_BOX, np.concatenate([lo, span])
+        disc = self.placement_disc()
+        if disc is not None:
+            centre = np.asarray(disc[0], np.float64).reshape(2)
+            return geo.REGION_DISC, np.array([*centre, float(disc[1]), 0.0])
+        return None
+
     def _replace_items(self, items) -> None:
         """Place `items` (inactive now) anew, during a run.
 
@@ -400,14 +418,14 @@ class World(Component):
         batch = self.placement_batch
         n_batches = len(range(0, self.max_placement_tries, batch))
         q = t = n_placed = 0
-        if self._uniform_box is not None:  # the uniforms drawn ahead, in order
+        if self._uniform_region is not None:  # the uniforms drawn ahead, in order
             if len(self._draws) < batch:
                 self._draws = np.zeros((PLACEMENT_DRAWS * batch, 2))
             while q < len(items):
                 self._top_up()  # when the last are used up
-                q, t, n_placed = geo.place_from_box(
+                q, t, n_placed = geo.place_from_uniforms(
                     items, q, t, n_placed, self._uniforms, self._u_next,
-                    *self._uniform_box, self._draws, n_batches, batch, self._placed,
+                    *self._uniform_region, self._draws, n_batches, batch, self._placed,
                     slack, *self._place_tail,
                 )  # fmt: skip
             return
@@ -565,7 +583,7 @@ class World(Component):
         ``function(items, m, *args)`` removes ``items[:m]`` and returns
         True, or returns False having changed nothing when the uniforms
         drawn ahead might not suffice (Python then tops them up). None
-        unless the world has a `placement_box`."""
+        unless the world has a placement box or disc."""
         if self._remove_args is None:
             return None
         return Kernel(function=geo.remove_items, args=self._remove_args)
@@ -575,7 +593,7 @@ class World(Component):
         compiled code may need them (fused steps call this before each
         call; a placement there that might run out is left to Python,
         which uses the last ones up first)."""
-        if self._uniform_box is not None:
+        if self._uniform_region is not None:
             self._top_up()
 
     def _top_up(self) -> None:
@@ -591,7 +609,7 @@ class World(Component):
         """The saved state, then the placement uniforms drawn again from
         the generator they came from (`_u_from`, left as it was)."""
         super().restore_state(state)
-        if self._uniform_box is not None and self._u_next[0] < UNIFORMS:
+        if self._uniform_region is not None and self._u_next[0] < UNIFORMS:
             again = np.random.Generator(type(self._u_from.bit_generator)(0))
             again.bit_generator.state = self._u_from.bit_generator.state
             self._uniforms[:] = again.random(UNIFORMS)

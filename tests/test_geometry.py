@@ -731,7 +731,7 @@ def test_placing_from_uniforms_drawn_ahead_is_placing_from_sample_points(
         boxed = testing.build_run(scenario).world
         m.setattr(RectangularArena, "placement_box", lambda self: None)
         sampled = testing.build_run(scenario).world
-        assert boxed._uniform_box is not None and sampled._uniform_box is None
+        assert boxed._uniform_region is not None and sampled._uniform_region is None
         rng = np.random.default_rng(seed)
         shift = rng.uniform(-3, 3, boxed.pos.shape)  # robots moved: stale grid
         for _ in range(3):

@@ -20,7 +20,7 @@ import swarmkit.world as world_module
 from swarmkit import STEP_EVENTS, testing
 from swarmkit.scenario import set_dotted
 from swarmkit_plugins import local_lists
-from swarmkit_plugins.arena import RectangularArena
+from swarmkit_plugins.arena import CircularArena, RectangularArena
 from swarmkit_plugins.local_lists import LocalLists
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
@@ -139,10 +139,25 @@ def test_a_fused_run_stopped_and_resumed_writes_the_same_file(tmp_path, monkeypa
     assert calls.quiet > 1000
 
 
+@pytest.mark.parametrize("selection", ["best", "random"])
+def test_collaborative_foraging_fuses_steps_and_writes_the_same_file(
+    selection, tmp_path, monkeypatch
+):
+    """Chapter 6 (the colour rule, items placed anew in the circular
+    arena's disc, synchronous generations) with 60 robots."""
+    data = _shipped("collaborative-foraging", 1700, robot__count=60,
+                    evolution__selection__type=selection)  # fmt: skip
+    data["evolution"]["evaluation_steps"] = 400
+    fused, stepwise, calls = _fused_and_stepwise(data, tmp_path, monkeypatch)
+    _assert_same(fused, stepwise)
+    assert calls.quiet > 800
+    assert fused["samples/items_collected"].sum() > 0
+
+
 def test_a_piece_without_a_step_kernel_keeps_every_step_in_python(monkeypatch):
-    """Collaborative collection has no step kernel: nothing is fused, and a
-    short run does not fuse (compiling would cost more than it gains)."""
-    run = testing.build_run(_shipped("collaborative-foraging", 10))
+    """odNEAT has no step kernel: nothing is fused, and a short run does
+    not fuse (compiling would cost more than it gains)."""
+    run = testing.build_run(_shipped("odneat-navigation", 10))
     fused = steps_module.FusedSteps(run.world, run._control, run.task,
                                     run.communication, run.strategy, {})  # fmt: skip
     assert not fused.ready
@@ -235,6 +250,85 @@ def _collect_rounds(python, fused, colours, on, active, rounds) -> None:
         assert python.task.sample() == fused.task.sample()
         assert python.task.total == fused.task.total
         on = on[7:] + on[:7]
+
+
+def _collaborative_run(seed: int, disc: bool):
+    data = _shipped("collaborative-foraging", 10, scenario__seed=seed,
+                    robot__count=50, world__items__count=40)  # fmt: skip
+    if not disc:
+        with pytest.MonkeyPatch.context() as m:
+            m.setattr(CircularArena, "placement_disc", lambda self: None)
+            return testing.build_run(data)
+    return testing.build_run(data)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 3),
+    on=st.lists(st.integers(-1, 39), min_size=50, max_size=50),
+    led=st.lists(st.integers(0, 7), min_size=50, max_size=50),
+    active=st.lists(st.booleans(), min_size=50, max_size=50),
+    rounds=st.integers(1, 4),
+    uniforms=st.sampled_from([4096, world_module.UNIFORMS]),
+)
+def test_the_collaborative_kernel_is_the_python_step_or_declines(
+    seed, on, led, active, rounds, uniforms
+):
+    """Robots with LED colours put on items (pairs and crowds of one
+    colour or mixed), collected by `CollaborativeCollection.step` in a
+    circular arena placing from `sample_points` and by its step kernel in
+    one placing from uniforms drawn ahead: the same rewards, samples and
+    items, round after round, unless the kernel declines (too few
+    uniforms left) having counted nothing."""
+    with pytest.MonkeyPatch.context() as monkeypatch:
+        monkeypatch.setattr(world_module, "UNIFORMS", uniforms)
+        python = _collaborative_run(seed, False)
+        fused = _collaborative_run(seed, True)
+        assert python.world._uniform_region is None
+        assert fused.world._uniform_region is not None
+        _collaborative_rounds(python, fused, on, led, active, rounds)
+
+
+def _collaborative_rounds(python, fused, on, led, active, rounds) -> None:
+    kernel = fused.task.step_kernel(fused.world)
+    active = np.array(active)
+    for _ in range(rounds):
+        on_item = np.array(on, np.int64)
+        for run in (python, fused):
+            run.world.on_item[:] = np.where(run.world.item_active[on_item % 40],
+                                            on_item, -1)  # fmt: skip
+            run.world.robot_state["led"][:] = led
+        expected = python.task.step(python.world, active).copy()
+        fused.world.top_up()
+        counts = fused.task._counts.copy()
+        rewards = np.full(50, np.nan)
+        if not kernel.function(active, rewards, *kernel.args):
+            assert np.array_equal(counts, fused.task._counts)
+            fused.task.step(fused.world, active)
+        else:
+            assert np.array_equal(rewards, expected)
+        for x, y in zip(_world_state(python.world), _world_state(fused.world),
+                        strict=True):  # fmt: skip
+            assert np.array_equal(x, y)
+        a, b = python.task.sample(), fused.task.sample()
+        assert a.keys() == b.keys()
+        assert all(a[k] == b[k] or (np.isnan(a[k]) and np.isnan(b[k])) for k in a)
+        assert python.task.total == fused.task.total
+        on, led = on[7:] + on[:7], led[3:] + led[:3]
+
+
+def test_a_checkpoint_with_the_collaborative_counters_as_numbers_restores():
+    """Checkpoints written before the counters were arrays."""
+    run = testing.build_run(_shipped("collaborative-foraging", 10, robot__count=20))
+    task = run.task
+    state = {k: v for k, v in vars(task).items() if k not in task.transient
+             and k not in ("_counts", "_sums", "params")}  # fmt: skip
+    state.update(total=17, _collected=5, _steps=40, _rewarded_robots=9,
+                 _possible=1.25, _efficiency=0.5)  # fmt: skip
+    task.restore_state(state)
+    assert task.total == 17
+    assert task.sample()["items_collected"] == 5.0
+    assert task.sample()["items_collected"] == 0.0  # the window was reset
 
 
 def _lists_state(lists: LocalLists) -> tuple:
