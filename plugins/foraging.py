@@ -99,20 +99,11 @@ class ItemCollection(Task):
     def step_kernel(self, world) -> Kernel | None:
         """`step` in compiled code (`_collect_step`), for a world that
         removes items in compiled code (`World.removal_kernel`)."""
-        cached = getattr(self, "_kernel", None)  # the same object: cheap to compare
-        if cached is not None and cached[0] is self.params:
-            return cached[1]
-        removal = world.removal_kernel()
-        if removal is None or removal.function is not geometry.remove_items:
-            return None
         values = np.zeros(0) if self._values is None else self._values
-        kernel = Kernel(function=_collect_step, args=(
+        return _removal_kernel(self, world, _collect_step, lambda: (
             world.on_item, self._taken, self._takers, self._taken_items, values,
             self._colour, self._colour_counts, self._counts, self._reward_since,
-            *removal.args,
         ))  # fmt: skip
-        self._kernel = (self.params, kernel)
-        return kernel
 
     def reconfigure(self, params) -> None:
         values = params.colour_rewards
@@ -159,6 +150,23 @@ class ItemCollection(Task):
 
     def summary(self) -> dict[str, float]:
         return {"items collected": float(self.total)}
+
+
+def _removal_kernel(task: Task, world, function, own_args) -> Kernel | None:
+    """A collection task's step kernel, ``function(active, rewards,
+    *own_args(), *removal)`` with the world's removal kernel's args, for a
+    world that removes items in compiled code (`World.removal_kernel`);
+    kept on the task as `_kernel` until its params change (the engine
+    compares kernels by identity first)."""
+    cached = getattr(task, "_kernel", None)
+    if cached is not None and cached[0] is task.params:
+        return cached[1]
+    removal = world.removal_kernel()
+    if removal is None or removal.function is not geometry.remove_items:
+        return None
+    kernel = Kernel(function=function, args=(*own_args(), *removal.args))
+    task._kernel = (task.params, kernel)
+    return kernel
 
 
 @numba.njit(cache=True)
@@ -411,20 +419,11 @@ class CollaborativeCollection(Task):
     def step_kernel(self, world) -> Kernel | None:
         """`step` in compiled code (`_collaborative_step`), for a world that
         removes items in compiled code (`World.removal_kernel`)."""
-        cached = getattr(self, "_kernel", None)  # the same object: cheap to compare
-        if cached is not None and cached[0] is self.params:
-            return cached[1]
-        removal = world.removal_kernel()
-        if removal is None or removal.function is not geometry.remove_items:
-            return None
-        kernel = Kernel(function=_collaborative_step, args=(
+        return _removal_kernel(self, world, _collaborative_step, lambda: (
             world.on_item, world.robot_state["led"], world.item_colour,
             self.params.min_robots, self._present, self._matching, self._taken,
             self.n_items, self._counts, self._sums, self._by_colour,
-            *removal.args,
         ))  # fmt: skip
-        self._kernel = (self.params, kernel)
-        return kernel
 
     def restore_state(self, state) -> None:
         """Also reads a checkpoint written before the counters were arrays."""
