@@ -366,14 +366,14 @@ def _compile(stages: list[Stage], layout: tuple, n_args: int, steps: bool) -> Ca
             namespace[name] = _inline(fn) if name.startswith("k") else fn
             namespace[f"_{name}"] = fn
         exec(compile(inlined + called, "<swarmkit fused pass>", "exec"), namespace)
-        fn = numba.njit(namespace[entry])
+        fn = numba.njit(error_model=ERROR_MODEL)(namespace[entry])
         _CALLS[fn] = numba.njit(namespace[f"{entry}_calls"])
         return fn
     source = (
         '"""A fused pass composed by swarmkit.kernels; regenerated on demand."""\n'
         "import numba\nfrom swarmkit.kernels import _inline\n"
         + "\n".join(imports)
-        + "\n\n\n@numba.njit(cache=True)\n"
+        + f"\n\n\n@numba.njit(cache=True, error_model={ERROR_MODEL!r})\n"
         + inlined
         + "\n\n@numba.njit(cache=True)\n"
         + called
@@ -383,6 +383,14 @@ def _compile(stages: list[Stage], layout: tuple, n_args: int, steps: bool) -> Ca
     _CALLS[fn] = getattr(module, f"{entry}_calls")
     return fn
 
+
+#: numba's error model for the composed pass and steps: "numpy" (a float
+#: division by zero gives inf or nan, as in NumPy) rather than "python"
+#: (ZeroDivisionError). The result of every other division is the same,
+#: but the check and its exception path, inlined from every kernel into
+#: the loop over robots, kept LLVM from optimising the loop: ch. 6's
+#: 35-input sensor cost 3 times as much inlined as written out by hand.
+ERROR_MODEL = "numpy"
 
 #: each composed pass -> the same pass calling its kernels (not inlined)
 _CALLS: dict[Callable, Callable] = {}

@@ -247,6 +247,25 @@ def test_a_kernel_defined_in_a_function_compiles_without_the_disk_cache():
 
 
 @numba.njit
+def _ratio_robot(i, out, num, den):
+    out[0] = num[i] / den[i]
+
+
+def test_a_division_by_zero_in_the_pass_gives_inf_as_in_numpy():
+    """The composed pass uses numba's numpy error model (kernels.ERROR_MODEL):
+    the kernel on its own raises, inlined in the pass it gives inf and
+    nan, and every other quotient is the same."""
+    num, den = np.array([1.0, -3.0, 0.0, 7.0]), np.array([0.0, 0.0, 0.0, 3.0])
+    with pytest.raises(ZeroDivisionError):
+        _ratio_robot(0, np.zeros(1), num, den)
+    inputs = np.zeros((4, 1))
+    fn, args = compose([Stage("sensor", (0, 1), Kernel(_ratio_robot, (num, den)))])
+    fn(4, inputs, np.zeros((4, 0)), *args)
+    assert inputs[:2, 0].tolist() == [np.inf, -np.inf]
+    assert np.isnan(inputs[2, 0]) and inputs[3, 0] == 7.0 / 3.0
+
+
+@numba.njit
 def _weighted_robot(i, out, heading, weights):
     # literal_unroll over a mixed tuple: numba cannot inline this function
     total = 0.0
