@@ -122,6 +122,36 @@ class Best(Selection):
         best = np.flatnonzero(fitness == np.max(fitness))
         return int(best[self.rng.integers(len(best))])
 
+    def select_kernel(self) -> Kernel:
+        """`select` and `entrants` in compiled code, with the same draw."""
+        return Kernel(_best_pick, (self.rng,))
+
+
+@numba.njit(cache=True)
+def _best_pick(fitness, m, rng):
+    """(`Best.select`, m) of fitness[:m]: one of the entries equal to the
+    largest, drawn as ``rng.integers(ties)``. A NaN makes the largest NaN
+    and no entry equal to it, and the draw fails there as in Python."""
+    top = fitness[0]
+    for j in range(1, m):
+        if np.isnan(top):
+            break
+        if np.isnan(fitness[j]) or fitness[j] > top:
+            top = fitness[j]
+    ties = 0
+    for j in range(m):
+        if fitness[j] == top:
+            ties += 1
+    if ties == 0:
+        raise ValueError("best selection: a fitness is NaN")
+    k = rng.integers(0, ties)
+    for j in range(m):
+        if fitness[j] == top:
+            if k == 0:
+                return j, m
+            k -= 1
+    return -1, m
+
 
 class Random(Selection):
     """A uniformly random entry (fitness is ignored)."""

@@ -6,12 +6,14 @@ its Python method computes, with the same random draws."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from swarmkit_plugins.mutation import Gaussian, GaussianParams
 from swarmkit_plugins.perceptron import PerceptronParams, RecurrentPerceptron
 from swarmkit_plugins.selection import (
+    Best,
     Random,
     Tournament,
     TournamentParams,
@@ -57,6 +59,36 @@ def test_the_random_pick_kernel_is_the_random_pick(fitness, seed):
     pick, entrants = kernel.function(f, len(f), *kernel.args)
     assert (pick, entrants) == (Random(Random.Params(), a).select(f), 1)
     assert a.random() == b.random()
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    fitness=st.lists(
+        st.sampled_from([0.0, 1.0, 2.5, -1.0]) | st.floats(-10, 10),
+        min_size=1,
+        max_size=12,
+    ),
+    seed=st.integers(0, 2**32),
+)
+def test_the_best_kernel_is_the_best_pick(fitness, seed):
+    """Ties (often: few distinct values) broken by the same draw."""
+    a, b = _twins(seed)
+    kernel = Best(Best.Params(), b).select_kernel()
+    f = np.array(fitness)
+    padded = np.concatenate([f, np.full(3, 99.0)])  # the kernel reads f[:m] only
+    pick, entrants = kernel.function(padded, len(f), *kernel.args)
+    assert (pick, entrants) == (Best(Best.Params(), a).select(f), len(f))
+    assert a.random() == b.random()
+
+
+def test_a_nan_fitness_fails_the_best_pick_in_both():
+    f = np.array([1.0, np.nan, 3.0])
+    a, b = _twins(0)
+    kernel = Best(Best.Params(), b).select_kernel()
+    with pytest.raises(ValueError):
+        Best(Best.Params(), a).select(f)
+    with pytest.raises(ValueError):
+        kernel.function(f, 3, *kernel.args)
 
 
 @settings(max_examples=200, deadline=None)
