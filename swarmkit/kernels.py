@@ -385,8 +385,9 @@ def _compile(stages: list[Stage], layout: tuple, n_args: int, steps: bool) -> Ca
 
 
 #: numba's error model for the composed pass and steps: "numpy" (a float
-#: division by zero gives inf or nan, as in NumPy) rather than "python"
-#: (ZeroDivisionError). The result of every other division is the same,
+#: division by zero gives inf or nan, as in NumPy, and an integer `//` or
+#: `%` by zero gives 0) rather than "python" (ZeroDivisionError). The
+#: result of every other division is the same,
 #: but the check and its exception path, inlined from every kernel into
 #: the loop over robots, kept LLVM from optimising the loop: ch. 6's
 #: 35-input sensor cost 3 times as much inlined as written out by hand.

@@ -266,6 +266,19 @@ def test_a_division_by_zero_in_the_pass_gives_inf_as_in_numpy():
 
 
 @numba.njit
+def _bucket_robot(i, out, cells, width):
+    out[0] = cells[i] // width[i]
+
+
+def test_an_integer_division_by_zero_in_the_pass_gives_zero():
+    cells, width = np.array([7, 9]), np.array([0, 4])
+    inputs = np.full((2, 1), -1.0)
+    fn, args = compose([Stage("sensor", (0, 1), Kernel(_bucket_robot, (cells, width)))])
+    fn(2, inputs, np.zeros((2, 0)), *args)
+    assert inputs[:, 0].tolist() == [0.0, 2.0]
+
+
+@numba.njit
 def _weighted_robot(i, out, heading, weights):
     # literal_unroll over a mixed tuple: numba cannot inline this function
     total = 0.0
