@@ -307,16 +307,22 @@ def _source(stages: list[Stage], layout: tuple, n_args: int, steps: bool):
             lines += [f"{indent}    {prefix}{k}({a})" for k, a in calls]
         return lines
 
+    # every array is borrowed first (`swarmkit.borrowed`): no kernel the
+    # call runs counts references to it
+    borrowed = ["inputs", "outputs", *params[3:]]
+
     def function(name: str, prefix: str) -> str:
+        lines = [f"    {a} = _borrow({a})" for a in borrowed]
         if not steps:
-            lines = one_pass(prefix, "    ") or ["    pass"]
+            lines += one_pass(prefix, "    ")
             return f"def {name}({', '.join(params)}):\n" + "".join(
                 line + "\n" for line in lines
             )
         (move, m_args), (task, t_args) = swarm["move"], swarm["task"]
         (comm, c_args), (strategy, s_args) = swarm["communication"], swarm["strategy"]
-        lines = [*(f"    {x}" for x in packs), "    for q in range(k):",
-                 *one_pass(prefix, "        ")]  # fmt: skip
+        lines += [f"    {a} = _borrow({a})" for a in ("active", "rewards")]
+        lines += [*(f"    {x}" for x in packs), "    for q in range(k):",
+                  *one_pass(prefix, "        ")]  # fmt: skip
         lines += [
             f"        {move}(active{m_args})",
             f"        if not {task}(active, rewards{t_args}):",
@@ -361,7 +367,9 @@ def _compile(stages: list[Stage], layout: tuple, n_args: int, steps: bool) -> Ca
     if not importable:  # e.g. a kernel defined in a function: no disk cache
         import numba
 
-        namespace: dict[str, Any] = {}
+        from .borrowed import borrow
+
+        namespace: dict[str, Any] = {"_borrow": borrow}
         for name, fn in names.items():
             namespace[name] = _inline(fn) if name.startswith("k") else fn
             namespace[f"_{name}"] = fn
@@ -371,7 +379,8 @@ def _compile(stages: list[Stage], layout: tuple, n_args: int, steps: bool) -> Ca
         return fn
     source = (
         '"""A fused pass composed by swarmkit.kernels; regenerated on demand."""\n'
-        "import numba\nfrom swarmkit.kernels import _inline\n"
+        "import numba\nfrom swarmkit.borrowed import borrow as _borrow\n"
+        "from swarmkit.kernels import _inline\n"
         + "\n".join(imports)
         + f"\n\n\n@numba.njit(cache=True, error_model={ERROR_MODEL!r})\n"
         + inlined
@@ -446,7 +455,7 @@ def _fingerprint(source: str, names: dict[str, Callable]) -> str:
 
     h = hashlib.sha256(source.encode())
     h.update(numba.__version__.encode())
-    files = {Path(__file__).with_name("geometry.py")}
+    files = {Path(__file__).with_name(f) for f in ("geometry.py", "borrowed.py")}
     for fn in names.values():
         with contextlib.suppress(TypeError, OSError):
             files.add(Path(inspect.getfile(getattr(fn, "py_func", fn))))
