@@ -323,8 +323,8 @@ def cast_rays(
         for k in range(n_rays):
             ux[k] = c * ray_cos[k] - s * ray_sin[k]
             uy[k] = s * ray_cos[k] + c * ray_sin[k]
+        # lh is read only where ld says a layer's ray hit (below the range)
         ld[:] = ray_range
-        lh[:] = -1
         cx, cy = _cell(px, py, x0, y0, cs, gx, gy)
         cell = cy * gx + cx
         near_w = 0
@@ -350,9 +350,11 @@ def cast_rays(
                 wy = ay - (py + radius * uy[k])
                 t = (wx * ey - wy * ex) / denom
                 q = (wx * uy[k] - wy * ux[k]) / denom
-                if 0.0 <= q <= 1.0 and 0.0 <= t < ld[0, k]:
-                    ld[0, k] = t
-                    lh[0, k] = w
+                # both stored either way: a store under a condition became
+                # a masked vector store, slow on this machine class
+                better = 0.0 <= q <= 1.0 and 0.0 <= t < ld[0, k]
+                ld[0, k] = t if better else ld[0, k]
+                lh[0, k] = w if better else lh[0, k]
         # the three cells of a grid row are contiguous in the sorted order,
         # so each row is one loop (fewer unpredictable branches than 3 cells)
         x_lo = max(cx - 1, 0)
@@ -400,7 +402,7 @@ def cast_rays(
             for layer in range(3):
                 for k in range(n_rays):
                     dist[layer, i, k] = ld[layer, k]
-                    hit[layer, i, k] = lh[layer, k]
+                    hit[layer, i, k] = lh[layer, k] if ld[layer, k] < ray_range else -1
         for k in range(n_rays):
             # a layer's ray has hit something exactly when its distance is
             # below the range, so the first hit is the smallest distance,
@@ -408,21 +410,29 @@ def cast_rays(
             # was this loop over layers)
             best = ld[0, k]
             first = 0
+            h = lh[0, k]
             if ld[1, k] < best:
                 best = ld[1, k]
                 first = 1
+                h = lh[1, k]
             if ld[2, k] < best:
                 best = ld[2, k]
                 first = 2
+                h = lh[2, k]
             if best >= ray_range:
                 first = -1
+                h = -1
             first_dist[i, k] = best
             first_layer[i, k] = first
-            first_hit[i, k] = lh[first, k] if first >= 0 else -1
-            if first == 1 and not in_grid_order:
-                seen_by[n_seen] = i
-                seen[n_seen] = lh[1, k]
-                n_seen += 1
+            first_hit[i, k] = h
+        # a ray can hit only a robot within reach; a loop of its own keeps
+        # the one above free of the pairs' counter
+        if near_r and not in_grid_order:
+            for k in range(n_rays):
+                if first_layer[i, k] == 1:
+                    seen_by[n_seen] = i
+                    seen[n_seen] = first_hit[i, k]
+                    n_seen += 1
     if in_grid_order:  # the contacts in robot index order all the same
         for i in range(n):
             for k in range(n_rays):
