@@ -333,52 +333,59 @@ class EmbodiedEvolution(Strategy):
 
     def kernel_events(self, step) -> list[tuple[int, StrategyEvents]]:
         """What the step kernel did up to `step`: evaluations that ended
-        (those robots now listen) and births, by step."""
-        out: dict[int, dict] = {}
+        (those robots now listen) and births, each record covering the
+        call's steps (`Births.steps`; the engine splits them by step for
+        observers that take no batches)."""
+        out: list[tuple[int, StrategyEvents]] = []
         m = int(self._ended[0])
         if m:  # the kernel without births: evaluations at `step`
             ended = self._ended[1 : m + 1].copy()
             self._ended[0] = 0
-            out[step] = {"evaluations": self._end_evaluations(step, ended)}
+            out.append(
+                (step, StrategyEvents(evaluations=self._end_evaluations(step, ended)))
+            )
         if self._log is not None and (self._log[0] or self._log[1]):
-            self._drain(out)
+            out.append(self._drain())
         if not out:
             return []
         self.generations_completed = int(self.generation.min())
         self._next_due = int(self.deadline.min())
         self._set_masks()
         self.lists.flush()
-        events = []
-        for t in sorted(out):
-            births, ended = out[t].get("births"), out[t].get("evaluations")
-            loaded = births.robots if births is not None else None
-            events.append(
-                (t, StrategyEvents(births=births, evaluations=ended, loaded=loaded))
-            )
-        return events
+        return out
 
-    def _drain(self, out: dict[int, dict]) -> None:
-        """The events `_medea_step` recorded, into `out` by step."""
+    def _drain(self) -> tuple[int, StrategyEvents]:
+        """The events `_medea_step` recorded, as one record of births and
+        one of evaluations, each row with its step; (last step, events)."""
         ne, nb = int(self._log[0]), int(self._log[1])
         self._log[:] = 0
-        ev, fit = self._ev[:ne], self._ev_fitness[:ne]
-        for t, a, b in _runs(ev[:, 3]):
-            out.setdefault(t, {})["evaluations"] = Evaluations(
-                ev[a:b, 0].copy(), ev[a:b, 1].copy(), ev[a:b, 2].copy(),
-                fit[a:b].copy(), t,
-            )  # fmt: skip
-        bo = self._bo[:nb]
-        genomes = self._bo_genomes[:nb].copy()
-        for t, a, b in _runs(bo[:, 3]):
-            out.setdefault(t, {})["births"] = Births(
-                bo[a:b, 1].copy(), bo[a:b, 0].copy(),
-                tuple((p,) for p in bo[a:b, 2].tolist()), tuple(genomes[a:b]), t,
-                parent_fitness=self._bo_fitness[a:b].copy(),
+        evaluations = births = None
+        last = 0
+        if ne:
+            ev = self._ev[:ne]
+            steps = ev[:, 3].copy()
+            last = int(steps[-1])
+            evaluations = Evaluations(
+                ev[:, 0].copy(), ev[:, 1].copy(), ev[:, 2].copy(),
+                self._ev_fitness[:ne].copy(), last, steps,
             )  # fmt: skip
         if nb:
+            bo = self._bo[:nb]
+            steps = bo[:, 3].copy()
+            last = max(last, int(steps[-1]))
+            births = Births(
+                bo[:, 1].copy(), bo[:, 0].copy(),
+                tuple((p,) for p in bo[:, 2].tolist()),
+                tuple(self._bo_genomes[:nb].copy()), int(steps[-1]),
+                parent_fitness=self._bo_fitness[:nb].copy(), steps=steps,
+            )  # fmt: skip
             self._record_selections(
                 [tuple(row) for row in self._bo_selections[:nb].tolist()]
             )
+        loaded = births.robots if births is not None else None
+        return last, StrategyEvents(
+            births=births, evaluations=evaluations, loaded=loaded
+        )
 
     def _transitions(self, step, due) -> StrategyEvents:
         was_evaluating = self.phase[due] == EVALUATING
@@ -737,15 +744,6 @@ def _added(added, added_rows, g):
 def _event_rows(n: int) -> int:
     """Rows of each record of `_medea_step`'s events (a few per robot)."""
     return 2 * n + 64
-
-
-def _runs(steps: np.ndarray):
-    """(step, start, end) of each run of equal values in `steps`."""
-    start = 0
-    for i in range(1, len(steps) + 1):
-        if i == len(steps) or steps[i] != steps[start]:
-            yield int(steps[start]), start, i
-            start = i
 
 
 @numba.njit(cache=True)

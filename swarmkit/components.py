@@ -425,7 +425,8 @@ class Communication(Component):
 
 @attrs.frozen
 class Births:
-    """Genomes born in one step (reported by a strategy)."""
+    """Genomes born in one step (reported by a strategy), or in several
+    (`steps`: a fused call's births, for an observer that takes batches)."""
 
     ids: np.ndarray  # (k,) int64 run-unique genome ids
     robots: np.ndarray  # (k,) int robot that created each genome
@@ -435,6 +436,9 @@ class Births:
     # fitness each first parent had when it was selected (NaN: founders); a
     # FAEA history is this value along the line of first parents
     parent_fitness: np.ndarray | None = None
+    #: each genome's birth step, for births of several steps (rows in step
+    #: order, `step` the last; see `by_step`); None: all at `step`
+    steps: np.ndarray | None = None
 
     @classmethod
     def founders(cls, ids: np.ndarray, genomes) -> Births:
@@ -445,13 +449,16 @@ class Births:
 
 @attrs.frozen
 class Evaluations:
-    """Evaluations that ended in one step (reported by a strategy)."""
+    """Evaluations that ended in one step (reported by a strategy), or in
+    several (`steps`, as `Births`)."""
 
     robots: np.ndarray  # (k,) int
     generations: np.ndarray  # (k,) int, 0-based per robot
     genome_ids: np.ndarray  # (k,) int64
     fitness: np.ndarray  # (k,) float
     step: int
+    #: each evaluation's end step when they span several (as `Births.steps`)
+    steps: np.ndarray | None = None
 
 
 #: what a strategy's step kernel returns for a step it did that has events
@@ -469,6 +476,120 @@ class StrategyEvents:
     #: robots whose evaluation began this step; None: the robots born (a
     #: strategy that evaluates a genome again without a birth says so here)
     started: np.ndarray | None = None
+
+
+def _runs(steps: np.ndarray) -> list[tuple[int, int, int]]:
+    """(step, start, end) of each run of one value in `steps` (sorted)."""
+    if not len(steps):
+        return []
+    cut = np.flatnonzero(np.diff(steps)) + 1
+    starts = [0, *cut.tolist()]
+    ends = [*cut.tolist(), len(steps)]
+    return [(int(steps[a]), a, b) for a, b in zip(starts, ends, strict=True)]
+
+
+def by_step(
+    events: list[tuple[int, StrategyEvents]],
+) -> list[tuple[int, StrategyEvents]]:
+    """`events` with each of several steps (`Births.steps`,
+    `Evaluations.steps`) split into one per step, all in step order: what
+    an observer that takes no batches is given."""
+    out: list[tuple[int, StrategyEvents]] = []
+    for step, ev in events:
+        b, e = ev.births, ev.evaluations
+        if (b is None or b.steps is None) and (e is None or e.steps is None):
+            out.append((step, ev))
+            continue
+        parts: dict[int, dict] = {}
+        if b is not None:
+            for t, a, z in (
+                _runs(b.steps) if b.steps is not None else [(step, 0, len(b.ids))]
+            ):
+                parts.setdefault(t, {})["births"] = Births(
+                    b.ids[a:z], b.robots[a:z], b.parents[a:z], b.genomes[a:z], t,
+                    None if b.parent_fitness is None else b.parent_fitness[a:z],
+                )  # fmt: skip
+        if e is not None:
+            for t, a, z in (
+                _runs(e.steps) if e.steps is not None else [(step, 0, len(e.robots))]
+            ):
+                parts.setdefault(t, {})["evaluations"] = Evaluations(
+                    e.robots[a:z], e.generations[a:z], e.genome_ids[a:z],
+                    e.fitness[a:z], t,
+                )  # fmt: skip
+        for t in sorted(parts):
+            births = parts[t].get("births")
+            out.append((t, StrategyEvents(
+                births=births, evaluations=parts[t].get("evaluations"),
+                loaded=None if births is None else births.robots,
+            )))  # fmt: skip
+    out.sort(key=lambda pair: pair[0])  # stable: a step's events keep their order
+    return out
+
+
+def batched(events: list[tuple[int, StrategyEvents]]) -> StrategyEvents:
+    """One record of births and one of evaluations for all of `events`
+    (rows in step order, each with its step in `steps`): what an observer
+    that takes batches is given (`Run.batch_events`)."""
+    births = [(t, ev.births) for t, ev in events
+              if ev.births is not None and len(ev.births.ids)]  # fmt: skip
+    ended = [(t, ev.evaluations) for t, ev in events
+             if ev.evaluations is not None and len(ev.evaluations.robots)]  # fmt: skip
+    last = max((t for t, _ in events), default=0)
+
+    def steps_of(t, record, n):
+        return record.steps if record.steps is not None else np.full(n, t, np.int64)
+
+    b = None
+    if len(births) == 1 and births[0][1].steps is not None:
+        b = births[0][1]
+    elif births:
+        b = Births(
+            np.concatenate([r.ids for _, r in births]),
+            np.concatenate([r.robots for _, r in births]),
+            sum((r.parents for _, r in births), ()),
+            sum((tuple(r.genomes) for _, r in births), ()),
+            last,
+            np.concatenate([
+                np.full(len(r.ids), np.nan) if r.parent_fitness is None
+                else np.asarray(r.parent_fitness, float) for _, r in births
+            ]),
+            np.concatenate([steps_of(t, r, len(r.ids)) for t, r in births]),
+        )  # fmt: skip
+    e = None
+    if len(ended) == 1 and ended[0][1].steps is not None:
+        e = ended[0][1]
+    elif ended:
+        e = Evaluations(
+            np.concatenate([r.robots for _, r in ended]),
+            np.concatenate([r.generations for _, r in ended]),
+            np.concatenate([r.genome_ids for _, r in ended]),
+            np.concatenate([r.fitness for _, r in ended]),
+            last,
+            np.concatenate([steps_of(t, r, len(r.robots)) for t, r in ended]),
+        )  # fmt: skip
+    b, e = _in_step_order(b), _in_step_order(e)
+    return StrategyEvents(
+        births=b, evaluations=e, loaded=None if b is None else b.robots
+    )
+
+
+def _in_step_order(record):
+    """`record` (Births or Evaluations) with its rows sorted by step (stable)."""
+    if record is None or not np.any(np.diff(record.steps) < 0):
+        return record
+    k = np.argsort(record.steps, kind="stable")
+    if isinstance(record, Births):
+        return Births(
+            record.ids[k], record.robots[k], tuple(record.parents[j] for j in k),
+            tuple(record.genomes[j] for j in k), record.step,
+            None if record.parent_fitness is None else record.parent_fitness[k],
+            record.steps[k],
+        )  # fmt: skip
+    return Evaluations(
+        record.robots[k], record.generations[k], record.genome_ids[k],
+        record.fitness[k], record.step, record.steps[k],
+    )  # fmt: skip
 
 
 class Strategy(Component):
@@ -540,8 +661,11 @@ class Strategy(Component):
     def kernel_events(self, step: int) -> list[tuple[int, StrategyEvents]]:
         """The events the step kernel recorded since the last call, as
         (step, events) in step order; `step` is the last step the call did.
-        Bring the Python side (masks, counters) up to date here. The
-        default: none."""
+        A record may hold the rows of several steps (`Births.steps`,
+        `Evaluations.steps`, rows in step order; its pair's step the last):
+        the engine splits it by step (`by_step`) for observers that take
+        no batches. Bring the Python side (masks, counters) up to date
+        here. The default: none."""
         return []
 
     def sample(self) -> dict[str, float]:

@@ -15,7 +15,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from .components import StrategyEvents
+from .components import StrategyEvents, batched, by_step
 from .interrupts import InterruptState, deferred_signals
 from .kernels import ControlStep
 from .params import ComponentSpec
@@ -99,6 +99,11 @@ class Run:
         #: fused steps start, true when every observer of those events
         #: accepts that (see `Strategy.step_kernel`)
         self.defer_events = False
+        #: whether those events come as one batch per fused call (records
+        #: with per-row `steps`, `step` the call's last): when events are
+        #: deferred and every observer of them says it takes batches
+        #: (`accepts_event_batches`) and ``SWARMKIT_BATCH_EVENTS`` is not 0
+        self.batch_events = False
         self._observers = list(observers)
         setup = scenario.setup
         self.body = setup.robot.params
@@ -380,13 +385,18 @@ class Run:
         accepts that (`accepts_deferred_events`), no component listens
         to evaluations, no change waits for a generation count, and
         ``SWARMKIT_DEFER_EVENTS`` is not 0."""
-        if os.environ.get("SWARMKIT_DEFER_EVENTS", "") == "0":
-            return False
         if self._listeners or by_generation:
+            return False
+        return self._observers_take("accepts_deferred_events", "SWARMKIT_DEFER_EVENTS")
+
+    def _observers_take(self, flag: str, variable: str) -> bool:
+        """Whether every observer of births and evaluations sets `flag`
+        (and the environment `variable` is not 0)."""
+        if os.environ.get(variable, "") == "0":
             return False
         hooks = (self.pm.hook.swarmkit_births, self.pm.hook.swarmkit_evaluations)
         return all(
-            getattr(impl.plugin, "accepts_deferred_events", False)
+            getattr(impl.plugin, flag, False)
             for hook in hooks
             for impl in hook.get_hookimpls()
         )
@@ -476,6 +486,9 @@ class Run:
         fused = None
         if not respawn and steps_enabled(self.steps - self.step):
             self.defer_events = self._events_deferrable(by_generation)
+            self.batch_events = self.defer_events and self._observers_take(
+                "accepts_event_batches", "SWARMKIT_BATCH_EVENTS"
+            )
             fused = FusedSteps(world, control, task, comm, strategy, self._labels)
             per_call = steps_per_call(self.n_robots)
         t0 = time.perf_counter() - self._wall_before
@@ -508,8 +521,12 @@ class Run:
                     t += q
                     if events:  # each at its step (the world is at step t)
                         role = "observers"
-                        for self.step, ev in events:
-                            self._emit(ev)
+                        if self.batch_events:  # all at once, at step t
+                            self.step = t
+                            self._emit(batched(events))
+                        else:
+                            for self.step, ev in by_step(events):
+                                self._emit(ev)
                         self.step = t
                         role = "fused"
                         fused.after_step()

@@ -637,41 +637,42 @@ def move_robots(
                 else:  # the grid scans, written here: as a function of their
                     # own (even inlined) they made the move 1.8x slower
                     blocked = False
-                    cx, cy = _cell(x, y, x0, y0, cs, gx, gy)
-                    cell = cy * gx + cx
-                    w_end = w_start[cell + 1] if scan_w else w_start[cell]
-                    for idx in range(w_start[cell], w_end):
-                        w = w_list[idx]
-                        if _seg_dist2(x, y, segments, w) < r2:
-                            blocked = True
-                            break
-                    x_lo = max(cx - 1, 0)
-                    x_hi = min(cx + 1, gx - 1)
-                    ny = max(cy - 1, 0)
-                    y_end = min(cy + 2, gy) if (scan_r or scan_i) else ny
-                    while not blocked and ny < y_end:
-                        row = ny * gx
-                        if scan_r:
-                            for idx in range(
-                                r_start[row + x_lo], r_start[row + x_hi + 1]
-                            ):
-                                j = r_order[idx]
-                                dx = pos[j, 0] - x
-                                dy = pos[j, 1] - y
-                                if j != i and dx * dx + dy * dy < rr:
-                                    blocked = True
-                                    break
-                        if scan_i:
-                            for idx in range(
-                                i_start[row + x_lo], i_start[row + x_hi + 1]
-                            ):
-                                j = i_order[idx]
-                                dx = item_pos[j, 0] - x
-                                dy = item_pos[j, 1] - y
-                                if item_active[j] and dx * dx + dy * dy < ri:
-                                    blocked = True
-                                    break
-                        ny += 1
+                    if scan_w or scan_r or scan_i:  # else nothing it can reach
+                        cx, cy = _cell(x, y, x0, y0, cs, gx, gy)
+                        cell = cy * gx + cx
+                        w_end = w_start[cell + 1] if scan_w else w_start[cell]
+                        for idx in range(w_start[cell], w_end):
+                            w = w_list[idx]
+                            if _seg_dist2(x, y, segments, w) < r2:
+                                blocked = True
+                                break
+                        x_lo = max(cx - 1, 0)
+                        x_hi = min(cx + 1, gx - 1)
+                        ny = max(cy - 1, 0)
+                        y_end = min(cy + 2, gy) if (scan_r or scan_i) else ny
+                        while not blocked and ny < y_end:
+                            row = ny * gx
+                            if scan_r:
+                                for idx in range(
+                                    r_start[row + x_lo], r_start[row + x_hi + 1]
+                                ):
+                                    j = r_order[idx]
+                                    dx = pos[j, 0] - x
+                                    dy = pos[j, 1] - y
+                                    if j != i and dx * dx + dy * dy < rr:
+                                        blocked = True
+                                        break
+                            if scan_i:
+                                for idx in range(
+                                    i_start[row + x_lo], i_start[row + x_hi + 1]
+                                ):
+                                    j = i_order[idx]
+                                    dx = item_pos[j, 0] - x
+                                    dy = item_pos[j, 1] - y
+                                    if item_active[j] and dx * dx + dy * dy < ri:
+                                        blocked = True
+                                        break
+                            ny += 1
                 if not blocked:
                     pos[i, 0] = x
                     pos[i, 1] = y

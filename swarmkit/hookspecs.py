@@ -71,7 +71,10 @@ def swarmkit_births(run, births):
     `run.step` at that step. An observer whose class sets
     `accepts_deferred_events = True` (it records what the event carries
     and reads nothing else of the run) may get it after the fused call
-    that did the step, the world some steps on (`Run.defer_events`).
+    that did the step, the world some steps on (`Run.defer_events`); one
+    that also sets `accepts_event_batches = True` (and reads each row's
+    step from `births.steps` when it is not None) may get one event for
+    all the call's births, `births.step` the last (`Run.batch_events`).
     """
 
 
@@ -85,7 +88,8 @@ def swarmkit_evaluations(run, evaluations):
 
     Fires once per step in which at least one evaluation ended, with
     `run.step` at that step (later for an observer that accepts deferred
-    events: see `swarmkit_births`).
+    events, and once per fused call, rows' steps in `evaluations.steps`,
+    for one that takes batches: see `swarmkit_births`).
     """
 
 

@@ -601,3 +601,48 @@ def test_a_full_record_of_compiled_events_leaves_the_step_to_python(
     fused, stepwise, calls = _fused_and_stepwise(data, tmp_path, monkeypatch)
     _assert_same(fused, stepwise)
     assert calls.quiet > 1500
+
+
+class _Batches(_Births):
+    """`_Births` that also takes one batch of events per fused call."""
+
+    accepts_event_batches = True
+
+    def __init__(self):
+        super().__init__(True)
+        self.rows: list[tuple[int, int]] = []  # (birth step, genome id)
+
+    @swarmkit.hookimpl
+    def swarmkit_births(self, run, births):
+        super().swarmkit_births(run, births)
+        steps = (
+            births.steps
+            if births.steps is not None
+            else [births.step] * len(births.ids)
+        )
+        self.rows += [(int(s), int(g)) for s, g in zip(steps, births.ids, strict=True)]
+        self.spans = max(
+            getattr(self, "spans", 0), len(set(np.asarray(steps).tolist()))
+        )
+
+
+def test_an_observer_that_takes_batches_gets_one_event_per_call(tmp_path, monkeypatch):
+    """With every observer taking batches, a fused call's births come as
+    one record, each row with its step: the rows a per-step observer sees,
+    fewer events, and the same run file as with batches off."""
+    monkeypatch.setenv("SWARMKIT_FUSED_STEPS", "1")
+    data = _shipped("selection-pressure", 3000)
+    batches = _Batches()
+    run = _run_with(data, tmp_path / "b.h5", batches)
+    assert run.batch_events
+    monkeypatch.setenv("SWARMKIT_BATCH_EVENTS", "0")
+    steps = _Batches()
+    run = _run_with(data, tmp_path / "s.h5", steps)
+    assert run.defer_events and not run.batch_events
+    assert batches.rows == steps.rows and len(steps.rows) > 50
+    assert len(batches.seen) < len(steps.seen)  # fewer, larger events
+    assert batches.spans > 1  # one event held the births of several steps
+    assert all(step == now for step, now in steps.seen)
+    _assert_same(
+        testing.datasets(tmp_path / "b.h5"), testing.datasets(tmp_path / "s.h5")
+    )

@@ -46,6 +46,9 @@ class RunWriter:
     #: nothing else of the run then: fused steps may emit those events after
     #: their call (`Run.defer_events`)
     accepts_deferred_events = True
+    #: and reads each row's step from the records (`Births.steps`): one
+    #: event per fused call does (`Run.batch_events`)
+    accepts_event_batches = True
 
     def __init__(self, path: str | Path, flush_seconds: float = 2.0, *, lock=None):
         self.files = RunFiles.of(path)
@@ -147,7 +150,11 @@ class RunWriter:
         b = self._buf["lineage"]
         b["genome"].append(births.ids)
         b["robot"].append(births.robots)
-        b["birth_step"].append(np.full(len(births.ids), births.step))
+        b["birth_step"].append(
+            np.full(len(births.ids), births.step)
+            if births.steps is None
+            else births.steps
+        )
         pf = births.parent_fitness
         b["parent_fitness"].append(
             np.full(len(births.ids), np.nan) if pf is None else np.asarray(pf, float)
@@ -165,7 +172,7 @@ class RunWriter:
         b["generation"].append(e.generations)
         b["genome"].append(e.genome_ids)
         b["fitness"].append(e.fitness)
-        b["step"].append(np.full(len(e.robots), e.step))
+        b["step"].append(np.full(len(e.robots), e.step) if e.steps is None else e.steps)
 
     @hookimpl
     def swarmkit_schedule(self, run, step, changes):
