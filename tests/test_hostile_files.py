@@ -211,8 +211,8 @@ def test_crafted_run_files_give_clean_errors_everywhere(pristine, tmp_path, data
     with h5py.File(victim, "a") as f:
         for mutate in mutations:
             # a mutation may not apply to what earlier ones left
-            with contextlib.suppress(
-                KeyError, ValueError, TypeError, OverflowError, MemoryError
+            with contextlib.suppress(  # IndexError: a dataset made scalar
+                KeyError, ValueError, TypeError, IndexError, OverflowError, MemoryError
             ):
                 mutate(f, data.draw)
     if data.draw(st.booleans()):
