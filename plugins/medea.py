@@ -299,10 +299,10 @@ class EmbodiedEvolution(Strategy):
 
     def _birth_kernels(self) -> tuple[Kernel, Kernel, Kernel] | None:
         """The selection's, variation's and controller's kernels when a
-        birth at the end of a listening phase can be compiled too (no
-        lineage histories), else None."""
+        birth at the end of a listening phase (or, without one, of an
+        evaluation) can be compiled too (no lineage histories), else None."""
         p = self.params
-        if p.listening_steps <= 0 or p.history_probability > 0:
+        if p.history_probability > 0:
             return None
         if self.genomes.dtype != np.float64:
             return None
@@ -609,10 +609,11 @@ def _medea_step(step, rewards, senders, receivers, phase, deadline, store, liste
                 counter, log, ev, ev_fitness, bo, bo_fitness, bo_genomes,
                 bo_selections, children, select, select_args, mutate, mutate_args,
                 load, load_args):  # fmt: skip
-    """Two-phase mEDEA's step kernel when the run defers events
+    """mEDEA's step kernel when the run defers events
     (`EmbodiedEvolution.step_kernel`): the quiet delivery
     (`deliver_quietly`), then, as `_transitions` and `_reproduce`, the
-    evaluations that end (recorded in `ev`, the robots listen) and the
+    evaluations that end (recorded in `ev`; the robots listen, or without
+    a listening phase give birth at once, as vanilla EE's do) and the
     births at the end of listening phases: every selection first (from
     the lists as they are), then, robot by robot, the mutation, the new
     genome id, the next deadline and the controller's load (recorded in
@@ -628,11 +629,13 @@ def _medea_step(step, rewards, senders, receivers, phase, deadline, store, liste
         if deadline[r] > step:
             continue
         if phase[r] == 0:
-            if listening <= 0:
-                return 0
             ends += 1
-            continue
-        if phase[r] != 1 or aside[r] or fill[r] + self_insemination == 0:
+            if listening > 0:  # it listens from now on
+                continue
+            # no listening phase (vanilla EE): it gives birth at once
+        elif phase[r] != 1:
+            return 0
+        if aside[r] or fill[r] + self_insemination == 0:
             return 0
         for k in range(fill[r]):
             if (
@@ -651,8 +654,10 @@ def _medea_step(step, rewards, senders, receivers, phase, deadline, store, liste
         return 1
     born = np.empty(births, np.int64)
     b = 0
-    for r in range(n):  # listening robots at their deadline, before it moves
-        if deadline[r] <= step and phase[r] == 1:
+    for r in range(n):  # robots giving birth, before their deadline moves
+        if deadline[r] <= step and (
+            phase[r] == 1 or (phase[r] == 0 and listening <= 0)
+        ):
             born[b] = r
             b += 1
     for r in range(n):  # `_end_evaluations`, then the robot listens
@@ -666,9 +671,10 @@ def _medea_step(step, rewards, senders, receivers, phase, deadline, store, liste
             log[0] = e + 1
             last_fitness[r] = fitness[r]
             generation[r] += 1
-            phase[r] = 1
-            deadline[r] = step + listening
-            active[r] = False
+            if listening > 0:
+                phase[r] = 1
+                deadline[r] = step + listening
+                active[r] = False
     if births == 0:
         return 1
     # the births (the kernels of the selection, variation and controller

@@ -5,6 +5,7 @@ task and the strategy agree with their Python steps."""
 from __future__ import annotations
 
 import importlib
+import os
 import re
 import tomllib
 from pathlib import Path
@@ -144,14 +145,28 @@ def test_collaborative_foraging_fuses_steps_and_writes_the_same_file(
     selection, tmp_path, monkeypatch
 ):
     """Chapter 6 (the colour rule, items placed anew in the circular
-    arena's disc, synchronous generations) with 60 robots."""
+    arena's disc, synchronous generations) with 60 robots; vanilla EE's
+    births (no listening phase) happen in compiled code too."""
+    from swarmkit_plugins import medea
+
     data = _shipped("collaborative-foraging", 1700, robot__count=60,
                     evolution__selection__type=selection)  # fmt: skip
     data["evolution"]["evaluation_steps"] = 400
+    in_python = []
+    reproduce = medea.EmbodiedEvolution._reproduce
+
+    def counted(strategy, step, robots):
+        in_python.append((os.environ.get("SWARMKIT_FUSED_STEPS"), len(robots)))
+        return reproduce(strategy, step, robots)
+
+    monkeypatch.setattr(medea.EmbodiedEvolution, "_reproduce", counted)
     fused, stepwise, calls = _fused_and_stepwise(data, tmp_path, monkeypatch)
     _assert_same(fused, stepwise)
     assert calls.quiet > 800
     assert fused["samples/items_collected"].sum() > 0
+    born = len(fused["lineage/genome"]) - 60  # after the founders
+    fused_in_python = sum(k for flag, k in in_python if flag == "1")
+    assert born >= 4 * 60 and fused_in_python < born / 2
 
 
 def test_a_piece_without_a_step_kernel_keeps_every_step_in_python(monkeypatch):
