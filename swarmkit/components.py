@@ -488,6 +488,59 @@ def _runs(steps: np.ndarray) -> list[tuple[int, int, int]]:
     return [(int(steps[a]), a, b) for a, b in zip(starts, ends, strict=True)]
 
 
+def _cut(record, rows, step: int, steps: np.ndarray | None):
+    """`record` (Births or Evaluations) with only `rows` (a slice or an
+    index array) of each field, at `step`, with `steps`."""
+
+    def cut(value):
+        if value is None:
+            return None
+        if isinstance(value, tuple):
+            return (
+                value[rows]
+                if isinstance(rows, slice)
+                else tuple(value[j] for j in rows)
+            )
+        return value[rows]
+
+    fields = {
+        f.name: cut(getattr(record, f.name))
+        for f in attrs.fields(type(record))
+        if f.name not in ("step", "steps")
+    }
+    return type(record)(**fields, step=step, steps=steps)
+
+
+def _joined(pairs: list, last: int):
+    """The (step, record) `pairs` (all Births or all Evaluations) as one
+    record at `last`, each row with its step, rows sorted by step."""
+    kind = type(pairs[0][1])
+    sizes = [len(getattr(r, attrs.fields(kind)[0].name)) for _, r in pairs]
+    fields = {}
+    for f in attrs.fields(kind):
+        if f.name in ("step", "steps"):
+            continue
+        values = [getattr(r, f.name) for _, r in pairs]
+        if all(v is None for v in values):
+            fields[f.name] = None
+        elif isinstance(values[0], tuple):
+            fields[f.name] = sum((tuple(v) for v in values), ())
+        else:  # an optional array some records lack (parent fitness): NaN
+            fields[f.name] = np.concatenate([
+                np.full(n, np.nan) if v is None else np.asarray(v)
+                for v, n in zip(values, sizes, strict=True)
+            ])  # fmt: skip
+    steps = np.concatenate([
+        r.steps if r.steps is not None else np.full(n, t, np.int64)
+        for (t, r), n in zip(pairs, sizes, strict=True)
+    ])  # fmt: skip
+    joined = kind(**fields, step=last, steps=steps)
+    if np.any(np.diff(steps) < 0):
+        k = np.argsort(steps, kind="stable")
+        joined = _cut(joined, k, last, steps[k])
+    return joined
+
+
 def by_step(
     events: list[tuple[int, StrategyEvents]],
 ) -> list[tuple[int, StrategyEvents]]:
@@ -496,27 +549,18 @@ def by_step(
     an observer that takes no batches is given."""
     out: list[tuple[int, StrategyEvents]] = []
     for step, ev in events:
-        b, e = ev.births, ev.evaluations
-        if (b is None or b.steps is None) and (e is None or e.steps is None):
+        records = {"births": ev.births, "evaluations": ev.evaluations}
+        if all(r is None or r.steps is None for r in records.values()):
             out.append((step, ev))
             continue
         parts: dict[int, dict] = {}
-        if b is not None:
-            for t, a, z in (
-                _runs(b.steps) if b.steps is not None else [(step, 0, len(b.ids))]
-            ):
-                parts.setdefault(t, {})["births"] = Births(
-                    b.ids[a:z], b.robots[a:z], b.parents[a:z], b.genomes[a:z], t,
-                    None if b.parent_fitness is None else b.parent_fitness[a:z],
-                )  # fmt: skip
-        if e is not None:
-            for t, a, z in (
-                _runs(e.steps) if e.steps is not None else [(step, 0, len(e.robots))]
-            ):
-                parts.setdefault(t, {})["evaluations"] = Evaluations(
-                    e.robots[a:z], e.generations[a:z], e.genome_ids[a:z],
-                    e.fitness[a:z], t,
-                )  # fmt: skip
+        for name, r in records.items():
+            if r is None:
+                continue
+            rows = len(getattr(r, attrs.fields(type(r))[0].name))
+            runs = _runs(r.steps) if r.steps is not None else [(step, 0, rows)]
+            for t, a, z in runs:
+                parts.setdefault(t, {})[name] = _cut(r, slice(a, z), t, None)
         for t in sorted(parts):
             births = parts[t].get("births")
             out.append((t, StrategyEvents(
@@ -531,65 +575,16 @@ def batched(events: list[tuple[int, StrategyEvents]]) -> StrategyEvents:
     """One record of births and one of evaluations for all of `events`
     (rows in step order, each with its step in `steps`): what an observer
     that takes batches is given (`Run.batch_events`)."""
+    last = max((t for t, _ in events), default=0)
     births = [(t, ev.births) for t, ev in events
               if ev.births is not None and len(ev.births.ids)]  # fmt: skip
     ended = [(t, ev.evaluations) for t, ev in events
              if ev.evaluations is not None and len(ev.evaluations.robots)]  # fmt: skip
-    last = max((t for t, _ in events), default=0)
-
-    def steps_of(t, record, n):
-        return record.steps if record.steps is not None else np.full(n, t, np.int64)
-
-    b = None
-    if len(births) == 1 and births[0][1].steps is not None:
-        b = births[0][1]
-    elif births:
-        b = Births(
-            np.concatenate([r.ids for _, r in births]),
-            np.concatenate([r.robots for _, r in births]),
-            sum((r.parents for _, r in births), ()),
-            sum((tuple(r.genomes) for _, r in births), ()),
-            last,
-            np.concatenate([
-                np.full(len(r.ids), np.nan) if r.parent_fitness is None
-                else np.asarray(r.parent_fitness, float) for _, r in births
-            ]),
-            np.concatenate([steps_of(t, r, len(r.ids)) for t, r in births]),
-        )  # fmt: skip
-    e = None
-    if len(ended) == 1 and ended[0][1].steps is not None:
-        e = ended[0][1]
-    elif ended:
-        e = Evaluations(
-            np.concatenate([r.robots for _, r in ended]),
-            np.concatenate([r.generations for _, r in ended]),
-            np.concatenate([r.genome_ids for _, r in ended]),
-            np.concatenate([r.fitness for _, r in ended]),
-            last,
-            np.concatenate([steps_of(t, r, len(r.robots)) for t, r in ended]),
-        )  # fmt: skip
-    b, e = _in_step_order(b), _in_step_order(e)
+    b = _joined(births, last) if births else None
+    e = _joined(ended, last) if ended else None
     return StrategyEvents(
         births=b, evaluations=e, loaded=None if b is None else b.robots
     )
-
-
-def _in_step_order(record):
-    """`record` (Births or Evaluations) with its rows sorted by step (stable)."""
-    if record is None or not np.any(np.diff(record.steps) < 0):
-        return record
-    k = np.argsort(record.steps, kind="stable")
-    if isinstance(record, Births):
-        return Births(
-            record.ids[k], record.robots[k], tuple(record.parents[j] for j in k),
-            tuple(record.genomes[j] for j in k), record.step,
-            None if record.parent_fitness is None else record.parent_fitness[k],
-            record.steps[k],
-        )  # fmt: skip
-    return Evaluations(
-        record.robots[k], record.generations[k], record.genome_ids[k],
-        record.fitness[k], record.step, record.steps[k],
-    )  # fmt: skip
 
 
 class Strategy(Component):
