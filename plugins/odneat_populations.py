@@ -24,6 +24,7 @@ from collections.abc import Iterator, MutableMapping
 import numba
 import numpy as np
 
+from swarmkit.borrowed import borrow
 from swarmkit_plugins import neat
 
 #: a freshly allocated tabu row's capacity (rows grow by doubling)
@@ -414,6 +415,8 @@ def settle(pops, pool, cfg, r, parent, child, energy):
     list, the `child` enters P with fitness `energy` (evicting the least
     fit member when P is full) and P is re-speciated; returns the robot's
     new broadcast probability."""
+    pops = borrow(pops)
+    pool = borrow(pool)
     to_tabu(pops, cfg, r, parent)
     if pops[3][r] >= cfg[9]:
         evict(pops, cfg, r, least_fit(pops, r, -1))
@@ -515,6 +518,8 @@ def broadcast_probability(pops, cfg, active, r, scratch):
 def deliver(pops, pool, cfg, ids, senders, receivers, energy, broadcast_p):
     """Each message in order: tabu check, acceptance, insertion; then the
     broadcast probability of every robot whose population changed."""
+    pops = borrow(pops)
+    pool = borrow(pool)
     n = ids.shape[0]
     changed = np.zeros(n, np.bool_)
     for m in range(senders.shape[0]):
@@ -535,6 +540,7 @@ def deliver(pops, pool, cfg, ids, senders, receivers, energy, broadcast_p):
 def set_active_fitness(pops, cfg, ids, fitness, broadcast_p):
     """Each robot's active genome takes its fitness f; every robot's
     broadcast probability is recomputed."""
+    pops = borrow(pops)
     gid, fit, size = pops[0], pops[1], pops[3]
     scratch = np.empty(gid.shape[1])
     for r in range(ids.shape[0]):

@@ -17,11 +17,17 @@ borrowed it: kernels write into the arrays they are given and return
 numbers, which is the kernel contract; a kernel that returned one of its
 arrays to Python, or kept it in a container that outlives the call, would
 keep memory that its owner may free.
+
+Borrow one value per statement (`x = borrow(x)`): numba's dead-code
+removal drops a store into an array that nothing in the function reads
+afterwards unless the array is (an alias of) an argument. This module
+tells it that a borrowed value aliases its argument, which it can follow
+through an assignment but not through a tuple built of several borrows.
 """
 
 from __future__ import annotations
 
-from numba.core import cgutils, types
+from numba.core import cgutils, ir_utils, types
 from numba.core.extending import intrinsic, overload
 
 
@@ -73,8 +79,21 @@ def borrow(value):
     return value
 
 
-@overload(borrow, inline="always")
+@overload(borrow)
 def _borrow(value):
     if _borrowed_type(value):
         return lambda value: _borrow_value(value)
     return lambda value: value
+
+
+def _aliases_its_argument(lhs, args, alias_map, arg_aliases) -> None:
+    """Numba's dead-code removal drops a store into an array that it
+    believes nothing reads afterwards and that is not (an alias of) an
+    argument; a borrowed array is its argument's memory, so say so."""
+    ir_utils._add_alias(lhs, args[0].name, alias_map, arg_aliases)
+
+
+# by name and module, as `find_callname` reports a call: `borrow` before
+# its overload is inlined, `_borrow_value` after
+for _name in ("borrow", "_borrow_value"):
+    ir_utils.alias_func_extensions[(_name, __name__)] = _aliases_its_argument

@@ -41,6 +41,20 @@ def _allocating_caller(a):
     return out.sum()
 
 
+@numba.njit
+def _last_write(a, i):
+    a = borrow(a)
+    a[i] += 1.0  # nothing reads `a` after this store
+
+
+@numba.njit
+def _last_write_in_tuple(arrays, i):
+    arrays = borrow(arrays)
+    counts, totals = arrays[0], arrays[1]
+    totals[i] += 2.0
+    counts[i] += 1
+
+
 @pytest.fixture
 def nrt_stats():
     """numba's allocation counters, switched on for the test."""
@@ -70,6 +84,17 @@ def test_a_tuple_borrows_its_arrays_and_keeps_the_rest():
     first, second = np.zeros(3), np.arange(4.0)
     assert _through_tuple(((first, second), 2.0), 1.5) == 6.0
     assert first[0] == 3.0
+
+
+def test_a_store_that_nothing_reads_afterwards_still_lands():
+    # numba's dead-code removal drops such a store unless it knows the
+    # borrowed array is its argument's memory
+    a = np.ones(4)
+    _last_write(a, 2)
+    assert a.tolist() == [1.0, 1.0, 2.0, 1.0]
+    counts, totals = np.zeros(3, np.int64), np.zeros((3,))
+    _last_write_in_tuple((counts, totals), 1)
+    assert counts.tolist() == [0, 1, 0] and totals.tolist() == [0.0, 2.0, 0.0]
 
 
 def test_borrowing_leaks_nothing_and_leaves_the_owner_counted(nrt_stats):
