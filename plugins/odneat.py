@@ -47,6 +47,7 @@ from swarmkit import (
     StrategyEvents,
     at_least,
     component,
+    draws,
     hookimpl,
     param,
 )
@@ -483,8 +484,9 @@ class OdNeat(Strategy):
         # each birth adds at most two tabu entries (the parent, an eviction)
         self.populations.widen(int(self.populations.tabu_size[robots].max()) + 2)
         pops, cfg = self.populations.arrays(), self.populations.settings
+        src = draws.source(self.rng)
         for r, gid in zip(robots.tolist(), ids.tolist(), strict=True):
-            child, pair, f = self._offspring(r, step)  # reads P, not the tabu list
+            child, pair, f = self._offspring(r, step, src)  # reads P, not tabu
             self.store[gid] = child
             self.broadcast_p[r] = local.settle(
                 pops, self.store.arrays(), cfg, r, int(self.ids[r]), gid,
@@ -510,32 +512,21 @@ class OdNeat(Strategy):
         )  # fmt: skip
         return StrategyEvents(births=births, evaluations=evaluations, loaded=robots)
 
-    def _offspring(self, r, step):
-        """Species roulette, two binary tournaments, crossover, mutation."""
+    def _offspring(self, r, step, src):
+        """Species roulette, two binary tournaments, crossover, mutation
+        (`src`: this generator's `draws.source`)."""
         p, rng = self.params, self.rng
-        pop = self.populations.population(r)
-        fitness = self.species_fitness(r)
-        species = self.populations.species_of(r)
-        if fitness.sum() > 0:
-            k = _roulette(rng, fitness / fitness.sum())
-        else:
-            k = int(rng.integers(len(species)))
-        p1, p2 = self._tournament(species[k], pop), self._tournament(species[k], pop)
+        p1, p2, f1, f2 = local.pick_parents(
+            src, self.populations.arrays(), self.populations.settings, r
+        )
         child = self.store[p1]
         pair: tuple[int, ...] = (p1,)
         if p1 != p2 and rng.random() < p.p_mate:
-            child = neat.crossover(child, pop[p1][0], self.store[p2], pop[p2][0], rng)
+            child = neat.crossover(child, f1, self.store[p2], f2, rng)
             pair = (p1, p2)
         if rng.random() < p.p_mutate:
             child = self._mutate(child, r, step)
-        return child, pair, float(pop[p1][0])
-
-    def _tournament(self, members, pop) -> int:
-        if len(members) == 1:
-            return members[0]
-        i, j = self.rng.choice(len(members), 2, replace=False)
-        a, b = members[int(i)], members[int(j)]
-        return a if pop[a][0] >= pop[b][0] else b
+        return child, pair, f1
 
     def _mutate(self, genome, robot, step):
         """Alg. 7.2: add node, else add link, else weights (one branch)."""
@@ -599,16 +590,6 @@ def _spend(energy, rewards, e_max, shown, birth, step, threshold, maturation):
         if e <= threshold and step - birth[i] > maturation:
             dying += 1
     return dying
-
-
-def _roulette(rng, p: np.ndarray) -> int:
-    """`rng.choice(len(p), p=p)`, drawing the same number from `rng`: one
-    uniform against the normalised cumulative sum (numpy's method, without
-    its argument checks, which cost more than the draw; a test holds the
-    two equal)."""
-    cdf = np.cumsum(p)
-    cdf /= cdf[-1]
-    return int(np.searchsorted(cdf, rng.random(), side="right"))
 
 
 def _sizes(genomes) -> tuple[np.ndarray, np.ndarray]:

@@ -24,6 +24,7 @@ from collections.abc import Iterator, MutableMapping
 import numba
 import numpy as np
 
+from swarmkit import draws
 from swarmkit.borrowed import borrow
 from swarmkit_plugins import neat
 
@@ -549,3 +550,69 @@ def set_active_fitness(pops, cfg, ids, fitness, broadcast_p):
                 fit[r, i] = fitness[r]
                 break
         broadcast_p[r] = broadcast_probability(pops, cfg, ids[r], r, scratch)
+
+
+# -- a birth's parents ---------------------------------------------------------
+# The same draws, from the same generator (through `swarmkit.draws`), as
+# `rng.choice(k, p=F / F.sum())` for the species and `rng.choice(m, 2,
+# replace=False)` for each binary tournament; tests hold them equal, with
+# the generator's state after.
+
+
+@numba.njit(cache=True, inline="always")
+def _species_roulette(src, fitness, k):
+    """A species drawn in proportion to F(S) (numpy's cumulative sum,
+    normalised, searched from the right), or uniformly when no F(S) is
+    positive."""
+    total = _numpy_sum(fitness, k)
+    if not total > 0:
+        return draws.integers(src, 0, k)
+    cdf = np.empty(k)
+    running = 0.0
+    for s in range(k):
+        running += fitness[s] / total
+        cdf[s] = running
+    last = cdf[k - 1]
+    for s in range(k):
+        cdf[s] /= last
+    u = draws.random(src)
+    lo, hi = 0, k
+    while lo < hi:
+        mid = lo + ((hi - lo) >> 1)
+        if cdf[mid] <= u:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@numba.njit(cache=True, inline="always")
+def _tournament(src, fitness, r, members, m):
+    """The fitter of two distinct members (the first on a tie); a species
+    of one wins alone, with no draw."""
+    if m == 1:
+        return members[0]
+    i, j = draws.two_of(src, m)
+    a, b = members[i], members[j]
+    return a if fitness[r, a] >= fitness[r, b] else b
+
+
+@numba.njit(cache=True)
+def pick_parents(src, pops, cfg, r):
+    """Robot r's species roulette and two binary tournaments in it, drawn
+    from `src` (`swarmkit.draws.source`): the parents' ids and their
+    fitness in P."""
+    pops = borrow(pops)
+    gid, fitness, size, species = pops[0], pops[1], pops[3], pops[4]
+    scratch = np.empty(gid.shape[1])
+    k = species_fitness(pops, cfg, r, scratch)
+    chosen = _species_roulette(src, scratch, k)
+    members = np.empty(size[r], np.int64)  # places in P, in order
+    m = 0
+    for i in range(size[r]):
+        if species[r, i] == chosen:
+            members[m] = i
+            m += 1
+    first = _tournament(src, fitness, r, members, m)
+    second = _tournament(src, fitness, r, members, m)
+    return gid[r, first], gid[r, second], fitness[r, first], fitness[r, second]

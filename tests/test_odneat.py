@@ -536,20 +536,58 @@ def test_swarm_measures_match_each_genome(specs):
     assert _marker_conflicts(genomes) == sum(len(v) > 1 for v in named.values())
 
 
+def _python_parents(rng, population, species, fitness_of_species):
+    """The parent choice as odNEAT's Python did it: `rng.choice` for the
+    species (by F(S)) and for each binary tournament's pair."""
+    f = fitness_of_species
+    if f.sum() > 0:
+        k = int(rng.choice(len(f), p=f / f.sum()))
+    else:
+        k = int(rng.integers(len(species)))
+
+    def tournament(members):
+        if len(members) == 1:
+            return members[0]
+        i, j = rng.choice(len(members), 2, replace=False)
+        a, b = members[int(i)], members[int(j)]
+        return a if population[a][0] >= population[b][0] else b
+
+    return tournament(species[k]), tournament(species[k])
+
+
 @settings(max_examples=300, deadline=None)
 @given(
-    st.lists(st.floats(0.0, 1e3), min_size=1, max_size=9).filter(lambda w: sum(w) > 0),
+    st.lists(
+        st.tuples(st.integers(0, 6), st.floats(0.0, 300.0) | st.just(0.0)),
+        min_size=1,
+        max_size=7,
+    ),
+    st.booleans(),
     st.integers(0, 2**63 - 1),
 )
-def test_species_roulette_is_numpy_choice(weights, seed):
-    """The species roulette draws what rng.choice(k, p=p) draws, and leaves
-    the generator in the same state."""
-    from swarmkit_plugins.odneat import _roulette
+def test_the_compiled_parent_choice_draws_as_numpy_choice(members, shared, seed):
+    """`pick_parents` picks the parents `rng.choice` would (species roulette,
+    two binary tournaments), with their fitness, and leaves the generator
+    in the same state."""
+    from swarmkit import draws
 
-    w = np.array(weights)
-    a, b = np.random.default_rng(seed), np.random.default_rng(seed)
-    assert _roulette(a, w / w.sum()) == int(b.choice(len(w), p=w / w.sum()))
-    assert a.bit_generator.state == b.bit_generator.state
+    settings_ = (0.5, 1.5, 0.4, False, 3.0, 1.0, 50, shared, False, 7)
+    pops = odneat_populations.LocalPopulations(1, 7, settings_)
+    founded: dict[int, int] = {}  # species numbered in the order founded
+    for i, (label, fitness) in enumerate(members):
+        pops.gid[0, i], pops.fitness[0, i], pops.heard[0, i] = 100 + i, fitness, 1
+        pops.species[0, i] = founded.setdefault(label, len(founded))
+    pops.size[0], pops.n_species[0] = len(members), len(founded)
+    mine, theirs = np.random.default_rng(seed), np.random.default_rng(seed)
+    got = odneat_populations.pick_parents(
+        draws.source(mine), pops.arrays(), settings_, 0
+    )
+    f = np.empty(7)
+    k = odneat_populations.species_fitness(pops.arrays(), settings_, 0, f)
+    population = pops.population(0)
+    p1, p2 = _python_parents(theirs, population, pops.species_of(0), f[:k])
+    assert got == (p1, p2, population[p1][0], population[p2][0])
+    assert mine.bit_generator.state == theirs.bit_generator.state
 
 
 @settings(max_examples=200, deadline=None)
