@@ -30,23 +30,40 @@ class EnergyNavigation(Task):
     """Δe from speed, straightness and distance to obstacles (eq. 7.2)."""
 
     name = "energy-navigation"
+    transient = frozenset({"_kernel"})
 
     def setup(self, world) -> None:
         if world.max_speed <= 0 or world.max_turn <= 0:
             raise ValueError(
                 "energy-navigation needs a drive actuator (max speed, turn)"
             )
-        self.total = 0.0
         self._delta = np.zeros(world.n)
 
     def step(self, world, active) -> np.ndarray:
-        _navigation_energy(
-            world.command_speed, world.command_turn, world.max_speed,
-            world.max_turn, world.ray_first_dist, world.ray_range, active,
-            self._delta,
-        )  # fmt: skip
-        self.total += float(self._delta.sum())
+        _navigation_energy(*self._inputs(world), active, self._delta)
         return self._delta
+
+    def step_kernel(self, world) -> Kernel:
+        """`step` for fused steps: eq. 7.2 written into the rewards."""
+        inputs = self._inputs(world)
+        cached = getattr(self, "_kernel", None)
+        if cached is None or not all(
+            a is b for a, b in zip(cached.args, inputs, strict=True)
+        ):
+            cached = self._kernel = Kernel(_navigation_step, inputs)
+        return cached
+
+    @staticmethod
+    def _inputs(world) -> tuple:
+        return (world.command_speed, world.command_turn, world.max_speed,
+                world.max_turn, world.ray_first_dist, world.ray_range)  # fmt: skip
+
+
+@numba.njit(cache=True)
+def _navigation_step(active, rewards, speed, turn, max_speed, max_turn, first, reach):
+    """The task's step kernel: `_navigation_energy` into the rewards."""
+    _navigation_energy(speed, turn, max_speed, max_turn, first, reach, active, rewards)
+    return True
 
 
 @numba.njit(cache=True)

@@ -22,7 +22,7 @@ import attrs
 import numba
 import numpy as np
 
-from swarmkit import Marker, at_least, hookimpl, param
+from swarmkit import Kernel, Marker, at_least, hookimpl, param
 from swarmkit_plugins.neat import MAX_ROBOTS, ROBOT_BITS, marker
 
 
@@ -62,6 +62,16 @@ class GeneClocks(Marker):
         if not self.params.update or len(receivers) == 0:
             return
         _merge(self.nodes, self.links, np.asarray(receivers), np.asarray(senders))
+
+    def receive_kernel(self) -> Kernel:
+        return Kernel(_receive, (self.nodes, self.links, bool(self.params.update)))
+
+
+@numba.njit(cache=True)
+def _receive(receivers, senders, nodes, links, update):
+    """`GeneClocks.receive` for a strategy's step kernel."""
+    if update and receivers.shape[0]:
+        _merge(nodes, links, receivers, senders)
 
 
 @numba.njit(cache=True)

@@ -311,7 +311,7 @@ class OdNeat(Strategy):
     }
     Params = OdNeatParams
     # saved by checkpoint_state as plain data
-    transient = frozenset({"store", "populations"})
+    transient = frozenset({"store", "populations", "_draws"})
 
     def checkpoint_state(self) -> dict:
         """The arrays, plus every stored genome's genes and the robots'
@@ -416,6 +416,29 @@ class OdNeat(Strategy):
         dead = (self.energy <= p.energy_threshold) & (step - self.birth > p.maturation)
         return self._replace(step, np.flatnonzero(dead))
 
+    def step_kernel(self) -> Kernel:
+        """A step in which no life ends (`_odneat_step`): energy, the
+        sampled fitness, who broadcasts (the same draws), the marker's
+        reception and the deliveries, when every receiver's tabu row has
+        room for its messages; any other step declines to Python."""
+        p = self.params
+        pops = self.populations
+        return Kernel(_odneat_step, (
+            self.energy, float(p.energy_max), self.world.robot_state["energy"],
+            self.birth, float(p.energy_threshold), int(p.maturation),
+            int(p.fitness_every), self.fitness, self.samples, self.ids,
+            self.broadcast_p, self._source(), pops.arrays(),
+            self.store.arrays(), pops.settings, self.marker.receive_kernel(),
+        ))  # fmt: skip
+
+    def _source(self) -> np.ndarray:
+        """`draws.source` of this strategy's generator, made once per
+        generator (the same array keeps the step kernel the same)."""
+        cached = getattr(self, "_draws", None)
+        if cached is None or cached[0] is not self.rng:
+            cached = self._draws = (self.rng, draws.source(self.rng))
+        return cached[1]
+
     def _sample_fitness(self) -> None:
         self.samples += 1
         self.fitness += (self.energy - self.fitness) / self.samples
@@ -484,7 +507,7 @@ class OdNeat(Strategy):
         # each birth adds at most two tabu entries (the parent, an eviction)
         self.populations.widen(int(self.populations.tabu_size[robots].max()) + 2)
         pops, cfg = self.populations.arrays(), self.populations.settings
-        src = draws.source(self.rng)
+        src = self._source()
         for r, gid in zip(robots.tolist(), ids.tolist(), strict=True):
             child, pair, f = self._offspring(r, step, src)  # reads P, not tabu
             self.store[gid] = child
@@ -574,17 +597,70 @@ class OdNeat(Strategy):
 
 
 @numba.njit(cache=True)
+def _odneat_step(step, rewards, senders, receivers, energy, e_max, shown, birth,
+                 threshold, maturation, fitness_every, fitness, samples, ids,
+                 broadcast_p, src, pops, pool, cfg, receive, receive_args):  # fmt: skip
+    """`OdNeat.step` for a step without replacements: 1, or 0 having
+    changed nothing when a life ends this step or a receiver's tabu row
+    could overflow (Python then grows it; `make_room`)."""
+    n = energy.shape[0]
+    for i in range(n):
+        e = _clipped(energy[i] + rewards[i], e_max)
+        if e <= threshold and step - birth[i] > maturation:
+            return 0
+    m = senders.shape[0]
+    if m:
+        tabu_size, width = pops[8], pops[6].shape[1]
+        room = np.zeros(n, np.int64)
+        for j in range(m):
+            room[receivers[j]] += 1
+        for i in range(n):
+            if tabu_size[i] + room[i] > width:
+                return 0
+    _spend(energy, rewards, e_max, shown, birth, step, threshold, maturation)
+    if step % fitness_every == 0:
+        for i in range(n):
+            samples[i] += 1
+            fitness[i] += (energy[i] - fitness[i]) / samples[i]
+        local.set_active_fitness(pops, cfg, ids, fitness, broadcast_p)
+    if m:
+        sending = np.empty(n, np.bool_)
+        for i in range(n):  # rng.random(n) < broadcast_p
+            sending[i] = draws.random(src) < broadcast_p[i]
+        k = 0
+        for j in range(m):
+            k += sending[senders[j]]
+        if k:
+            s_ok = np.empty(k, np.int64)
+            r_ok = np.empty(k, np.int64)
+            k = 0
+            for j in range(m):
+                if sending[senders[j]]:
+                    s_ok[k], r_ok[k] = senders[j], receivers[j]
+                    k += 1
+            receive(r_ok, s_ok, *receive_args)
+            local.deliver(pops, pool, cfg, ids, s_ok, r_ok, energy, broadcast_p)
+    return 1
+
+
+@numba.njit(cache=True, inline="always")
+def _clipped(e, e_max):
+    """np.clip(e, 0, e_max)'s comparisons: a -0.0 or a NaN stays as it is."""
+    if e < 0.0:
+        e = 0.0
+    if e > e_max:
+        e = e_max
+    return e
+
+
+@numba.njit(cache=True)
 def _spend(energy, rewards, e_max, shown, birth, step, threshold, maturation):
     """e <- clip(e + Δe, 0, e_max) with np.clip's comparisons (a -0.0 or a
     NaN stays as it is), copied to the sensor's array; returns how many
     robots are at the energy threshold past their maturation."""
     dying = 0
     for i in range(energy.shape[0]):
-        e = energy[i] + rewards[i]
-        if e < 0.0:
-            e = 0.0
-        if e > e_max:
-            e = e_max
+        e = _clipped(energy[i] + rewards[i], e_max)
         energy[i] = e
         shown[i] = e
         if e <= threshold and step - birth[i] > maturation:

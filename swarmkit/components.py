@@ -17,6 +17,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import attrs
+import numba
 import numpy as np
 
 if TYPE_CHECKING:
@@ -729,6 +730,23 @@ class Marker(Component):
 
     def receive(self, receivers: np.ndarray, senders: np.ndarray) -> None:
         """Messages from `senders[i]` reached `receivers[i]` this step."""
+
+    def receive_kernel(self) -> Kernel | None:
+        """`receive` for a strategy's step kernel (`swarmkit.steps`):
+        ``function(receivers, senders, *args)`` does what `receive` does.
+        The default: a kernel that does nothing for a marker that keeps
+        `receive` as it is (nothing to do), else None (a strategy then
+        runs every step that delivers a message in Python)."""
+        if type(self).receive is not Marker.receive:
+            return None
+        from .kernels import Kernel
+
+        return Kernel(_receive_nothing, ())
+
+
+@numba.njit(cache=True)
+def _receive_nothing(receivers, senders):
+    """The receive kernel of a marker with nothing to do on reception."""
 
 
 BASES: dict[str, type[Component]] = {

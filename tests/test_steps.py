@@ -169,10 +169,39 @@ def test_collaborative_foraging_fuses_steps_and_writes_the_same_file(
     assert born >= 4 * 60 and fused_in_python < born / 2
 
 
+@pytest.mark.parametrize("marker", ["gene-clocks", "timestamps", "drifting-timestamps"])
+def test_odneat_fuses_steps_and_writes_the_same_file(marker, tmp_path, monkeypatch):
+    """Chapter 7 navigation (60 robots): steps without a replacement run in
+    the call, energy, fitness samples, broadcast draws, the marker's
+    reception and the deliveries included; lives that end, and deliveries
+    that need a longer tabu row, go to Python."""
+    from swarmkit_plugins import odneat_populations
+
+    data = _shipped("odneat-navigation", 1500, robot__count=60,
+                    evolution__marker__type=marker)  # fmt: skip
+    grown = []
+    widen = odneat_populations.LocalPopulations.widen
+
+    def counted(pops, need):
+        if need > pops.tabu_gid.shape[1]:  # the rows grow
+            grown.append((os.environ.get("SWARMKIT_FUSED_STEPS"), need))
+        return widen(pops, need)
+
+    monkeypatch.setattr(odneat_populations.LocalPopulations, "widen", counted)
+    fused, stepwise, calls = _fused_and_stepwise(data, tmp_path, monkeypatch)
+    _assert_same(fused, stepwise)
+    assert calls.quiet > 500
+    assert len(fused["lineage/genome"]) > 60 + 30  # lives ended, in Python
+    # the rows grew at the same needs (from Python steps when fused)
+    needs = {flag: [k for f, k in grown if f == flag] for flag in "10"}
+    assert needs["1"] == needs["0"] and needs["1"]
+
+
 def test_a_piece_without_a_step_kernel_keeps_every_step_in_python(monkeypatch):
-    """odNEAT has no step kernel: nothing is fused, and a short run does
-    not fuse (compiling would cost more than it gains)."""
-    run = testing.build_run(_shipped("odneat-navigation", 10))
+    """odNEAT's collection task (energy-collection) has no step kernel:
+    nothing is fused, and a short run does not fuse (compiling would cost
+    more than it gains)."""
+    run = testing.build_run(_shipped("odneat-collection", 10))
     fused = steps_module.FusedSteps(run.world, run._control, run.task,
                                     run.communication, run.strategy, {})  # fmt: skip
     assert not fused.ready
