@@ -38,6 +38,7 @@ import numba
 import numpy as np
 
 from swarmkit import (
+    STEP_EVENTS,
     Births,
     ComponentSpec,
     Controller,
@@ -311,7 +312,7 @@ class OdNeat(Strategy):
     }
     Params = OdNeatParams
     # saved by checkpoint_state as plain data
-    transient = frozenset({"store", "populations", "_draws"})
+    transient = frozenset({"store", "populations", "_draws", "_kernel", "_ending"})
 
     def checkpoint_state(self) -> dict:
         """The arrays, plus every stored genome's genes and the robots'
@@ -407,6 +408,9 @@ class OdNeat(Strategy):
         if step % p.fitness_every == 0:
             self._sample_fitness()
         if len(senders):
+            # room for every message, sent or not: what the step kernel
+            # checks, so that it need not decline the next such step
+            self.populations.make_room(receivers)
             sending = self.rng.random(self.n) < self.broadcast_p
             ok = sending[senders]
             if ok.any():
@@ -417,19 +421,43 @@ class OdNeat(Strategy):
         return self._replace(step, np.flatnonzero(dead))
 
     def step_kernel(self) -> Kernel:
-        """A step in which no life ends (`_odneat_step`): energy, the
-        sampled fitness, who broadcasts (the same draws), the marker's
-        reception and the deliveries, when every receiver's tabu row has
-        room for its messages; any other step declines to Python."""
-        p = self.params
-        pops = self.populations
-        return Kernel(_odneat_step, (
+        """A step's energy, sampled fitness, broadcast draws (the same
+        draws), the marker's reception and the deliveries (`_odneat_step`),
+        when every receiver's tabu row has room for its messages (else it
+        declines to Python); a step in which lives end also ends the call,
+        and `kernel_events` replaces those robots in Python. The same
+        object while the arrays stay the same."""
+        p, pops, store = self.params, self.populations, self.store
+        key = (p, self.rng, self.marker, *pops.arrays(), *store.arrays())
+        cached = getattr(self, "_kernel", None)
+        if (
+            cached is not None
+            and len(cached[0]) == len(key)
+            and all(a is b for a, b in zip(cached[0], key, strict=True))
+        ):
+            return cached[1]
+        self._ending = np.full(1, -1, np.int64)  # the step lives ended, if any
+        kernel = Kernel(_odneat_step, (
             self.energy, float(p.energy_max), self.world.robot_state["energy"],
             self.birth, float(p.energy_threshold), int(p.maturation),
             int(p.fitness_every), self.fitness, self.samples, self.ids,
-            self.broadcast_p, self._source(), pops.arrays(),
-            self.store.arrays(), pops.settings, self.marker.receive_kernel(),
+            self.broadcast_p, self._source(), pops.arrays(), store.arrays(),
+            pops.settings, self.marker.receive_kernel(), self._ending,
         ))  # fmt: skip
+        self._kernel = (key, kernel)
+        return kernel
+
+    def kernel_events(self, step) -> list[tuple[int, StrategyEvents]]:
+        """The replacements of the step in which the kernel saw lives end
+        (the call's last), done here as `step` does them."""
+        ending = getattr(self, "_ending", None)
+        if ending is None or ending[0] < 0:
+            return []
+        at = int(ending[0])
+        ending[0] = -1
+        p = self.params
+        dead = (self.energy <= p.energy_threshold) & (at - self.birth > p.maturation)
+        return [(at, self._replace(at, np.flatnonzero(dead)))]
 
     def _source(self) -> np.ndarray:
         """`draws.source` of this strategy's generator, made once per
@@ -449,7 +477,7 @@ class OdNeat(Strategy):
 
     def _deliver(self, senders, receivers) -> None:
         self.marker.receive(receivers, senders)
-        self.populations.make_room(receivers)
+        self.populations.make_room(receivers)  # the step made room; a test may not
         local.deliver(
             self.populations.arrays(), self.store.arrays(), self.populations.settings,
             self.ids, senders, receivers, self.energy, self.broadcast_p,
@@ -599,15 +627,13 @@ class OdNeat(Strategy):
 @numba.njit(cache=True)
 def _odneat_step(step, rewards, senders, receivers, energy, e_max, shown, birth,
                  threshold, maturation, fitness_every, fitness, samples, ids,
-                 broadcast_p, src, pops, pool, cfg, receive, receive_args):  # fmt: skip
-    """`OdNeat.step` for a step without replacements: 1, or 0 having
-    changed nothing when a life ends this step or a receiver's tabu row
-    could overflow (Python then grows it; `make_room`)."""
+                 broadcast_p, src, pops, pool, cfg, receive, receive_args,
+                 ending):  # fmt: skip
+    """`OdNeat.step` up to its replacements: 1; `STEP_EVENTS` with the step
+    in `ending[0]` when lives end (Python replaces those robots); or 0
+    having changed nothing when a receiver's tabu row could overflow with
+    its messages, sent or not (Python grows it, `make_room`, first)."""
     n = energy.shape[0]
-    for i in range(n):
-        e = _clipped(energy[i] + rewards[i], e_max)
-        if e <= threshold and step - birth[i] > maturation:
-            return 0
     m = senders.shape[0]
     if m:
         tabu_size, width = pops[8], pops[6].shape[1]
@@ -617,7 +643,7 @@ def _odneat_step(step, rewards, senders, receivers, energy, e_max, shown, birth,
         for i in range(n):
             if tabu_size[i] + room[i] > width:
                 return 0
-    _spend(energy, rewards, e_max, shown, birth, step, threshold, maturation)
+    dying = _spend(energy, rewards, e_max, shown, birth, step, threshold, maturation)
     if step % fitness_every == 0:
         for i in range(n):
             samples[i] += 1
@@ -640,6 +666,9 @@ def _odneat_step(step, rewards, senders, receivers, energy, e_max, shown, birth,
                     k += 1
             receive(r_ok, s_ok, *receive_args)
             local.deliver(pops, pool, cfg, ids, s_ok, r_ok, energy, broadcast_p)
+    if dying:
+        ending[0] = step
+        return STEP_EVENTS
     return 1
 
 

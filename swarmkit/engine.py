@@ -523,7 +523,9 @@ class Run:
                         role = "observers"
                         if self.batch_events:  # all at once, at step t
                             self.step = t
-                            self._emit(batched(events))
+                            # one record is a batch already (or one step's)
+                            one = len(events) == 1
+                            self._emit(events[0][1] if one else batched(events))
                         else:
                             for self.step, ev in by_step(events):
                                 self._emit(ev)

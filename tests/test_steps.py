@@ -197,6 +197,17 @@ def test_odneat_fuses_steps_and_writes_the_same_file(marker, tmp_path, monkeypat
     assert needs["1"] == needs["0"] and needs["1"]
 
 
+def test_odneats_step_kernel_is_the_same_object_until_an_array_is_replaced():
+    run = testing.build_run(_shipped("odneat-navigation", 10))
+    strategy = run.strategy
+    kernel = strategy.step_kernel()
+    assert strategy.step_kernel() is kernel
+    strategy.populations.widen(strategy.populations.tabu_gid.shape[1] + 1)
+    grown = strategy.step_kernel()
+    assert grown is not kernel  # a grown tabu row: new arrays
+    assert any(a is strategy.populations.tabu_gid for a in grown.args[12])
+
+
 def test_a_piece_without_a_step_kernel_keeps_every_step_in_python(monkeypatch):
     """odNEAT's collection task (energy-collection) has no step kernel:
     nothing is fused, and a short run does not fuse (compiling would cost
