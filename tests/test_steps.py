@@ -133,10 +133,17 @@ def test_a_large_swarms_calls_are_short_and_the_file_the_same(tmp_path, monkeypa
     assert max(asked) == 7 and calls.quiet > 700
 
 
-def test_a_fused_run_stopped_and_resumed_writes_the_same_file(tmp_path, monkeypatch):
+@pytest.mark.parametrize(
+    "name, changes",
+    [("selection-pressure", {}), ("odneat-navigation", {"robot__count": 60})],
+    ids=["medea", "odneat"],
+)
+def test_a_fused_run_stopped_and_resumed_writes_the_same_file(
+    name, changes, tmp_path, monkeypatch
+):
     monkeypatch.setenv("SWARMKIT_FUSED_STEPS", "1")
     calls = _Calls(monkeypatch)
-    testing.check_resume(_shipped("selection-pressure", 2400), tmp_path)
+    testing.check_resume(_shipped(name, 2400, **changes), tmp_path)
     assert calls.quiet > 1000
 
 
