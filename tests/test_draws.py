@@ -38,12 +38,14 @@ def _numpy_draw(rng, kind, low, high):
     st.integers(-50, 50),
     st.integers(1, 12) | st.integers(1, 2**32 - 1),
     st.integers(0, 3),
+    st.sampled_from(["PCG64", "MT19937", "Philox", "SFC64"]),
 )
-def test_compiled_draws_are_the_generators_draws(seed, kinds, low, width, warm):
+def test_compiled_draws_are_the_generators_draws(seed, kinds, low, width, warm, bits):
     """random, integers and a pair without replacement, in any order, after
-    any number of earlier 32-bit draws (the bit generator keeps half a
-    64-bit draw for the next one)."""
-    mine, theirs = np.random.default_rng(seed), np.random.default_rng(seed)
+    any number of earlier 32-bit draws (a bit generator may keep half a
+    64-bit draw for the next one), from any of NumPy's bit generators."""
+    kind = getattr(np.random, bits)
+    mine, theirs = (np.random.Generator(kind(seed)) for _ in range(2))
     for rng in (mine, theirs):
         rng.integers(0, 10, size=warm)
     src = draws.source(mine)
@@ -53,7 +55,14 @@ def test_compiled_draws_are_the_generators_draws(seed, kinds, low, width, warm):
         else:
             low_, high_ = low, low + width
         assert _draw(src, kind, low_, high_) == _numpy_draw(theirs, kind, low_, high_)
-    assert mine.bit_generator.state == theirs.bit_generator.state
+    assert _same_state(mine.bit_generator.state, theirs.bit_generator.state)
+
+
+def _same_state(a, b) -> bool:
+    """Bit generator states (dicts that may hold arrays) equal."""
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_same_state(a[k], b[k]) for k in a)
+    return bool(np.array_equal(a, b))
 
 
 def test_a_source_stays_valid_when_the_state_is_set():
