@@ -672,16 +672,6 @@ def _odneat_step(step, rewards, senders, receivers, energy, e_max, shown, birth,
     return 1
 
 
-@numba.njit(cache=True, inline="always")
-def _clipped(e, e_max):
-    """np.clip(e, 0, e_max)'s comparisons: a -0.0 or a NaN stays as it is."""
-    if e < 0.0:
-        e = 0.0
-    if e > e_max:
-        e = e_max
-    return e
-
-
 @numba.njit(cache=True)
 def _spend(energy, rewards, e_max, shown, birth, step, threshold, maturation):
     """e <- clip(e + Δe, 0, e_max) with np.clip's comparisons (a -0.0 or a
@@ -689,7 +679,11 @@ def _spend(energy, rewards, e_max, shown, birth, step, threshold, maturation):
     robots are at the energy threshold past their maturation."""
     dying = 0
     for i in range(energy.shape[0]):
-        e = _clipped(energy[i] + rewards[i], e_max)
+        e = energy[i] + rewards[i]
+        if e < 0.0:
+            e = 0.0
+        if e > e_max:
+            e = e_max
         energy[i] = e
         shown[i] = e
         if e <= threshold and step - birth[i] > maturation:
