@@ -23,7 +23,7 @@ from .plugins import register_observer
 from .scenario import Scenario
 from .schedule import Scheduler, evolve_path
 from .state import CheckpointError, check_tree, expand
-from .steps import FusedSteps, steps_enabled, steps_per_call
+from .steps import FusedSteps, steps_enabled, steps_if_compiled, steps_per_call
 
 
 class ComponentFailed(Exception):
@@ -484,12 +484,14 @@ class Run:
         # quiet steps run many per call (swarmkit.steps); a step on which
         # the engine acts (sample, change, call, checkpoint) ends a call
         fused = None
-        if not respawn and steps_enabled(self.steps - self.step):
+        left = self.steps - self.step
+        if not respawn and (steps_enabled(left) or steps_if_compiled(left)):
             self.defer_events = self._events_deferrable(by_generation)
             self.batch_events = self.defer_events and self._observers_take(
                 "accepts_event_batches", "SWARMKIT_BATCH_EVENTS"
             )
-            fused = FusedSteps(world, control, task, comm, strategy, self._labels)
+            fused = FusedSteps(world, control, task, comm, strategy, self._labels,
+                               compile_new=steps_enabled(left))  # fmt: skip
             per_call = steps_per_call(self.n_robots)
         t0 = time.perf_counter() - self._wall_before
         t = self.step

@@ -414,9 +414,11 @@ def _inline(fn: Callable) -> Callable:
     return fn if py is None else numba.njit(inline="always")(py)
 
 
-def compiled_for(fn: Callable, call_args: tuple) -> Callable:
+def compiled_for(fn: Callable, call_args: tuple, new: bool = True) -> Callable | None:
     """`fn` (from `compose`) compiled for `call_args` — or, if numba cannot
-    inline one of its kernels, the same pass calling them, compiled."""
+    inline one of its kernels, the same pass calling them, compiled. With
+    `new` False, only what this machine's disk cache already holds: None
+    when that would mean compiling (`is_cached`)."""
     calls = _CALLS.get(fn)
     if calls is None:
         return fn
@@ -424,12 +426,31 @@ def compiled_for(fn: Callable, call_args: tuple) -> Callable:
     from numba.core.errors import NumbaError
 
     signature = tuple(numba.typeof(a) for a in call_args)
+    marker = _compiled_marker(fn, signature)
+    if not new and (marker is None or not marker.exists()):
+        return None
     try:
         fn.compile(signature)
-        return fn
+        compiled = fn
     except NumbaError:
         calls.compile(signature)
-        return calls
+        compiled = calls
+    if marker is not None and not marker.exists():
+        with contextlib.suppress(OSError):  # a read-only cache: no marker
+            marker.touch()
+    return compiled
+
+
+def _compiled_marker(fn: Callable, signature: tuple) -> Path | None:
+    """The file saying `fn` was compiled for `signature` into the disk
+    cache (beside its generated module), or None for a module that is not
+    cached on disk."""
+    name = getattr(getattr(fn, "py_func", fn), "__module__", "") or ""
+    path = getattr(sys.modules.get(name), "__file__", None)
+    if path is None or not name.startswith("swarmkit_fused_"):
+        return None
+    key = hashlib.sha256(repr(signature).encode()).hexdigest()[:16]
+    return Path(path).with_suffix(f".{key}.compiled")
 
 
 def _where(fn: Callable) -> tuple[str | None, str]:

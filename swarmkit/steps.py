@@ -34,6 +34,10 @@ call, a checkpoint, the last step) and after `steps_per_call(n)` steps
 (1,024 at most, and about `MAX_ROBOT_STEPS` robot-steps), so an interrupt
 waits a few tens of milliseconds at most, whatever the swarm's size.
 
+A run fuses steps when it has `MIN_STEPS` to go, or `MIN_CACHED_STEPS`
+and the calls are compiled on this machine already (`steps_if_compiled`;
+`compiled_for` leaves a marker beside each cached module it compiles).
+
 The run file is the same, bit for bit, whether steps are fused or not: a
 fused step runs the same kernels in the same order. A scenario with a
 piece that has no kernel (a NumPy component, a world that overrides
@@ -60,11 +64,26 @@ MAX_ROBOT_STEPS = 65_536
 #: robots a fused step saves some 10 us); the quickstart's first run on a
 #: new machine is not made slower by it
 MIN_STEPS = 100_000
+#: a shorter run with at least this many steps to go fuses steps that this
+#: machine has compiled already (loading them from the cache costs about
+#: half a second; a 40,000-step odNEAT run saves two)
+MIN_CACHED_STEPS = 30_000
 
 
 def steps_per_call(n_robots: int) -> int:
     """How many steps one fused call runs at most for `n_robots` robots."""
     return max(1, min(MAX_STEPS, MAX_ROBOT_STEPS // max(1, n_robots)))
+
+
+def steps_if_compiled(steps_left: int) -> bool:
+    """Whether a run with `steps_left` steps, too short for `steps_enabled`,
+    fuses the steps this machine has compiled before (from
+    `MIN_CACHED_STEPS`; never when ``SWARMKIT_FUSED_STEPS`` is set)."""
+    from .kernels import fused_enabled
+
+    if os.environ.get("SWARMKIT_FUSED_STEPS", "") or not fused_enabled():
+        return False
+    return MIN_CACHED_STEPS <= steps_left < MIN_STEPS
 
 
 def steps_enabled(steps_left: int) -> bool:
@@ -90,15 +109,17 @@ class FusedSteps:
     """
 
     def __init__(self, world, control, task, communication, strategy,
-                 labels: dict[str, str]):  # fmt: skip
+                 labels: dict[str, str], compile_new: bool = True):  # fmt: skip
         self.world, self.control, self.task = world, control, task
+        #: False: use only fused steps compiled before (`steps_if_compiled`)
+        self.compile_new = compile_new
         self.communication, self.strategy = communication, strategy
         names = ", ".join(
             labels.get(r, r) for r in ("world", "task", "communication", "evolution")
         )
         #: names every component of a fused call, for error messages
         self.role = f"the fused steps of the pass and {names}"
-        self._compiled: dict[Callable, Callable] = {}
+        self._compiled: dict[Callable, Callable | None] = {}
         #: the rewards the task's kernel writes each step
         self.rewards = np.zeros(control.n)
         self._stages = self._pieces = None  # what the steps were composed of
@@ -131,9 +152,12 @@ class FusedSteps:
                                                             strict=True)]  # fmt: skip
         fn, args = compose_steps([*stages, *swarm])
         compiled = self._compiled.get(fn)
-        if compiled is None:
+        if compiled is None and fn not in self._compiled:
             call = (1, 0, self.strategy.active, self.rewards, *self._head(), *args)
-            compiled = self._compiled[fn] = compiled_for(fn, call)
+            compiled = self._compiled[fn] = compiled_for(fn, call, self.compile_new)
+        if compiled is None:  # not compiled on this machine: Python steps
+            self.ready = False
+            return
         self._fn = compiled
         self._args = (self.rewards, *self._head(), *args)
         self._pieces, self._stages = pieces, stages

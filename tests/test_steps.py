@@ -215,6 +215,41 @@ def test_odneats_step_kernel_is_the_same_object_until_an_array_is_replaced():
     assert any(a is strategy.populations.tabu_gid for a in grown.args[12])
 
 
+def test_a_shorter_run_fuses_only_steps_compiled_before(tmp_path, monkeypatch):
+    """Between MIN_CACHED_STEPS and MIN_STEPS a run fuses the steps this
+    machine has compiled (a marker beside the cached module says so), and
+    never compiles them itself; the file is the same either way."""
+    from swarmkit import kernels
+
+    marker = kernels._compiled_marker
+    markers = tmp_path / "markers"  # this test's own: others compile too
+    markers.mkdir()
+
+    def own_marker(fn, signature):
+        path = marker(fn, signature)
+        return None if path is None else markers / path.name
+
+    monkeypatch.setattr(kernels, "_compiled_marker", own_marker)
+    monkeypatch.delenv("SWARMKIT_FUSED_STEPS", raising=False)
+    monkeypatch.setattr(steps_module, "MIN_CACHED_STEPS", 500)
+    monkeypatch.setattr(steps_module, "MIN_STEPS", 10**6)
+    calls = _Calls(monkeypatch)
+    data = _shipped("quickstart", 1500)
+    cold = testing.datasets(testing.run_small(data, tmp_path / "cold.h5").path)
+    assert calls.calls == 0  # not compiled "here" yet: every step in Python
+    seen = set(markers.iterdir())  # the fused passes'
+    monkeypatch.setenv("SWARMKIT_FUSED_STEPS", "1")  # a run that compiles
+    testing.run_small(data, tmp_path / "forced.h5")
+    assert set(markers.iterdir()) > seen
+    monkeypatch.delenv("SWARMKIT_FUSED_STEPS")
+    before = calls.quiet
+    warm = testing.datasets(testing.run_small(data, tmp_path / "warm.h5").path)
+    assert calls.quiet - before > 700
+    _assert_same(cold, warm)
+    monkeypatch.setattr(steps_module, "MIN_CACHED_STEPS", 2000)  # too short
+    assert not steps_module.steps_if_compiled(1500)
+
+
 def test_a_piece_without_a_step_kernel_keeps_every_step_in_python(monkeypatch):
     """odNEAT's collection task (energy-collection) has no step kernel:
     nothing is fused, and a short run does not fuse (compiling would cost
