@@ -417,6 +417,12 @@ class OdNeat(Strategy):
                 self._deliver(senders[ok], receivers[ok])
         if not dying:  # neither reception nor sampling changes energy or birth
             return _NOTHING
+        return self._replace_ended(step)
+
+    def _replace_ended(self, step) -> StrategyEvents:
+        """Replace every robot whose life ends at `step`: energy at the
+        threshold, past its maturation."""
+        p = self.params
         dead = (self.energy <= p.energy_threshold) & (step - self.birth > p.maturation)
         return self._replace(step, np.flatnonzero(dead))
 
@@ -455,9 +461,7 @@ class OdNeat(Strategy):
             return []
         at = int(ending[0])
         ending[0] = -1
-        p = self.params
-        dead = (self.energy <= p.energy_threshold) & (at - self.birth > p.maturation)
-        return [(at, self._replace(at, np.flatnonzero(dead)))]
+        return [(at, self._replace_ended(at))]
 
     def _source(self) -> np.ndarray:
         """`draws.source` of this strategy's generator, made once per
