@@ -9,6 +9,14 @@ fitness), and a robot that hears more senders than that keeps the rest in
 a per-robot dictionary (`overflow`), which costs Python time but never
 more memory than the entries themselves.
 
+The number of slots grows with the swarm as far as a fixed budget of
+memory allows (`default_slots`): in a swarm of up to 1,182 robots every
+sender has a slot in every list; beyond, the slots fall with N, to the
+minimum, `SLOTS`, from 43,690 robots on. A robot that hears more senders
+than its slots is the case that costs Python time, so the slots are as
+many as memory allows rather than as few as the thesis's short lists
+need.
+
 Hearing again a genome a robot already holds is the common case: a whole
 step's refreshes of slot entries are one numba pass. Only the rest goes
 through Python: a new entry, the capacity rule, an older genome moved
@@ -29,16 +37,27 @@ import numpy as np
 
 from swarmkit import STEP_EVENTS, Kernel
 
-#: current entries per robot held in arrays; more go to `overflow` (lists
-#: are short in the thesis's settings: 1.5 genomes on average in ch. 5)
+#: the fewest current entries per robot held in arrays; more go to
+#: `overflow` (lists are short in ch. 5: 1.5 genomes on average; in ch. 6,
+#: with Best selection, a robot hears 60 senders or more in a generation)
 SLOTS = 32
+#: bytes the slot arrays may take (24 per slot) before lists hold fewer
+#: slots than senders: 32 MiB, every sender at N = 1,000, 32 slots at
+#: N = 100,000 (77 MiB)
+SLOT_BUDGET = 32 * 2**20
+
+
+def default_slots(n: int) -> int:
+    """Slots per robot for a swarm of n: one per sender while the budget
+    allows, never fewer than `SLOTS`."""
+    return max(1, min(n, max(SLOTS, SLOT_BUDGET // (24 * max(n, 1)))))
 
 
 class LocalLists:
     """Every robot's local population, refreshed in bulk (design.md)."""
 
-    def __init__(self, n: int, capacity: int, slots: int = SLOTS):
-        k = max(1, min(slots, n))
+    def __init__(self, n: int, capacity: int, slots: int | None = None):
+        k = default_slots(n) if slots is None else max(1, min(slots, n))
         self.sender = np.full((n, k), -1, np.int64)
         self.gid = np.full((n, k), -1, np.int64)
         self.fitness = np.zeros((n, k))
@@ -276,13 +295,16 @@ class LocalLists:
         self.aside[r] = 0
 
     def checkpoint_state(self) -> dict:
-        """Everything the lists hold, as plain data (for checkpoints)."""
+        """Everything the lists hold, as plain data (for checkpoints); the
+        slot arrays only as wide as the longest list (the slots a run has
+        depend on N, a checkpoint's columns do not)."""
         self.flush()
         overflow = [{s: tuple(v) for s, v in o.items()} for o in self.overflow]
+        used = max(1, int(self.fill.max(initial=0)))
         return {
-            "sender": self.sender,
-            "gid": self.gid,
-            "fitness": self.fitness,
+            "sender": self.sender[:, :used],
+            "gid": self.gid[:, :used],
+            "fitness": self.fitness[:, :used],
             "fill": self.fill,
             "count": self.count,
             "overflow": overflow,
@@ -299,18 +321,35 @@ class LocalLists:
             for r, s in zip(*np.nonzero(gid >= 0), strict=True):
                 self._set(int(r), int(s), -1, int(gid[r, s]), float(fitness[r, s]))
         else:
-            self.sender[...] = state["sender"]
-            self.gid[...] = state["gid"]
-            self.fitness[...] = state["fitness"]
-            self.fill[...] = state["fill"]
-            self.overflow = [
-                {int(s): list(v) for s, v in o.items()} for o in state["overflow"]
-            ]
+            self._restore_slots(state)
         self.count[...] = state["count"]
         self.extra = [dict(e) for e in state["extra"]]
         self.genome = dict(state["genome"])
         for r in range(len(self.count)):
             self.aside[r] = len(self.overflow[r]) + len(self.extra[r])
+
+    def _restore_slots(self, state: dict) -> None:
+        """The slot arrays and overflow of a checkpoint, whatever number
+        of slots it was written with."""
+        sender = np.asarray(state["sender"], np.int64)
+        gid, fitness = np.asarray(state["gid"]), np.asarray(state["fitness"])
+        fill = np.asarray(state["fill"], np.int64)
+        overflow = [{int(s): list(v) for s, v in o.items()} for o in state["overflow"]]
+        if len(fill) and fill.max(initial=0) > self.sender.shape[1]:
+            # fewer slots here: each entry in its order, the rest overflow
+            for r in range(len(fill)):
+                for k in range(int(fill[r])):
+                    self._set(r, int(sender[r, k]), -1, int(gid[r, k]),
+                              float(fitness[r, k]))  # fmt: skip
+                for s, (g, f) in overflow[r].items():
+                    self._set(r, s, -1, int(g), float(f))
+            return
+        w = min(sender.shape[1], self.sender.shape[1])  # columns past fill: empty
+        self.sender[:, :w] = sender[:, :w]
+        self.gid[:, :w] = gid[:, :w]
+        self.fitness[:, :w] = fitness[:, :w]
+        self.fill[...] = fill
+        self.overflow = overflow
 
     def clear_all(self) -> None:
         """Empty every list."""
@@ -319,8 +358,10 @@ class LocalLists:
             self.clear(r)
 
     @staticmethod
-    def memory_estimate(n_robots: int, slots: int = SLOTS) -> int:
+    def memory_estimate(n_robots: int, slots: int | None = None) -> int:
         """Bytes of the slot arrays (sender, genome id, fitness)."""
+        if slots is None:
+            return 24 * n_robots * default_slots(n_robots)
         return 24 * n_robots * max(1, min(slots, n_robots))
 
 

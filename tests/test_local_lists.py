@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from nxn_local_lists import NxNLocalLists
 
-from swarmkit_plugins.local_lists import LocalLists
+from swarmkit_plugins.local_lists import SLOT_BUDGET, SLOTS, LocalLists
 
 
 @st.composite
@@ -61,6 +61,14 @@ def test_the_o_n_lists_equal_the_n_by_n_lists(history):
     again = LocalLists(n, capacity, slots=slots)
     again.restore_state(new.checkpoint_state())
     same_lists(again, old, n)
+    for other in (1, slots + 2):  # a checkpoint of a run with other slots
+        elsewhere = LocalLists(n, capacity, slots=other)
+        elsewhere.restore_state(new.checkpoint_state())
+        same_lists(elsewhere, old, n)
+        assert elsewhere.aside.tolist() == [
+            len(o) + len(e)
+            for o, e in zip(elsewhere.overflow, elsewhere.extra, strict=True)
+        ]
     from_nxn = LocalLists(n, capacity, slots=slots)
     from_nxn.restore_state(old.checkpoint_state())  # a checkpoint of before
     same_lists(from_nxn, old, n)
@@ -82,14 +90,15 @@ def test_a_robot_hearing_more_senders_than_slots_keeps_them_all():
 
 
 def test_memory_is_linear_in_the_swarm_size():
-    sizes = [1_000, 10_000, 100_000]
-    held = []
-    for n in sizes:
+    for n in [200, 1_000, 3_000, 10_000, 100_000]:
         lists = LocalLists(n, capacity=10_000)
-        held.append(lists.sender.nbytes + lists.gid.nbytes + lists.fitness.nbytes)
-        assert held[-1] == LocalLists.memory_estimate(n)
-    assert held[2] / held[0] == 100  # the N x N layout: 10,000
-    assert held[2] < 100 * 2**20  # under 100 MiB at N = 100,000
+        held = lists.sender.nbytes + lists.gid.nbytes + lists.fitness.nbytes
+        assert held == LocalLists.memory_estimate(n)
+        # a fixed budget, then SLOTS per robot (the N x N layout: 24 N^2)
+        assert held <= max(SLOT_BUDGET, 24 * SLOTS * n)
+        assert lists.sender.shape[1] >= min(n, SLOTS)
+    assert LocalLists(200, 10).sender.shape[1] == 200  # a slot for every sender
+    assert LocalLists(100_000, 10).sender.shape[1] == SLOTS  # 77 MiB
 
 
 @st.composite
