@@ -147,8 +147,11 @@ class LocalLists:
         m = int(self._added[0])
         if not m:
             return
-        for a, g in enumerate(self._added_rows[:m, 0].tolist()):
-            self.genome[g] = self._added_genomes[a].copy()
+        # one copy of the block, its rows the genomes (views): a row each
+        # cost more than the rest of a ch. 6 run's Python; a block lives
+        # until no list holds any of its rows (lists empty at every birth)
+        rows = self._added_genomes[:m].copy()
+        self.genome.update(zip(self._added_rows[:m, 0].tolist(), rows, strict=True))
         self._added[0] = 0
         self._collect()
 
