@@ -18,6 +18,8 @@ import math
 import numba
 import numpy as np
 
+from swarmkit.borrowed import borrow
+
 LAYER_WALLS, LAYER_ROBOTS, LAYER_ITEMS = 0, 1, 2
 N_LAYERS = 3
 #: The ray cast lists, per robot, what it found within reach: up to this
@@ -101,6 +103,9 @@ def update_grid(points, mask, changed, x0, y0, cs, gx, gy, start, order, cells):
         old = cells[j] if cells[j] >= 0 else n_cells
         cost += abs(_grid_cell(points, mask, j, x0, y0, cs, gx, gy) - old)
     if cost > n_cells + points.shape[0]:
+        if MERGE_SHARE * changed.shape[0] <= points.shape[0]:
+            return _merge_moves(points, mask, changed, x0, y0, cs, gx, gy, start,
+                                order, cells)  # fmt: skip
         return fill_grid(points, mask, x0, y0, cs, gx, gy, start, order, cells)
     for q in range(changed.shape[0]):
         j = changed[q]
@@ -110,6 +115,120 @@ def update_grid(points, mask, changed, x0, y0, cs, gx, gy, start, order, cells):
             _move_entry(j, old, new, n_cells, start, order)
         cells[j] = new if new < n_cells else -1
     return start[n_cells]
+
+
+#: `update_grid` merges the moves of up to one point in this many (a
+#: rebuild beyond): at N = 100,000 the item grid has 2 M cells, and a
+#: rebuild (clearing and summing them all, then a scattered write per
+#: item) cost 10-12 ms a step where the merge's passes run in order
+MERGE_SHARE = 16
+
+
+@numba.njit(cache=True)
+def _merge_moves(points, mask, changed, x0, y0, cs, gx, gy, start, order, cells):
+    """`update_grid` in passes: the moved points' entries out of `order`
+    and in at their new places in one pass over it, and the cell starts
+    shifted in one pass over the cells between the first and the last
+    change (none where the moves so far cancel out). Returns the number
+    of masked points."""
+    n_cells = gx * gy
+    n = points.shape[0]
+    moved = np.unique(changed)  # in index order
+    old = np.empty(moved.shape[0], np.int64)
+    new = np.empty(moved.shape[0], np.int64)
+    m = 0
+    for q in range(moved.shape[0]):
+        j = moved[q]
+        a = cells[j] if cells[j] >= 0 else n_cells
+        b = _grid_cell(points, mask, j, x0, y0, cs, gx, gy)
+        if a != b:
+            moved[m], old[m], new[m] = j, a, b
+            m += 1
+    total_old = start[n_cells]
+    if m == 0:
+        return total_old
+    # where the entries leave: their places in the old order, ascending
+    gone = np.empty(m, np.int64)
+    n_gone = 0
+    for q in range(m):
+        if old[q] < n_cells:
+            p = start[old[q]]
+            while order[p] != moved[q]:
+                p += 1
+            gone[n_gone] = p
+            n_gone += 1
+    gone = np.sort(gone[:n_gone])
+    # where they come in: by (cell, index), each before the first old
+    # entry of its cell with a larger index (so cells keep index order)
+    keys = np.empty(m, np.int64)
+    n_in = 0
+    for q in range(m):
+        if new[q] < n_cells:
+            keys[n_in] = new[q] * n + moved[q]
+            n_in += 1
+    keys = np.sort(keys[:n_in])
+    at = np.empty(n_in, np.int64)
+    for q in range(n_in):
+        b, j = keys[q] // n, keys[q] % n
+        p = start[b]
+        while p < start[b + 1] and order[p] < j:
+            p += 1
+        at[q] = p
+    total = total_old - n_gone + n_in
+    out = np.empty(total, np.int64)
+    src = 0
+    o = 0
+    d = 0
+    e = 0
+    while d < n_gone or e < n_in:
+        if e < n_in and (d >= n_gone or at[e] <= gone[d]):  # before that entry
+            for t in range(src, at[e]):
+                out[o] = order[t]
+                o += 1
+            src = at[e]
+            out[o] = keys[e] % n
+            o += 1
+            e += 1
+        else:
+            for t in range(src, gone[d]):
+                out[o] = order[t]
+                o += 1
+            src = gone[d] + 1
+            d += 1
+    for t in range(src, total_old):
+        out[o] = order[t]
+        o += 1
+    order[:total] = out
+    # start[c] counts the entries of the cells below c: each move shifts
+    # the starts past its old cell down and those past its new cell up
+    events = np.empty(n_gone + n_in, np.int64)  # cell * 2 + (1: in, 0: out)
+    v = 0
+    for q in range(m):
+        if old[q] < n_cells:
+            events[v] = old[q] * 2
+            v += 1
+        if new[q] < n_cells:
+            events[v] = new[q] * 2 + 1
+            v += 1
+    events = np.sort(events)
+    shift = 0
+    c0 = 0
+    v = 0
+    while v < events.shape[0]:
+        cell = events[v] // 2
+        if shift != 0:
+            for c in range(c0, cell + 1):
+                start[c] += shift
+        c0 = cell + 1
+        while v < events.shape[0] and events[v] // 2 == cell:
+            shift += 1 if events[v] % 2 else -1
+            v += 1
+    if shift != 0:
+        for c in range(c0, n_cells + 1):
+            start[c] += shift
+    for q in range(m):
+        cells[moved[q]] = new[q] if new[q] < n_cells else -1
+    return total
 
 
 @numba.njit(cache=True, inline="always")
@@ -574,6 +693,17 @@ def move_robots(
     fills them on large grids only
     (`near_ids` with NEAR_COLUMNS columns; none: the grid scans).
     """
+    # the inlined checks take these per robot: called from Python (not
+    # from a fused pass, which borrows everything) each took a reference
+    pos = borrow(pos)
+    item_pos = borrow(item_pos)
+    item_active = borrow(item_active)
+    segments = borrow(segments)
+    near = borrow(near)
+    near_ids = borrow(near_ids)
+    i_start = borrow(i_start)
+    i_order = borrow(i_order)
+    on_item = borrow(on_item)
     n = pos.shape[0]
     two_pi = 2.0 * math.pi
     rr = (2.0 * radius) ** 2

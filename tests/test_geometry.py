@@ -682,6 +682,40 @@ def test_a_grid_updated_for_a_few_points_is_the_grid_rebuilt(raw, seed, k, few):
     assert np.array_equal(cells, ref_cells)
 
 
+@settings(max_examples=300, deadline=None)
+@given(st.integers(1, 400), st.integers(0, 2**32 - 1), st.integers(1, 60),
+       st.sampled_from([1.0, 0.25, 0.02]), st.booleans())  # fmt: skip
+def test_merged_moves_leave_the_grid_rebuilt(n, seed, k, spread, big):
+    """`update_grid`'s merge of many moves (`_merge_moves`: every entry out
+    and in, the cell starts shifted) leaves what `fill_grid` builds, with
+    points masked in and out, repeats, moves within one cell, crowded
+    cells (small `spread`) and moves that cancel out."""
+    rng = np.random.default_rng(seed)
+    side = 2000.0 if big else SIDE
+    pos = rng.uniform(0, side * spread, (n, 2))
+    mask = rng.random(n) < 0.8
+    g = _grid(pos, side=side)[2]
+
+    def arrays():
+        return (np.zeros(g[3] * g[4] + 1, np.int64), np.zeros(n, np.int64),
+                np.zeros(n, np.int64))  # fmt: skip
+
+    start, order, cells = arrays()
+    geo.fill_grid(pos, mask, *g, start, order, cells)
+    changed = rng.integers(0, n, k)  # repeats included
+    swap = rng.permutation(changed)  # some points take others' places
+    pos[changed] = np.where(rng.random((k, 1)) < 0.3, pos[swap],
+                            rng.uniform(0, side * spread, (k, 2)))  # fmt: skip
+    mask[changed] = rng.random(k) < 0.8
+    total = geo._merge_moves(pos, mask, changed, *g, start, order, cells)
+    ref_start, ref_order, ref_cells = arrays()
+    ref_total = geo.fill_grid(pos, mask, *g, ref_start, ref_order, ref_cells)
+    assert total == ref_total == int(mask.sum())
+    assert np.array_equal(start, ref_start)
+    assert np.array_equal(order[:total], ref_order[:total])
+    assert np.array_equal(cells, ref_cells)
+
+
 @settings(max_examples=100, deadline=None)
 @given(points, points, segments, st.lists(st.floats(-4, 4), min_size=25),
        st.lists(st.floats(-0.5, 0.5), min_size=25),
