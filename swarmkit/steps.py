@@ -123,6 +123,9 @@ class FusedSteps:
         #: the rewards the task's kernel writes each step
         self.rewards = np.zeros(control.n)
         self._stages = self._pieces = None  # what the steps were composed of
+        #: whether those steps have a compiled function (False: not
+        #: compiled on this machine, and `compile_new` is False)
+        self._usable = False
         self.ready = False
         self.refresh()
 
@@ -147,7 +150,10 @@ class FusedSteps:
         if not self.ready:
             return
         if stages is self._stages and _same(pieces, self._pieces):
-            return  # the common case after a Python step: nothing replaced
+            # the common case after a Python step: nothing replaced, and
+            # composing again (half a millisecond) would give the same
+            self.ready = self._usable
+            return
         swarm = [Stage(kind, (0, 0), k) for kind, k in zip(SWARM_STAGES, pieces,
                                                             strict=True)]  # fmt: skip
         fn, args = compose_steps([*stages, *swarm])
@@ -155,12 +161,12 @@ class FusedSteps:
         if compiled is None and fn not in self._compiled:
             call = (1, 0, self.strategy.active, self.rewards, *self._head(), *args)
             compiled = self._compiled[fn] = compiled_for(fn, call, self.compile_new)
+        self._pieces, self._stages = pieces, stages
+        self._usable = self.ready = compiled is not None
         if compiled is None:  # not compiled on this machine: Python steps
-            self.ready = False
             return
         self._fn = compiled
         self._args = (self.rewards, *self._head(), *args)
-        self._pieces, self._stages = pieces, stages
 
     def _head(self) -> tuple:
         return self.control.n, self.control.inputs, self.control.outputs

@@ -234,9 +234,20 @@ def test_a_shorter_run_fuses_only_steps_compiled_before(tmp_path, monkeypatch):
     monkeypatch.setattr(steps_module, "MIN_CACHED_STEPS", 500)
     monkeypatch.setattr(steps_module, "MIN_STEPS", 10**6)
     calls = _Calls(monkeypatch)
+    composed = []
+    compose = steps_module.compose_steps
+
+    def counted(stages):
+        composed.append(1)
+        return compose(stages)
+
+    monkeypatch.setattr(steps_module, "compose_steps", counted)
     data = _shipped("quickstart", 1500)
     cold = testing.datasets(testing.run_small(data, tmp_path / "cold.h5").path)
     assert calls.calls == 0  # not compiled "here" yet: every step in Python
+    # ... and not composed again at each of them (0.5 ms a step): only when
+    # a piece's kernel changed (births, at most a few dozen here)
+    assert 0 < len(composed) < 100
     seen = set(markers.iterdir())  # the fused passes'
     monkeypatch.setenv("SWARMKIT_FUSED_STEPS", "1")  # a run that compiles
     testing.run_small(data, tmp_path / "forced.h5")
