@@ -47,6 +47,21 @@ SLOTS = 32
 SLOT_BUDGET = 32 * 2**20
 
 
+#: bytes the step kernel's record of added entries may take beyond two
+#: rows per robot: between two flushes (a fused call of up to 1,024 steps)
+#: a chapter 6 swarm adds more than 2 N entries, and each step that finds
+#: the record full runs in Python (2,186 of a 1.6x10^5-step run; 566 with
+#: 8 N rows)
+ADDED_BUDGET = 8 * 2**20
+
+
+def added_rows(n: int, genome_length: int) -> int:
+    """Rows of the step kernel's record of added entries: 8 per robot as
+    far as `ADDED_BUDGET` allows, never fewer than 2 per robot (or 64)."""
+    fit = ADDED_BUDGET // (8 * (genome_length + 2))
+    return max(64, 2 * n, min(8 * n, fit))
+
+
 def default_slots(n: int) -> int:
     """Slots per robot for a swarm of n: one per sender while the budget
     allows, never fewer than `SLOTS`."""
@@ -131,7 +146,9 @@ class LocalLists:
         number and then their indices in order, and the kernel returns
         `STEP_EVENTS` (the strategy reports the evaluations)."""
         if self._added_genomes.shape[1] != genomes.shape[1]:
-            self._added_genomes = np.zeros((len(self._added_rows), genomes.shape[1]))
+            rows = added_rows(len(self.count), genomes.shape[1])
+            self._added_rows = np.zeros((rows, 2), np.int64)
+            self._added_genomes = np.zeros((rows, genomes.shape[1]))
         if ended is None:
             ended = np.zeros(1, np.int64)
         args = (phase, deadline, store, listening, ended, ids, fitness, self.sender,

@@ -10,7 +10,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from nxn_local_lists import NxNLocalLists
 
-from swarmkit_plugins.local_lists import SLOT_BUDGET, SLOTS, LocalLists
+from swarmkit_plugins.local_lists import (
+    ADDED_BUDGET,
+    SLOT_BUDGET,
+    SLOTS,
+    LocalLists,
+    added_rows,
+)
 
 
 @st.composite
@@ -99,6 +105,12 @@ def test_memory_is_linear_in_the_swarm_size():
         assert lists.sender.shape[1] >= min(n, SLOTS)
     assert LocalLists(200, 10).sender.shape[1] == 200  # a slot for every sender
     assert LocalLists(100_000, 10).sender.shape[1] == SLOTS  # 77 MiB
+    # the step kernel's record of added entries: 8 rows per robot in a
+    # chapter 6 swarm, 2 per robot (as before) where 8 would pass 8 MiB
+    assert added_rows(200, 105) == 8 * 200
+    assert added_rows(100_000, 38) == 2 * 100_000
+    rows = added_rows(10_000, 38)  # between: the budget
+    assert 2 * 10_000 < rows < 8 * 10_000 and rows * (38 + 2) * 8 <= ADDED_BUDGET
 
 
 @st.composite

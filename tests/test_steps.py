@@ -595,11 +595,12 @@ def test_the_quiet_step_declines_when_its_record_of_added_entries_is_full():
     is left to Python, and after a flush it fits."""
     n = 3
     lists = LocalLists(n, capacity=10)
-    lists._added_rows = np.zeros((1, 2), np.int64)  # room for one entry
     genomes = np.array([np.full(2, float(r)) for r in range(n)])
     phase = np.zeros(n, np.int8)  # everyone evaluates: sends and stores
     ids, fitness = np.array([10, 20, 30]), np.ones(n)
     deadline = np.full(n, 100, np.int64)
+    lists.step_kernel(phase, deadline, 0, ids, fitness, genomes)  # sizes the record
+    lists._added_rows = np.zeros((1, 2), np.int64)  # room for one entry
     kernel = lists.step_kernel(phase, deadline, 0, ids, fitness, genomes)
     step = kernel.function
     two_new = (np.array([0, 1]), np.array([2, 2]))  # robot 2 hears 0 and 1
