@@ -652,6 +652,22 @@ def test_a_crowded_robot_whose_lists_overflow_scans_the_grid():
         assert out[0][2][0] and out[0][2][n]  # both blocked, by a robot, a wall
 
 
+def _grid_arrays(g, n):
+    """Empty (start, order, cells) for a grid `g` of n points."""
+    return (np.zeros(g[3] * g[4] + 1, np.int64), np.zeros(n, np.int64),
+            np.zeros(n, np.int64))  # fmt: skip
+
+
+def _assert_rebuilt(pos, mask, g, total, start, order, cells):
+    """The updated grid arrays are those `fill_grid` builds from scratch."""
+    ref_start, ref_order, ref_cells = _grid_arrays(g, len(pos))
+    ref_total = geo.fill_grid(pos, mask, *g, ref_start, ref_order, ref_cells)
+    assert total == ref_total == int(mask.sum())
+    assert np.array_equal(start, ref_start)
+    assert np.array_equal(order[:total], ref_order[:total])
+    assert np.array_equal(cells, ref_cells)
+
+
 @settings(max_examples=300, deadline=None)
 @given(points, st.integers(0, 2**32 - 1), st.integers(1, 25), st.booleans())
 def test_a_grid_updated_for_a_few_points_is_the_grid_rebuilt(raw, seed, k, few):
@@ -663,23 +679,13 @@ def test_a_grid_updated_for_a_few_points_is_the_grid_rebuilt(raw, seed, k, few):
     rng = np.random.default_rng(seed)
     mask = rng.random(n) < 0.8
     g = _grid(pos)[2]
-
-    def arrays():
-        return (np.zeros(g[3] * g[4] + 1, np.int64), np.zeros(n, np.int64),
-                np.zeros(n, np.int64))  # fmt: skip
-
-    start, order, cells = arrays()
+    start, order, cells = _grid_arrays(g, n)
     geo.fill_grid(pos, mask, *g, start, order, cells)
     changed = rng.integers(0, n, 3 if few else k)  # repeats included
     pos[changed] = rng.uniform(0, SIDE, (len(changed), 2))
     mask[changed] = rng.random(len(changed)) < 0.7
     total = geo.update_grid(pos, mask, changed, *g, start, order, cells)
-    ref_start, ref_order, ref_cells = arrays()
-    ref_total = geo.fill_grid(pos, mask, *g, ref_start, ref_order, ref_cells)
-    assert total == ref_total == int(mask.sum())
-    assert np.array_equal(start, ref_start)
-    assert np.array_equal(order[:total], ref_order[:total])
-    assert np.array_equal(cells, ref_cells)
+    _assert_rebuilt(pos, mask, g, total, start, order, cells)
 
 
 @settings(max_examples=300, deadline=None)
@@ -695,12 +701,7 @@ def test_merged_moves_leave_the_grid_rebuilt(n, seed, k, spread, big):
     pos = rng.uniform(0, side * spread, (n, 2))
     mask = rng.random(n) < 0.8
     g = _grid(pos, side=side)[2]
-
-    def arrays():
-        return (np.zeros(g[3] * g[4] + 1, np.int64), np.zeros(n, np.int64),
-                np.zeros(n, np.int64))  # fmt: skip
-
-    start, order, cells = arrays()
+    start, order, cells = _grid_arrays(g, n)
     geo.fill_grid(pos, mask, *g, start, order, cells)
     changed = rng.integers(0, n, k)  # repeats included
     swap = rng.permutation(changed)  # some points take others' places
@@ -708,12 +709,7 @@ def test_merged_moves_leave_the_grid_rebuilt(n, seed, k, spread, big):
                             rng.uniform(0, side * spread, (k, 2)))  # fmt: skip
     mask[changed] = rng.random(k) < 0.8
     total = geo._merge_moves(pos, mask, changed, *g, start, order, cells)
-    ref_start, ref_order, ref_cells = arrays()
-    ref_total = geo.fill_grid(pos, mask, *g, ref_start, ref_order, ref_cells)
-    assert total == ref_total == int(mask.sum())
-    assert np.array_equal(start, ref_start)
-    assert np.array_equal(order[:total], ref_order[:total])
-    assert np.array_equal(cells, ref_cells)
+    _assert_rebuilt(pos, mask, g, total, start, order, cells)
 
 
 @settings(max_examples=100, deadline=None)
