@@ -68,11 +68,16 @@ def default_slots(n: int) -> int:
     return max(1, min(n, max(SLOTS, SLOT_BUDGET // (24 * max(n, 1)))))
 
 
+def _slots(n: int, slots: int | None) -> int:
+    """The slots per robot `LocalLists(n, slots=slots)` has."""
+    return default_slots(n) if slots is None else max(1, min(slots, n))
+
+
 class LocalLists:
     """Every robot's local population, refreshed in bulk (design.md)."""
 
     def __init__(self, n: int, capacity: int, slots: int | None = None):
-        k = default_slots(n) if slots is None else max(1, min(slots, n))
+        k = _slots(n, slots)
         self.sender = np.full((n, k), -1, np.int64)
         self.gid = np.full((n, k), -1, np.int64)
         self.fitness = np.zeros((n, k))
@@ -380,9 +385,7 @@ class LocalLists:
     @staticmethod
     def memory_estimate(n_robots: int, slots: int | None = None) -> int:
         """Bytes of the slot arrays (sender, genome id, fitness)."""
-        if slots is None:
-            return 24 * n_robots * default_slots(n_robots)
-        return 24 * n_robots * max(1, min(slots, n_robots))
+        return 24 * n_robots * _slots(n_robots, slots)
 
 
 @numba.njit(cache=True)

@@ -175,42 +175,59 @@ def _merge_moves(points, mask, changed, x0, y0, cs, gx, gy, start, order, cells)
             p += 1
         at[q] = p
     total = total_old - n_gone + n_in
+    _splice(order, total_old, gone, at, keys % n, total)
+    _shift_starts(start, old[:m], new[:m], n_cells)
+    for q in range(m):
+        cells[moved[q]] = new[q] if new[q] < n_cells else -1
+    return total
+
+
+@numba.njit(cache=True)
+def _splice(order, total_old, gone, at, entering, total):
+    """`order[:total_old]` without the entries at places `gone` and with
+    `entering[e]` before the old entry at `at[e]` (both ascending), into
+    `order[:total]`."""
     out = np.empty(total, np.int64)
     src = 0
     o = 0
     d = 0
     e = 0
-    while d < n_gone or e < n_in:
-        if e < n_in and (d >= n_gone or at[e] <= gone[d]):  # before that entry
-            for t in range(src, at[e]):
-                out[o] = order[t]
-                o += 1
-            src = at[e]
-            out[o] = keys[e] % n
+    while d < gone.shape[0] or e < at.shape[0]:
+        enter = e < at.shape[0] and (d >= gone.shape[0] or at[e] <= gone[d])
+        upto = at[e] if enter else gone[d]
+        for t in range(src, upto):
+            out[o] = order[t]
+            o += 1
+        if enter:
+            src = upto
+            out[o] = entering[e]
             o += 1
             e += 1
         else:
-            for t in range(src, gone[d]):
-                out[o] = order[t]
-                o += 1
-            src = gone[d] + 1
+            src = upto + 1
             d += 1
     for t in range(src, total_old):
         out[o] = order[t]
         o += 1
     order[:total] = out
-    # start[c] counts the entries of the cells below c: each move shifts
-    # the starts past its old cell down and those past its new cell up
-    events = np.empty(n_gone + n_in, np.int64)  # cell * 2 + (1: in, 0: out)
+
+
+@numba.njit(cache=True)
+def _shift_starts(start, old, new, n_cells):
+    """Cell starts after points moved from cells `old` to cells `new` (cell
+    n_cells: masked out): start[c] counts the entries of the cells below
+    c, so each move shifts the starts past its old cell down and those
+    past its new cell up, in one pass from the first such cell."""
+    events = np.empty(2 * old.shape[0], np.int64)  # cell * 2 + (1: in, 0: out)
     v = 0
-    for q in range(m):
+    for q in range(old.shape[0]):
         if old[q] < n_cells:
             events[v] = old[q] * 2
             v += 1
         if new[q] < n_cells:
             events[v] = new[q] * 2 + 1
             v += 1
-    events = np.sort(events)
+    events = np.sort(events[:v])
     shift = 0
     c0 = 0
     v = 0
@@ -226,9 +243,6 @@ def _merge_moves(points, mask, changed, x0, y0, cs, gx, gy, start, order, cells)
     if shift != 0:
         for c in range(c0, n_cells + 1):
             start[c] += shift
-    for q in range(m):
-        cells[moved[q]] = new[q] if new[q] < n_cells else -1
-    return total
 
 
 @numba.njit(cache=True, inline="always")
