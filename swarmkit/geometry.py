@@ -19,6 +19,7 @@ import numba
 import numpy as np
 
 from swarmkit.borrowed import borrow
+from swarmkit.prefetch import prefetch, prefetch_row
 
 LAYER_WALLS, LAYER_ROBOTS, LAYER_ITEMS = 0, 1, 2
 N_LAYERS = 3
@@ -28,6 +29,10 @@ N_LAYERS = 3
 #: lists instead of the grid when they are complete (its counts fit).
 NEAR_ROBOTS, NEAR_ITEMS, NEAR_WALLS = 8, 8, 4
 NEAR_COLUMNS = NEAR_ROBOTS + NEAR_ITEMS + NEAR_WALLS
+#: The grids' integers (cell starts, orders, cells, the wall lists): 32
+#: bits hold any grid that fits in memory, and at N = 100,000 the 2 M-cell
+#: starts, streamed by every cast, are half the bytes they were as int64.
+INDEX = np.int32
 
 
 @numba.njit(cache=True)
@@ -45,9 +50,9 @@ def build_grid(points, mask, x0, y0, cs, gx, gy):
 
     The points of cell c are `order[start[c]:start[c + 1]]`, in index order.
     """
-    start = np.empty(gx * gy + 1, np.int64)
-    order = np.empty(points.shape[0], np.int64)
-    cells = np.empty(points.shape[0], np.int64)
+    start = np.empty(gx * gy + 1, INDEX)
+    order = np.empty(points.shape[0], INDEX)
+    cells = np.empty(points.shape[0], INDEX)
     m = fill_grid(points, mask, x0, y0, cs, gx, gy, start, order, cells)
     return start, order[:m]
 
@@ -317,9 +322,9 @@ def wall_cells(segments, x0, y0, cs, gx, gy, margin):
         d = point_segment_distance(centres, seg)
         for c in np.nonzero(d <= reach)[0]:
             lists[c].append(s)
-    start = np.zeros(gx * gy + 1, np.int64)
+    start = np.zeros(gx * gy + 1, INDEX)
     start[1:] = np.cumsum([len(x) for x in lists])
-    flat = np.array([s for x in lists for s in x], np.int64)
+    flat = np.array([s for x in lists for s in x], INDEX)
     return start, flat
 
 
@@ -356,6 +361,30 @@ def ray_directions(n_rays: int) -> tuple[np.ndarray, np.ndarray]:
     """cos and sin of the ray angles relative to the heading."""
     a = 2.0 * np.pi * np.arange(n_rays) / n_rays
     return np.cos(a), np.sin(a)
+
+
+#: How many robots ahead (in grid order) the cast prefetches a robot's rows
+#: on large grids: a robot's cast outlasts a memory access, a few hide it.
+AHEAD = 4
+
+
+@numba.njit(cache=True, inline="always")
+def _prefetch_robot(i, pos, heading, trig, first_dist, first_layer, first_hit,
+                    near, near_d2, near_ids, dist, hit, layers):  # fmt: skip
+    """Prefetch the rows of robot i that the cast reads and writes."""
+    if layers:
+        for layer in range(N_LAYERS):
+            prefetch_row(dist[layer], i)
+            prefetch_row(hit[layer], i)
+    prefetch_row(pos, i)
+    prefetch(heading, (i,))
+    prefetch_row(trig, i)
+    prefetch_row(first_dist, i)
+    prefetch_row(first_layer, i)
+    prefetch_row(first_hit, i)
+    prefetch_row(near, i)
+    prefetch_row(near_d2, i)
+    prefetch_row(near_ids, i)
 
 
 @numba.njit(cache=True)
@@ -445,6 +474,12 @@ def cast_rays(
     in_grid_order = listing and r_start[gx * gy] == n
     for idx0 in range(n):
         i = r_order[idx0] if in_grid_order else idx0
+        if in_grid_order and idx0 + AHEAD < n:
+            # fmt: off
+            _prefetch_robot(r_order[idx0 + AHEAD], pos, heading, trig, first_dist,
+                            first_layer, first_hit, near, near_d2, near_ids, dist,
+                            hit, layers)
+            # fmt: on
         px = pos[i, 0]
         py = pos[i, 1]
         if trig[i, 0] == heading[i]:  # the move's cos and sin of this heading

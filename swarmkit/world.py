@@ -244,6 +244,12 @@ class World(Component):
         self._x0, self._y0 = xmin - self.cell, ymin - self.cell
         self._gx = int(math.ceil((xmax - xmin) / self.cell)) + 2
         self._gy = int(math.ceil((ymax - ymin) / self.cell)) + 2
+        if self._gx * self._gy >= np.iinfo(geo.INDEX).max:
+            raise RuntimeError(
+                f"the arena is {self._gx} x {self._gy} grid cells of "
+                f"{self.cell:g} (robot radius, ray range and speed), more than "
+                f"the grid's {np.iinfo(geo.INDEX).max} cells: a smaller arena"
+            )
         margin = self.radius + max(self.ray_range, slack)
         self._wall_margin = margin
         self._w_start, self._w_list = geo.wall_cells(
@@ -259,9 +265,9 @@ class World(Component):
         #: (heading, cos, sin) per robot from its last turn: the next cast
         #: reuses them while the heading is that value (NaN: never yet)
         self._trig = np.full((self.n, 3), np.nan)
-        self._r_start = np.zeros(cells, np.int64)
-        self._r_order = np.zeros(self.n, np.int64)
-        self._r_cells = np.zeros(self.n, np.int64)
+        self._r_start = np.zeros(cells, geo.INDEX)
+        self._r_order = np.zeros(self.n, geo.INDEX)
+        self._r_cells = np.zeros(self.n, geo.INDEX)
         #: [0] is True while the robot grid matches the positions
         self._r_fresh = np.zeros(1, np.bool_)
         #: [0] is True while the cast's `_near` counts match the positions
@@ -272,9 +278,9 @@ class World(Component):
         self._moved_once = np.zeros(1, np.bool_)
         self._no_recent = np.zeros(0, np.int64)  # placements: no robot placed since
         m = len(self.item_pos)
-        self._i_start = np.zeros(cells, np.int64)
-        self._i_order = np.zeros(m, np.int64)
-        self._i_cells = np.zeros(m, np.int64)
+        self._i_start = np.zeros(cells, geo.INDEX)
+        self._i_order = np.zeros(m, geo.INDEX)
+        self._i_cells = np.zeros(m, geo.INDEX)
         self._move_head = (self.pos, self.heading, self.command_speed,
                            self.command_turn)  # fmt: skip
         self._move_tail = (
