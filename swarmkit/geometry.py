@@ -19,7 +19,6 @@ import numba
 import numpy as np
 
 from swarmkit.borrowed import borrow
-from swarmkit.prefetch import prefetch, prefetch_row
 
 LAYER_WALLS, LAYER_ROBOTS, LAYER_ITEMS = 0, 1, 2
 N_LAYERS = 3
@@ -363,30 +362,6 @@ def ray_directions(n_rays: int) -> tuple[np.ndarray, np.ndarray]:
     return np.cos(a), np.sin(a)
 
 
-#: How many robots ahead (in grid order) the cast prefetches a robot's rows
-#: on large grids: a robot's cast outlasts a memory access, a few hide it.
-AHEAD = 4
-
-
-@numba.njit(cache=True, inline="always")
-def _prefetch_robot(i, pos, heading, trig, first_dist, first_layer, first_hit,
-                    near, near_d2, near_ids, dist, hit, layers):  # fmt: skip
-    """Prefetch the rows of robot i that the cast reads and writes."""
-    if layers:
-        for layer in range(N_LAYERS):
-            prefetch_row(dist[layer], i)
-            prefetch_row(hit[layer], i)
-    prefetch_row(pos, i)
-    prefetch(heading, (i,))
-    prefetch_row(trig, i)
-    prefetch_row(first_dist, i)
-    prefetch_row(first_layer, i)
-    prefetch_row(first_hit, i)
-    prefetch_row(near, i)
-    prefetch_row(near_d2, i)
-    prefetch_row(near_ids, i)
-
-
 @numba.njit(cache=True)
 def cast_rays(
     pos,
@@ -474,12 +449,6 @@ def cast_rays(
     in_grid_order = listing and r_start[gx * gy] == n
     for idx0 in range(n):
         i = r_order[idx0] if in_grid_order else idx0
-        if in_grid_order and idx0 + AHEAD < n:
-            # fmt: off
-            _prefetch_robot(r_order[idx0 + AHEAD], pos, heading, trig, first_dist,
-                            first_layer, first_hit, near, near_d2, near_ids, dist,
-                            hit, layers)
-            # fmt: on
         px = pos[i, 0]
         py = pos[i, 1]
         if trig[i, 0] == heading[i]:  # the move's cos and sin of this heading
