@@ -310,21 +310,36 @@ def wall_cells(segments, x0, y0, cs, gx, gy, margin):
 
     Built once per world (NumPy); conservative: a segment is listed when its
     distance to the cell centre is at most margin + half the cell diagonal.
+    A cell lists its segments in index order. Only the cells of a segment's
+    bounding box (grown by that reach and a cell) are measured: at N =
+    100,000 the grid has 2 M cells, and measuring every cell for every
+    segment, with a Python list per cell, took 2 s of the set-up.
     """
     segments = np.asarray(segments, np.float64).reshape(-1, 4)
-    cx = x0 + (np.arange(gx) + 0.5) * cs
-    cy = y0 + (np.arange(gy) + 0.5) * cs
-    centres = np.stack(np.meshgrid(cx, cy), -1).reshape(-1, 2)  # row = cy*gx+cx
     reach = margin + cs * math.sqrt(2) / 2
-    lists = [[] for _ in range(gx * gy)]
+    cells, walls = [np.zeros(0, np.int64)], [np.zeros(0, np.int64)]
     for s, seg in enumerate(segments):
-        d = point_segment_distance(centres, seg)
-        for c in np.nonzero(d <= reach)[0]:
-            lists[c].append(s)
+        ix = _centre_range(min(seg[0], seg[2]), max(seg[0], seg[2]), reach, x0, cs, gx)
+        iy = _centre_range(min(seg[1], seg[3]), max(seg[1], seg[3]), reach, y0, cs, gy)
+        mx, my = np.meshgrid(ix, iy)  # row-major: cell = iy * gx + ix ascending
+        centres = np.c_[x0 + (mx.ravel() + 0.5) * cs, y0 + (my.ravel() + 0.5) * cs]
+        near = point_segment_distance(centres, seg) <= reach
+        cells.append((my.ravel() * gx + mx.ravel())[near])
+        walls.append(np.full(int(near.sum()), s, np.int64))
+    cells, walls = np.concatenate(cells), np.concatenate(walls)
     start = np.zeros(gx * gy + 1, INDEX)
-    start[1:] = np.cumsum([len(x) for x in lists])
-    flat = np.array([s for x in lists for s in x], INDEX)
-    return start, flat
+    start[1:] = np.cumsum(np.bincount(cells, minlength=gx * gy))
+    # stable: within a cell the segments keep their index order
+    return start, walls[np.argsort(cells, kind="stable")].astype(INDEX)
+
+
+def _centre_range(lo, hi, reach, origin, cs, cells):
+    """Indices of the cells whose centre may lie within `reach` of [lo, hi]
+    on one axis: one cell wider each side than the exact bound, so that
+    rounding never leaves one out."""
+    first = max(math.floor((lo - reach - origin) / cs - 0.5) - 1, 0)
+    last = min(math.ceil((hi + reach - origin) / cs - 0.5) + 1, cells - 1)
+    return np.arange(first, last + 1, dtype=np.int64)
 
 
 def point_segment_distance(points, seg):

@@ -414,6 +414,36 @@ def test_robots_out_of_the_casts_reach_still_collide_when_fast():
         assert actual[2] == 0.0 and on_item[2] == -1  # 7 px, then 8: blocked
 
 
+coordinate = st.floats(-200, 900, allow_nan=False)
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    st.lists(st.tuples(*[coordinate] * 4), max_size=8),
+    st.tuples(st.integers(1, 30), st.integers(1, 30)),
+    st.floats(0.5, 40),
+    st.tuples(st.floats(-60, 60), st.floats(-60, 60)),
+    st.floats(0, 80),
+)
+def test_wall_cells_list_every_segment_near_each_cell_centre(
+    segs, shape, cs, origin, margin
+):
+    """Each cell lists, in index order, exactly the segments within margin
+    plus half a cell diagonal of its centre (every cell measured)."""
+    gx, gy = shape
+    x0, y0 = origin
+    start, flat = geo.wall_cells(segs, x0, y0, cs, gx, gy, margin)
+    reach = margin + cs * math.sqrt(2) / 2
+    for c in range(gx * gy):
+        centre = np.array([[x0 + (c % gx + 0.5) * cs, y0 + (c // gx + 0.5) * cs]])
+        expected = [
+            s for s, seg in enumerate(segs)
+            if geo.point_segment_distance(centre, np.array(seg))[0] <= reach
+        ]  # fmt: skip
+        assert flat[start[c] : start[c + 1]].tolist() == expected
+    assert start[-1] == len(flat)
+
+
 @settings(max_examples=100, deadline=None)
 @given(points, points, st.floats(1, 90))
 def test_pairs_within_matches_brute_force(a, b, radius):
