@@ -34,6 +34,7 @@ kernels are single-threaded.
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import os
 import resource
@@ -141,6 +142,10 @@ def measure(n: int, steps: int, repeats: int, setup: str, reference=None) -> Non
         run = Run(load_scenario(data), observers=[clock])
         run.execute()
         wall, cpu = clock.wall, clock.cpu  # the steps, not the set-up
+        # a finished run is cyclic garbage: collect it before the next one is
+        # built, or the peak counts two worlds (N = 100,000: 1.3 GiB, not 0.8)
+        del run
+        gc.collect()
         if r:  # r == 0 is the warm-up
             walls.append(wall)
             cpus.append(cpu)

@@ -246,9 +246,10 @@ class World(Component):
         self._gy = int(math.ceil((ymax - ymin) / self.cell)) + 2
         if self._gx * self._gy >= np.iinfo(geo.INDEX).max:
             raise RuntimeError(
-                f"the arena is {self._gx} x {self._gy} grid cells of "
-                f"{self.cell:g} (robot radius, ray range and speed), more than "
-                f"the grid's {np.iinfo(geo.INDEX).max} cells: a smaller arena"
+                f"the arena needs {self._gx} x {self._gy} grid cells of "
+                f"{self.cell:g} px (a cell is as wide as a robot reaches with "
+                f"its rays or moves in a step), more than the "
+                f"{np.iinfo(geo.INDEX).max} a grid can index: make it smaller"
             )
         margin = self.radius + max(self.ray_range, slack)
         self._wall_margin = margin

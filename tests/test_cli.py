@@ -234,6 +234,18 @@ def test_ctrl_c_closes_the_file_as_interrupted(tmp_path):
     assert run.genomes_born >= 8
 
 
+def test_an_arena_too_large_for_the_grid_is_refused_before_anything_is_built(
+    tmp_path,
+):
+    quick = ROOT / "scenarios" / "quickstart.toml"
+    size = ["--set", "world.width=2000000", "--set", "world.height=2000000"]
+    res = cli("run", quick, "--steps", "1", "--quiet", "--out", tmp_path, *size,
+              ok=False)  # fmt: skip
+    assert "world 'rectangular-arena'" in res.output
+    assert "62502 x 62502 grid cells of 32 px" in res.output
+    assert "make it smaller" in res.output
+
+
 def test_validate_refuses_assemblies_that_cannot_run():
     quick = ROOT / "scenarios" / "quickstart.toml"
     res = cli("validate", quick, "--set", "controller.type=neat-network", ok=False)
