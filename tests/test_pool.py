@@ -168,3 +168,24 @@ def test_a_second_sweep_in_the_same_folder_is_refused(tmp_path):
         os.killpg(proc.pid, signal.SIGINT)
         proc.communicate(timeout=60)
     assert _agree(tmp_path / "e")  # the first sweep's files are whole
+
+
+def test_a_task_leaves_no_run_behind_for_the_next_one(tmp_path):
+    """A worker runs its tasks one after another: each task frees its run
+    (a cycle of components and engine) before the next run is built, even
+    with the automatic collector off, so a worker never holds two worlds."""
+    import gc
+
+    from swarmkit.engine import Run
+    from swarmkit.executors import run_task
+
+    task = {"scenario": testing.small_scenario(), "path": str(tmp_path / "a.h5")}
+    gc.collect()
+    gc.disable()
+    try:
+        outcome = run_task(task)
+        alive = [o for o in gc.get_objects() if isinstance(o, Run)]
+    finally:
+        gc.enable()
+    assert outcome["status"] == "complete", outcome
+    assert alive == []

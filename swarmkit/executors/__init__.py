@@ -19,6 +19,7 @@ steps_per_s)` callback, executors that can carry it from their workers
 from __future__ import annotations
 
 import contextlib
+import gc
 import sys
 import time
 import traceback
@@ -74,6 +75,9 @@ def run_task(task: dict, report: Callable[[int, int, float], None] | None = None
         outcome["error"] = f"{type(exc).__name__}: {exc}"
         outcome["traceback"] = traceback.format_exc(limit=5)
     outcome["wall_s"] = time.perf_counter() - start
+    # a finished run is cyclic garbage: free its world now, or a worker builds
+    # the next run's beside it (at N = 100,000, twice the memory)
+    gc.collect()
     return outcome
 
 
