@@ -178,6 +178,36 @@ class ForagingInputs(Sensor):
 def _foraging_robot(i, out, first_dist, first_layer, first_hit, item_colour, values,
                     ray_range, speed, turn, max_speed, max_turn, legacy):  # fmt: skip
     """Robot i's 35 inputs (see `ForagingInputs`)."""
+    if legacy or item_colour.shape[0] == 0:
+        m = _foraging_shifted(i, out, first_dist, first_layer, first_hit,
+                              item_colour, values, ray_range, legacy)  # fmt: skip
+    else:
+        # four inputs per ray at fixed places, each chosen without a branch
+        # (the ray's layer is as good as random: branches on it mispredict)
+        for k in range(first_dist.shape[1]):
+            layer = first_layer[i, k]
+            p = 1.0 - first_dist[i, k] / ray_range
+            item = layer == LAYER_ITEMS
+            colour = values[item_colour[first_hit[i, k] if item else 0]]
+            out[4 * k] = p if layer == LAYER_WALLS else 0.0
+            out[4 * k + 1] = p if item else 0.0
+            out[4 * k + 2] = colour if item else 0.0
+            out[4 * k + 3] = p if layer == LAYER_ROBOTS else 0.0
+        m = 4 * first_dist.shape[1]
+    v = speed[i] / max_speed
+    w = turn[i] / max_turn
+    out[m] = 1.0
+    out[m + 1] = v + w
+    out[m + 2] = v - w
+
+
+@numba.njit(cache=True)
+def _foraging_shifted(i, out, first_dist, first_layer, first_hit, item_colour,
+                      values, ray_range, legacy):  # fmt: skip
+    """The rays' inputs written one after another: the research code's
+    layout when `legacy` (no colour slot for a ray that sees no item, and
+    zeros after the last), and any layout in a world without items.
+    Returns where the last three inputs go."""
     for j in range(out.shape[0]):
         out[j] = 0.0
     m = 0
@@ -195,11 +225,7 @@ def _foraging_robot(i, out, first_dist, first_layer, first_hit, item_colour, val
             m += 1
         out[m] = p if layer == LAYER_ROBOTS else 0.0
         m += 1
-    v = speed[i] / max_speed
-    w = turn[i] / max_turn
-    out[m] = 1.0
-    out[m + 1] = v + w
-    out[m + 2] = v - w
+    return m
 
 
 @numba.njit(cache=True)

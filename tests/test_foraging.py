@@ -157,6 +157,33 @@ def test_input_layout_fixed_and_legacy():
             assert (row[8 * 3 + 4 :] == 0).all()
 
 
+@settings(max_examples=100, deadline=None)
+@given(st.data(), st.integers(1, 12), st.integers(1, 5))
+def test_the_fixed_layout_is_the_shifted_one_without_skipping(data, rays, colours):
+    """The branch-free fixed layout gives exactly the values of the
+    one-after-another writer (`legacy = false`), for any first hits."""
+    from swarmkit_plugins.rays import _foraging_robot, _foraging_shifted
+
+    items = 6
+    layer = np.array(data.draw(st.lists(st.integers(-1, 2), min_size=rays,
+                                        max_size=rays)), np.int64)  # fmt: skip
+    dist = np.array(data.draw(st.lists(st.floats(0, 20), min_size=rays,
+                                       max_size=rays)))  # fmt: skip
+    hit = np.where(layer == 2, data.draw(st.integers(0, items - 1)), -1)
+    colour = np.arange(items, dtype=np.int64) % colours
+    values = 2.0 * np.arange(colours) / colours - 1.0
+    speed, turn = np.array([3.0]), np.array([-0.25])
+    got = np.full(4 * rays + 3, np.nan)
+    _foraging_robot(0, got, dist[None], layer[None], hit[None], colour, values, 20.0,
+                    speed, turn, 4.0, 0.5, False)  # fmt: skip
+    expected = np.full(4 * rays + 3, np.nan)
+    m = _foraging_shifted(0, expected, dist[None], layer[None], hit[None], colour,
+                          values, 20.0, False)  # fmt: skip
+    assert m == 4 * rays
+    assert np.array_equal(got[:m], expected[:m])
+    assert got[m:].tolist() == [1.0, 0.75 - 0.5, 0.75 + 0.5]
+
+
 def test_circular_arena_placement_and_collisions():
     run = testing.build_run(small(**{"robot.count": 40, "world.items.count": 30}))
     w = run.world
