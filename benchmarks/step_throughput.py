@@ -143,7 +143,7 @@ def measure(n: int, steps: int, repeats: int, setup: str, reference=None) -> Non
         run.execute()
         wall, cpu = clock.wall, clock.cpu  # the steps, not the set-up
         # a finished run is cyclic garbage: collect it before the next one is
-        # built, or the peak counts two worlds (N = 100,000: 1.3 GiB, not 0.8)
+        # built, or the peak counts two worlds (N = 100,000: 1.3 GiB, not 0.5)
         del run
         gc.collect()
         if r:  # r == 0 is the warm-up

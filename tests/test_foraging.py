@@ -17,6 +17,7 @@ from swarmkit.experiment import run_experiment
 from swarmkit.report import write_report
 from swarmkit.scenario import load_scenario
 from swarmkit_plugins.led import NULL_COLOUR, colour_index, colour_value
+from swarmkit_plugins.rays import _foraging_robot, _foraging_shifted
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIO = ROOT / "scenarios" / "collaborative-foraging.toml"
@@ -162,8 +163,6 @@ def test_input_layout_fixed_and_legacy():
 def test_the_fixed_layout_is_the_shifted_one_without_skipping(data, rays, colours):
     """The branch-free fixed layout gives exactly the values of the
     one-after-another writer (`legacy = false`), for any first hits."""
-    from swarmkit_plugins.rays import _foraging_robot, _foraging_shifted
-
     items = 6
     layer = np.array(data.draw(st.lists(st.integers(-1, 2), min_size=rays,
                                         max_size=rays)), np.int64)  # fmt: skip

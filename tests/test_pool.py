@@ -6,6 +6,7 @@ index always says what the files say; one sweep per folder."""
 from __future__ import annotations
 
 import contextlib
+import gc
 import json
 import os
 import signal
@@ -20,7 +21,9 @@ from conftest import default_signals
 
 import swarmkit
 from swarmkit import testing
+from swarmkit.engine import Run
 from swarmkit.errors import SwarmkitError
+from swarmkit.executors import run_task
 from swarmkit.experiment import read_index, run_experiment
 from swarmkit.scenario import load_scenario
 
@@ -174,11 +177,6 @@ def test_a_task_leaves_no_run_behind_for_the_next_one(tmp_path):
     """A worker runs its tasks one after another: each task frees its run
     (a cycle of components and engine) before the next run is built, even
     with the automatic collector off, so a worker never holds two worlds."""
-    import gc
-
-    from swarmkit.engine import Run
-    from swarmkit.executors import run_task
-
     task = {"scenario": testing.small_scenario(), "path": str(tmp_path / "a.h5")}
     gc.collect()
     gc.disable()

@@ -76,7 +76,8 @@ def run_task(task: dict, report: Callable[[int, int, float], None] | None = None
         outcome["traceback"] = traceback.format_exc(limit=5)
     outcome["wall_s"] = time.perf_counter() - start
     # a finished run is cyclic garbage: free its world now, or a worker builds
-    # the next run's beside it (at N = 100,000, twice the memory)
+    # the next run's beside it (at N = 100,000, twice the memory); a full
+    # collection costs about 50 ms, once per run
     gc.collect()
     return outcome
 
