@@ -22,7 +22,9 @@ process's peak resident memory:
 fused-step; not part of the project) also runs the reference's one-thread
 fused step (`nb_serial_run`) at the same N and density, alternating with
 swarmkit's repeats in the same process, and prints its rates and the ratio
-swarmkit / reference.
+swarmkit / reference. `peak_mib` is swarmkit's own: on Linux the peak
+is measured over swarmkit's runs only (VmHWM, reset before each), so the
+reference's memory is not counted.
 
 Quiet steps run several per compiled call, as in a thesis-length run
 (`swarmkit.steps`; a timed run here is shorter than `MIN_STEPS`, so the
@@ -94,22 +96,44 @@ class Reference:
 
     def __init__(self, folder: Path, n: int, setup: str):
         sys.path.insert(0, str(folder))
-        from common import copy_world, make_world
+        from common import make_world
         from nb_sim import NbSim
 
-        self._copy, self._sim = copy_world, NbSim
+        self._make, self._sim = make_world, NbSim
         n, m, side, walls = reference_world(n, setup)
-        self.world = make_world(n, max(1, m), float(side), walls, 0)
+        # built anew for each run (the same seed, the same world), so that
+        # nothing of the reference stays resident while swarmkit runs
+        self._world_args = (n, max(1, m), float(side), walls, 0)
         self.time(2)  # compile
 
     def time(self, steps: int) -> tuple[float, float]:
         """(wall s, CPU s) of `steps` steps from the same start."""
         import numpy as np
 
-        sim = self._sim(self._copy(self.world), np.random.default_rng(1))
+        sim = self._sim(self._make(*self._world_args), np.random.default_rng(1))
         wall, cpu = time.perf_counter(), time.process_time()
         sim.run(steps)
         return time.perf_counter() - wall, time.process_time() - cpu
+
+
+def reset_peak() -> bool:
+    """Start a new peak-memory window: Linux's VmHWM, reset through
+    /proc/self/clear_refs; False where that is not available."""
+    try:
+        Path("/proc/self/clear_refs").write_text("5")
+    except OSError:
+        return False
+    return True
+
+
+def peak_mib(windowed: bool) -> float:
+    """The process's peak resident memory (MiB) since the last
+    `reset_peak`, or since it started when the reset was not available."""
+    if windowed:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
 class Clock:
@@ -135,9 +159,13 @@ def measure(n: int, steps: int, repeats: int, setup: str, reference=None) -> Non
     data["record"] = {"every": 0}  # what the step costs, not the recording
     ref = Reference(reference, n, setup) if reference else None
     walls, cpus, ref_walls, ref_cpus = [], [], [], []
+    peak = 0.0
     for r in range(repeats + 1):
         data["scenario"]["steps"] = steps if r else 50
         data["scenario"]["seed"] = r
+        # swarmkit's own peak: the window opens after the reference's run
+        # (at N = 100,000 the reference alone peaks near 3 GiB)
+        windowed = reset_peak()
         clock = Clock()
         run = Run(load_scenario(data), observers=[clock])
         run.execute()
@@ -146,6 +174,7 @@ def measure(n: int, steps: int, repeats: int, setup: str, reference=None) -> Non
         # built, or the peak counts two worlds (N = 100,000: 1.3 GiB, not 0.5)
         del run
         gc.collect()
+        peak = max(peak, peak_mib(windowed))
         if r:  # r == 0 is the warm-up
             walls.append(wall)
             cpus.append(cpu)
@@ -153,11 +182,10 @@ def measure(n: int, steps: int, repeats: int, setup: str, reference=None) -> Non
                 w, c = ref.time(steps)
                 ref_walls.append(w)
                 ref_cpus.append(c)
-    peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     rate = n * steps / statistics.median(walls)
     cpu_rate = n * steps / statistics.median(cpus)
     print(
-        f"robots={n} robot_steps_per_s={rate:.0f} peak_mib={peak_mib:.0f} "
+        f"robots={n} robot_steps_per_s={rate:.0f} peak_mib={peak:.0f} "
         f"cpu_robot_steps_per_s={cpu_rate:.0f} setup={setup}",
         flush=True,
     )
