@@ -377,6 +377,28 @@ def ray_directions(n_rays: int) -> tuple[np.ndarray, np.ndarray]:
     return np.cos(a), np.sin(a)
 
 
+#: Robots cast in grid order (a large grid) have their position, heading
+#: and trig rows gathered this many at a time, in loads that do not wait
+#: on each other: read robot by robot, each robot's work began with a
+#: cache miss. The cast at N = 100,000 went 340 -> 295 ns per robot while
+#: the machine's memory was busy, 204 -> 198 while it was quiet.
+CAST_BLOCK = 64
+
+
+@numba.njit(cache=True, inline="never")
+def _gather_rows(r_order, first, pos, heading, trig, rows):
+    """Rows (x, y, heading, trig) of the robots at `first`, `first + 1`, ...
+    of the grid order, as many as `rows` holds or are left."""
+    for q in range(min(rows.shape[0], r_order.shape[0] - first)):
+        i = r_order[first + q]
+        rows[q, 0] = pos[i, 0]
+        rows[q, 1] = pos[i, 1]
+        rows[q, 2] = heading[i]
+        rows[q, 3] = trig[i, 0]
+        rows[q, 4] = trig[i, 1]
+        rows[q, 5] = trig[i, 2]
+
+
 @numba.njit(cache=True)
 def cast_rays(
     pos,
@@ -462,129 +484,139 @@ def cast_rays(
     layers = dist.shape[1] == n and hit.shape[1] == n
     listing = near_ids.shape[1] == NEAR_COLUMNS
     in_grid_order = listing and r_start[gx * gy] == n
-    for idx0 in range(n):
-        i = r_order[idx0] if in_grid_order else idx0
-        px = pos[i, 0]
-        py = pos[i, 1]
-        if trig[i, 0] == heading[i]:  # the move's cos and sin of this heading
-            c = trig[i, 1]
-            s = trig[i, 2]
-        else:
-            c = math.cos(heading[i])
-            s = math.sin(heading[i])
-        for k in range(n_rays):
-            ux[k] = c * ray_cos[k] - s * ray_sin[k]
-            uy[k] = s * ray_cos[k] + c * ray_sin[k]
-        # lh is read only where ld says a layer's ray hit (below the range)
-        ld[:] = ray_range
-        cx, cy = _cell(px, py, x0, y0, cs, gx, gy)
-        cell = cy * gx + cx
-        near_w = 0
-        min_w = math.inf
-        for idx in range(w_start[cell], w_start[cell + 1]):
-            w = w_list[idx]
-            d2 = _seg_dist2(px, py, segments, w)
-            if d2 > reach_w2:
-                continue
-            min_w = min(min_w, d2)
-            if listing and near_w < NEAR_WALLS:
-                near_ids[i, NEAR_ROBOTS + NEAR_ITEMS + near_w] = w
-            near_w += 1
-            ax = segments[w, 0]
-            ay = segments[w, 1]
-            ex = segments[w, 2] - ax
-            ey = segments[w, 3] - ay
+    rows = np.empty((CAST_BLOCK, 6))
+    block = CAST_BLOCK if in_grid_order else max(n, 1)
+    for block_start in range(0, n, block):
+        if in_grid_order:
+            _gather_rows(r_order, block_start, pos, heading, trig, rows)
+        for idx0 in range(block_start, min(n, block_start + block)):
+            if in_grid_order:
+                i = r_order[idx0]
+                slot = idx0 - block_start
+                px, py, hd = rows[slot, 0], rows[slot, 1], rows[slot, 2]
+                trig_h, c, s = rows[slot, 3], rows[slot, 4], rows[slot, 5]
+            else:
+                i = idx0
+                px, py, hd = pos[i, 0], pos[i, 1], heading[i]
+                trig_h, c, s = trig[i, 0], trig[i, 1], trig[i, 2]
+            if trig_h != hd:  # else (heading, cos, sin) as the last move left them
+                c = math.cos(hd)
+                s = math.sin(hd)
             for k in range(n_rays):
-                denom = ux[k] * ey - uy[k] * ex
-                if abs(denom) < 1e-12:
+                ux[k] = c * ray_cos[k] - s * ray_sin[k]
+                uy[k] = s * ray_cos[k] + c * ray_sin[k]
+            # lh is read only where ld says a layer's ray hit (below the range)
+            ld[:] = ray_range
+            cx, cy = _cell(px, py, x0, y0, cs, gx, gy)
+            cell = cy * gx + cx
+            near_w = 0
+            min_w = math.inf
+            for idx in range(w_start[cell], w_start[cell + 1]):
+                w = w_list[idx]
+                d2 = _seg_dist2(px, py, segments, w)
+                if d2 > reach_w2:
                     continue
-                wx = ax - (px + radius * ux[k])
-                wy = ay - (py + radius * uy[k])
-                t = (wx * ey - wy * ex) / denom
-                q = (wx * uy[k] - wy * ux[k]) / denom
-                # both stored either way: a store under a condition became
-                # a masked vector store, slow on this machine class
-                better = 0.0 <= q <= 1.0 and 0.0 <= t < ld[0, k]
-                ld[0, k] = t if better else ld[0, k]
-                lh[0, k] = w if better else lh[0, k]
-        # the three cells of a grid row are contiguous in the sorted order,
-        # so each row is one loop (fewer unpredictable branches than 3 cells)
-        x_lo = max(cx - 1, 0)
-        x_hi = min(cx + 1, gx - 1)
-        # robots (layer 1) and items (layer 2) are written out separately on
-        # purpose: choosing arrays inside the loop costs a reference-count
-        # update per assignment, which dominated this kernel
-        near_r = 0
-        near_i = 0
-        min_r = math.inf
-        min_i = math.inf
-        for ny in range(max(cy - 1, 0), min(cy + 2, gy)):
-            row = ny * gx
-            for idx in range(r_start[row + x_lo], r_start[row + x_hi + 1]):
-                j = r_order[idx]
-                if j != i:
-                    # fmt: off
-                    wx = pos[j, 0] - px
-                    wy = pos[j, 1] - py
-                    near_r += _disc(wx, wy, reach_r2, rad_r2, radius, ux, uy, half,
-                                    ld, lh, 1, j)
-                    # fmt: on
-                    min_r = min(min_r, wx * wx + wy * wy)
-            for idx in range(i_start[row + x_lo], i_start[row + x_hi + 1]):
-                j = i_order[idx]
-                # fmt: off
-                wx = item_pos[j, 0] - px
-                wy = item_pos[j, 1] - py
-                near_i += _disc(wx, wy, reach_i2, rad_i2, radius, ux, uy, half, ld,
-                                lh, 2, j)
-                # fmt: on
-                min_i = min(min_i, wx * wx + wy * wy)
-        near[i, 0] = near_r
-        near[i, 1] = near_i
-        near[i, 2] = near_w
-        near_d2[i, 0] = min_r
-        near_d2[i, 1] = min_i
-        near_d2[i, 2] = min_w
-        if listing and (near_r or near_i):  # a loop of its own, on rows in cache
-            # fmt: off
-            _list_near(i, px, py, cx, cy, gx, gy, pos, r_start, r_order, reach_r2,
-                       item_pos, i_start, i_order, reach_i2, near_ids)
-            # fmt: on
-        if layers:
-            for layer in range(3):
+                min_w = min(min_w, d2)
+                if listing and near_w < NEAR_WALLS:
+                    near_ids[i, NEAR_ROBOTS + NEAR_ITEMS + near_w] = w
+                near_w += 1
+                ax = segments[w, 0]
+                ay = segments[w, 1]
+                ex = segments[w, 2] - ax
+                ey = segments[w, 3] - ay
                 for k in range(n_rays):
-                    dist[layer, i, k] = ld[layer, k]
-                    hit[layer, i, k] = lh[layer, k] if ld[layer, k] < ray_range else -1
-        for k in range(n_rays):
-            # a layer's ray has hit something exactly when its distance is
-            # below the range, so the first hit is the smallest distance,
-            # the lower layer on a tie (written out: a third of the cast
-            # was this loop over layers)
-            best = ld[0, k]
-            first = 0
-            h = lh[0, k]
-            if ld[1, k] < best:
-                best = ld[1, k]
-                first = 1
-                h = lh[1, k]
-            if ld[2, k] < best:
-                best = ld[2, k]
-                first = 2
-                h = lh[2, k]
-            if best >= ray_range:
-                first = -1
-                h = -1
-            first_dist[i, k] = best
-            first_layer[i, k] = first
-            first_hit[i, k] = h
-        # a ray can hit only a robot within reach; a loop of its own keeps
-        # the one above free of the pairs' counter
-        if near_r and not in_grid_order:
+                    denom = ux[k] * ey - uy[k] * ex
+                    if abs(denom) < 1e-12:
+                        continue
+                    wx = ax - (px + radius * ux[k])
+                    wy = ay - (py + radius * uy[k])
+                    t = (wx * ey - wy * ex) / denom
+                    q = (wx * uy[k] - wy * ux[k]) / denom
+                    # both stored either way: a store under a condition became
+                    # a masked vector store, slow on this machine class
+                    better = 0.0 <= q <= 1.0 and 0.0 <= t < ld[0, k]
+                    ld[0, k] = t if better else ld[0, k]
+                    lh[0, k] = w if better else lh[0, k]
+            # the three cells of a grid row are contiguous in the sorted order,
+            # so each row is one loop (fewer unpredictable branches than 3 cells)
+            x_lo = max(cx - 1, 0)
+            x_hi = min(cx + 1, gx - 1)
+            # robots (layer 1) and items (layer 2) are written out separately on
+            # purpose: choosing arrays inside the loop costs a reference-count
+            # update per assignment, which dominated this kernel
+            near_r = 0
+            near_i = 0
+            min_r = math.inf
+            min_i = math.inf
+            for ny in range(max(cy - 1, 0), min(cy + 2, gy)):
+                row = ny * gx
+                for idx in range(r_start[row + x_lo], r_start[row + x_hi + 1]):
+                    j = r_order[idx]
+                    if j != i:
+                        # fmt: off
+                        wx = pos[j, 0] - px
+                        wy = pos[j, 1] - py
+                        near_r += _disc(wx, wy, reach_r2, rad_r2, radius, ux, uy, half,
+                                        ld, lh, 1, j)
+                        # fmt: on
+                        min_r = min(min_r, wx * wx + wy * wy)
+                for idx in range(i_start[row + x_lo], i_start[row + x_hi + 1]):
+                    j = i_order[idx]
+                    # fmt: off
+                    wx = item_pos[j, 0] - px
+                    wy = item_pos[j, 1] - py
+                    near_i += _disc(wx, wy, reach_i2, rad_i2, radius, ux, uy, half, ld,
+                                    lh, 2, j)
+                    # fmt: on
+                    min_i = min(min_i, wx * wx + wy * wy)
+            near[i, 0] = near_r
+            near[i, 1] = near_i
+            near[i, 2] = near_w
+            near_d2[i, 0] = min_r
+            near_d2[i, 1] = min_i
+            near_d2[i, 2] = min_w
+            if listing and (near_r or near_i):  # a loop of its own, on rows in cache
+                # fmt: off
+                _list_near(i, px, py, cx, cy, gx, gy, pos, r_start, r_order, reach_r2,
+                           item_pos, i_start, i_order, reach_i2, near_ids)
+                # fmt: on
+            if layers:
+                for layer in range(3):
+                    for k in range(n_rays):
+                        dist[layer, i, k] = ld[layer, k]
+                        hit[layer, i, k] = (
+                            lh[layer, k] if ld[layer, k] < ray_range else -1
+                        )
             for k in range(n_rays):
-                if first_layer[i, k] == 1:
-                    seen_by[n_seen] = i
-                    seen[n_seen] = first_hit[i, k]
-                    n_seen += 1
+                # a layer's ray has hit something exactly when its distance is
+                # below the range, so the first hit is the smallest distance,
+                # the lower layer on a tie (written out: a third of the cast
+                # was this loop over layers)
+                best = ld[0, k]
+                first = 0
+                h = lh[0, k]
+                if ld[1, k] < best:
+                    best = ld[1, k]
+                    first = 1
+                    h = lh[1, k]
+                if ld[2, k] < best:
+                    best = ld[2, k]
+                    first = 2
+                    h = lh[2, k]
+                if best >= ray_range:
+                    first = -1
+                    h = -1
+                first_dist[i, k] = best
+                first_layer[i, k] = first
+                first_hit[i, k] = h
+            # a ray can hit only a robot within reach; a loop of its own keeps
+            # the one above free of the pairs' counter
+            if near_r and not in_grid_order:
+                for k in range(n_rays):
+                    if first_layer[i, k] == 1:
+                        seen_by[n_seen] = i
+                        seen[n_seen] = first_hit[i, k]
+                        n_seen += 1
     if in_grid_order:  # the contacts in robot index order all the same
         for i in range(n):
             for k in range(n_rays):
