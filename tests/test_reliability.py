@@ -306,8 +306,15 @@ def test_overwrite_never_destroys_a_complete_run_before_the_new_one_is(tmp_path)
     kept = datasets(complete)
     args = ("run", QUICK, "--out", tmp_path / "o", "--seed", "1", "--overwrite",
             "--set", "world.items.count=30", *LONG)  # fmt: skip
+    # killed once it has written a checkpoint (step 1,000 of 20,000), not
+    # after a fixed sleep: on a fast machine the whole run took under 1.5 s
+    pending = RunFiles.of(complete).checkpoint
+    assert not pending.exists()  # a complete run keeps none
     other = cli(*args)
-    time.sleep(1.5)
+    deadline = time.monotonic() + 120
+    while not pending.exists() and time.monotonic() < deadline:
+        assert other.poll() is None, "the new run ended before it was killed"
+        time.sleep(0.01)
     other.kill()
     other.communicate(timeout=60)
     assert swarmkit.load(complete).status == "complete"
