@@ -76,7 +76,9 @@ def test_a_worker_that_always_dies_is_failed_with_the_cause(tmp_path, monkeypatc
     assert sorted(rows.values()) == ["complete", "failed"]
 
 
-def _sweep(tmp_path, jobs=2, steps=40_000):
+def _sweep(tmp_path, jobs=2, steps=100_000):
+    # long enough to be stopped half-way on a fast machine's fast hour (a
+    # 40,000-step run took 1.3 s of steps, against the tests' 0.5 s wait)
     data = testing.small_scenario(scenario__steps=steps, scenario__checkpoint_every=500)
     data["sweep"] = {"evolution.selection.pressure": [0.0, 1.0]}
     path = tmp_path / "exp.toml"
