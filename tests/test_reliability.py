@@ -372,7 +372,10 @@ def test_a_killed_run_shows_as_stale_and_says_where_it_resumes(tmp_path):
 
 
 def test_a_run_in_progress_shows_as_running(tmp_path):
-    proc = cli("run", QUICK, "--out", tmp_path, *LONG)
+    # long enough to be seen (the quickstart's steps take 0.5 s); stopped
+    # once seen
+    proc = cli("run", QUICK, "--out", tmp_path, "--set", "scenario.steps=400000",
+               *LONG)  # fmt: skip
     part = tmp_path / "quickstart-seed1.h5.part"
     deadline = time.monotonic() + 60
     status = None
@@ -384,7 +387,6 @@ def test_a_run_in_progress_shows_as_running(tmp_path):
             except swarmkit.RunFileError:
                 pass  # caught mid-flush: retry
         time.sleep(0.05)
-    proc.communicate(timeout=300)
-    assert status in ("running", None)
-    if status is None:
-        pytest.skip("the run ended before it could be seen running")
+    proc.kill()
+    proc.communicate(timeout=60)
+    assert status == "running"
