@@ -162,6 +162,7 @@ def cli(*args, timeout=300, **kw):
 
 QUICK = ROOT / "scenarios" / "quickstart.toml"
 LONG = ["--set", "scenario.checkpoint_every=1000", "--quiet"]
+LONG_60K = [*LONG, "--set", "scenario.steps=60000"]
 
 
 def test_sigkill_at_any_moment_then_the_same_command_resumes(tmp_path):
@@ -192,8 +193,9 @@ def test_sigterm_and_sighup_stop_with_a_checkpoint_and_resume(tmp_path, sig):
     out = tmp_path / "run.h5"
     stopped = child("quickstart", out, "--term-at", 1000)
     assert stopped.returncode == 130, stopped.stderr
-    # SIGHUP the same way: through the CLI, at a random moment
-    proc = cli("run", QUICK, "--out", tmp_path / "cli", *LONG)
+    # SIGHUP the same way: through the CLI, at a random moment (60,000
+    # steps: the quickstart's 20,000 could end inside the wait below)
+    proc = cli("run", QUICK, "--out", tmp_path / "cli", *LONG_60K)
     part = tmp_path / "cli" / "quickstart-seed1.h5.part"
     deadline = time.monotonic() + 60
     while not part.exists() and time.monotonic() < deadline:
@@ -208,7 +210,7 @@ def test_sigterm_and_sighup_stop_with_a_checkpoint_and_resume(tmp_path, sig):
     run = swarmkit.load(part)
     assert run.status == "interrupted"
     step = run.attrs["steps_done"]
-    again = cli("run", QUICK, "--out", tmp_path / "cli", *LONG)
+    again = cli("run", QUICK, "--out", tmp_path / "cli", *LONG_60K)
     _, err = again.communicate(timeout=300)
     assert again.returncode == 0 and f"from step {step}" in err, err
     files = RunFiles.of(out)
