@@ -149,9 +149,13 @@ class Clock:
         self.cpu = time.process_time() - self.cpu
 
 
-def measure(n: int, steps: int, repeats: int, setup: str, reference=None) -> None:
+def measure(
+    n: int, steps: int, repeats: int, setup: str, reference=None, stages=False
+) -> None:
     """Time `repeats` runs of `steps` steps (after a warm-up) and print a
-    line; with a reference folder, its run of the same length after each."""
+    line; with a reference folder, its run of the same length after each;
+    with `stages`, the time of each part of the compiled steps."""
+    from swarmkit import kernels
     from swarmkit.engine import Run
     from swarmkit.scenario import load_scenario
 
@@ -159,6 +163,7 @@ def measure(n: int, steps: int, repeats: int, setup: str, reference=None) -> Non
     data["record"] = {"every": 0}  # what the step costs, not the recording
     ref = Reference(reference, n, setup) if reference else None
     walls, cpus, ref_walls, ref_cpus = [], [], [], []
+    parts: dict[str, int] = {}
     peak = 0.0
     for r in range(repeats + 1):
         data["scenario"]["steps"] = steps if r else 50
@@ -175,6 +180,8 @@ def measure(n: int, steps: int, repeats: int, setup: str, reference=None) -> Non
         del run
         gc.collect()
         peak = max(peak, peak_mib(windowed))
+        for label, cycles in kernels.stage_cycles().items():  # {} unclocked
+            parts[label] = parts.get(label, 0) + (cycles if r else 0)
         if r:  # r == 0 is the warm-up
             walls.append(wall)
             cpus.append(cpu)
@@ -189,6 +196,8 @@ def measure(n: int, steps: int, repeats: int, setup: str, reference=None) -> Non
         f"cpu_robot_steps_per_s={cpu_rate:.0f} setup={setup}",
         flush=True,
     )
+    if stages:
+        print_stages(parts, n * steps * repeats, sum(walls))
     if ref is not None:
         ref_rate = n * steps / statistics.median(ref_walls)
         ref_cpu = n * steps / statistics.median(ref_cpus)
@@ -198,6 +207,32 @@ def measure(n: int, steps: int, repeats: int, setup: str, reference=None) -> Non
             f"cpu_ratio={cpu_rate / ref_cpu:.2f}",
             flush=True,
         )
+
+
+def print_stages(parts: dict[str, int], robot_steps: int, wall: float) -> None:
+    """One line per part of the compiled steps: ns per robot-step and its
+    share of the timed runs' wall time; the rest is Python and dispatch."""
+    from swarmkit.cycles import cycles_per_second
+
+    if not parts:
+        print("  stages: none clocked (no fused steps ran)", flush=True)
+        return
+    hz = cycles_per_second()
+    clocked = 0.0
+    for label, cycles in parts.items():
+        seconds = cycles / hz
+        clocked += seconds
+        print(
+            f"  stage {label:<26} ns_per_robot_step={seconds / robot_steps * 1e9:.1f} "
+            f"share={seconds / wall:.1%}",
+            flush=True,
+        )
+    rest = wall - clocked
+    print(
+        f"  stage {'(outside the steps)':<26} "
+        f"ns_per_robot_step={rest / robot_steps * 1e9:.1f} share={rest / wall:.1%}",
+        flush=True,
+    )
 
 
 def parser() -> argparse.ArgumentParser:
@@ -217,6 +252,12 @@ def parser() -> argparse.ArgumentParser:
         type=Path,
         help="the fused-step reference folder: run it alongside, print the ratio",
     )
+    ap.add_argument(
+        "--stages",
+        action="store_true",
+        help="also time each part of the compiled steps (x86-64; adds a few "
+        "counter reads per step)",
+    )
     ap.add_argument("--one", type=int, help=argparse.SUPPRESS)
     return ap
 
@@ -224,9 +265,12 @@ def parser() -> argparse.ArgumentParser:
 def main() -> None:
     args = parser().parse_args()
     os.environ.setdefault("SWARMKIT_FUSED_STEPS", "1")  # as in a long run
+    if args.stages:  # read when the steps are composed
+        os.environ["SWARMKIT_STAGE_CLOCK"] = "1"
     if args.one:
         steps = max(200, args.robot_steps // args.one)
-        measure(args.one, steps, args.repeats, args.setup, args.reference)
+        measure(args.one, steps, args.repeats, args.setup, args.reference,
+                args.stages)  # fmt: skip
         return
     for n in (
         args.sizes or SIZES[args.setup]
@@ -244,6 +288,7 @@ def main() -> None:
                 "--setup",
                 args.setup,
                 *(["--reference", str(args.reference)] if args.reference else []),
+                *(["--stages"] if args.stages else []),
             ],
             check=True,
         )

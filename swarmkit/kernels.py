@@ -152,16 +152,66 @@ def compose_steps(stages: list[Stage]) -> tuple[Callable, tuple]:
 
 def _composed(stages: list[Stage], steps: bool) -> tuple[Callable, tuple]:
     layout, args = _layout(stages)
+    clock = steps and stage_clock_on()
+    if clock:  # the parts' cycle counts: one more argument, the last
+        from .cycles import check_supported
+
+        check_supported()
+        labels = _clock_labels(stages)
+        totals = np.zeros(len(labels), np.int64)
+        _CLOCKS.append((labels, totals))
+        args = (*args, totals)
     key = tuple(
         (s.kind, s.columns, s.kernel.function, s.kernel.before) for s in stages
-    ) + (layout, steps)
+    ) + (layout, steps, clock)
     fn = _COMPOSED.get(key)
     if fn is None:
-        fn = _COMPOSED[key] = _compile(stages, layout, len(args), steps)
+        fn = _COMPOSED[key] = _compile(stages, layout, len(args), steps, clock)
     return fn, args
 
 
 _COMPOSED: dict[tuple, Callable] = {}
+
+#: Set to "1" to have composed steps count the cycles of their parts (a
+#: developer's tool: `benchmarks/step_throughput.py --stages`; x86-64 only)
+STAGE_CLOCK_VARIABLE = "SWARMKIT_STAGE_CLOCK"
+#: every clocked composition: its parts' labels and their cycle totals
+_CLOCKS: list[tuple[tuple[str, ...], np.ndarray]] = []
+
+
+def stage_clock_on() -> bool:
+    """Whether compositions of steps made from now on are clocked."""
+    return os.environ.get(STAGE_CLOCK_VARIABLE) == "1"
+
+
+def stage_cycles() -> dict[str, int]:
+    """Cycles spent in each part of the clocked steps since the last call
+    (summed over compositions by label), then counted from zero again.
+
+    The parts are each world `before` function (the sensing), the loop of
+    per-robot kernels, and the move, task, communication and strategy
+    kernels. What the engine does in Python between calls is not in them.
+    """
+    out: dict[str, int] = {}
+    for labels, totals in _CLOCKS:
+        for label, value in zip(labels, totals.tolist(), strict=True):
+            out[label] = out.get(label, 0) + value
+        totals[:] = 0
+    return out
+
+
+def _clock_labels(stages: list[Stage]) -> tuple[str, ...]:
+    """The clocked parts of fused steps, in the order `_source` times them."""
+    labels = [
+        f"{s.kind}: {getattr(s.kernel.before, '__name__', 'before')}"
+        for s in stages
+        if s.kernel.before is not None
+    ]
+    if any(
+        s.kernel.function is not None and s.kind not in SWARM_STAGES for s in stages
+    ):
+        labels.append("per-robot kernels")
+    return (*labels, *SWARM_STAGES)
 
 
 def _layout(stages: list[Stage]) -> tuple[tuple, tuple]:
@@ -257,7 +307,8 @@ def bind(fn: Callable, head: int, bound: dict[int, Callable]) -> Callable:
     return getattr(_load(source + "\n", {"fn": fn, **callees}), node.name)
 
 
-def _source(stages: list[Stage], layout: tuple, n_args: int, steps: bool):
+def _source(stages: list[Stage], layout: tuple, n_args: int, steps: bool,
+            clock: bool = False):  # fmt: skip
     """The source of the composed function (the kernels inlined) and of the
     same function calling them, their entry name and the names they use.
 
@@ -299,12 +350,25 @@ def _source(stages: list[Stage], layout: tuple, n_args: int, steps: bool):
         calls.append((f"k{k}", ", ".join(head + given)))
     params = ["n", "inputs", "outputs", *(f"a{m}" for m in range(n_args))]
     entry = "fused_steps" if steps else "fused_pass"
+    parts = [iter(())]  # with a clock: the parts' numbers, counted anew per function
+
+    def tick(indent: str) -> list[str]:
+        """With a clock, the cycles since the last tick into the next part's
+        total (the totals are the last argument)."""
+        if not clock:
+            return []
+        return [f"{indent}_c1 = _cycles()",
+                f"{indent}a{n_args - 1}[{next(parts[0])}] += _c1 - _c0",
+                f"{indent}_c0 = _c1"]  # fmt: skip
 
     def one_pass(prefix: str, indent: str) -> list[str]:
-        lines = [indent + b for b in before]
+        lines = []
+        for b in before:
+            lines += [indent + b, *tick(indent)]
         if calls:
             lines.append(indent + "for i in range(n):")
             lines += [f"{indent}    {prefix}{k}({a})" for k, a in calls]
+            lines += tick(indent)
         return lines
 
     # every array is borrowed first (`swarmkit.borrowed`): no kernel the
@@ -312,6 +376,7 @@ def _source(stages: list[Stage], layout: tuple, n_args: int, steps: bool):
     borrowed = ["inputs", "outputs", *params[3:]]
 
     def function(name: str, prefix: str) -> str:
+        parts[0] = iter(range(n_args))
         lines = [f"    {a} = _borrow({a})" for a in borrowed]
         if not steps:
             lines += one_pass(prefix, "    ")
@@ -321,15 +386,22 @@ def _source(stages: list[Stage], layout: tuple, n_args: int, steps: bool):
         (move, m_args), (task, t_args) = swarm["move"], swarm["task"]
         (comm, c_args), (strategy, s_args) = swarm["communication"], swarm["strategy"]
         lines += [f"    {a} = _borrow({a})" for a in ("active", "rewards")]
-        lines += [*(f"    {x}" for x in packs), "    for q in range(k):",
-                  *one_pass(prefix, "        ")]  # fmt: skip
+        lines += [*(f"    {x}" for x in packs), "    for q in range(k):"]
+        if clock:
+            lines.append("        _c0 = _cycles()")
+        lines += one_pass(prefix, "        ")
         lines += [
             f"        {move}(active{m_args})",
-            f"        if not {task}(active, rewards{t_args}):",
+            *tick("        "),
+            f"        quiet = {task}(active, rewards{t_args})",
+            *tick("        "),
+            "        if not quiet:",
             "            return q",
             f"        senders, receivers = {comm}({c_args.removeprefix(', ')})",
+            *tick("        "),
             f"        done = {strategy}(t + q + 1, rewards, senders, receivers"
             f"{s_args})",
+            *tick("        "),
             "        if done == 0:",
             "            return q + k + 1",
             "        if done == 2:",
@@ -344,14 +416,15 @@ def _source(stages: list[Stage], layout: tuple, n_args: int, steps: bool):
     return inlined, called, entry, names
 
 
-def _compile(stages: list[Stage], layout: tuple, n_args: int, steps: bool) -> Callable:
+def _compile(stages: list[Stage], layout: tuple, n_args: int, steps: bool,
+             clock: bool = False) -> Callable:  # fmt: skip
     # Per-robot kernels are compiled into the loop itself (numba's
     # inline="always"): a call per robot and kernel with row views costs
     # tens of nanoseconds, more than a small kernel's own work. Numba
     # cannot inline every function (literal_unroll, objmode): the same loop
     # with calls is kept for those (`compiled_for`).
-    inlined, called, entry, names = _source(stages, layout, n_args, steps)
-    imports = []
+    inlined, called, entry, names = _source(stages, layout, n_args, steps, clock)
+    imports = ["from swarmkit.cycles import cycles as _cycles"] if clock else []
     importable = True
     for name, fn in names.items():
         module, qualname = _where(fn)
@@ -370,6 +443,10 @@ def _compile(stages: list[Stage], layout: tuple, n_args: int, steps: bool) -> Ca
         from .borrowed import borrow
 
         namespace: dict[str, Any] = {"_borrow": borrow}
+        if clock:
+            from .cycles import cycles
+
+            namespace["_cycles"] = cycles
         for name, fn in names.items():
             namespace[name] = _inline(fn) if name.startswith("k") else fn
             namespace[f"_{name}"] = fn

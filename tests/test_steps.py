@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import importlib
 import os
+import platform
 import re
 import tomllib
 from pathlib import Path
@@ -755,3 +756,23 @@ def test_an_observer_that_takes_batches_gets_one_event_per_call(tmp_path, monkey
     _assert_same(
         testing.datasets(tmp_path / "b.h5"), testing.datasets(tmp_path / "s.h5")
     )
+
+
+@pytest.mark.skipif(
+    platform.machine() not in ("x86_64", "AMD64"),
+    reason="the stage clock reads the x86-64 time-stamp counter",
+)
+def test_the_stage_clock_times_every_part_and_changes_no_result(tmp_path, monkeypatch):
+    from swarmkit import kernels
+
+    data = _shipped("selection-pressure", 2000)
+    monkeypatch.setenv("SWARMKIT_FUSED_STEPS", "1")
+    plain = testing.datasets(testing.run_small(data, tmp_path / "a.h5").path)
+    assert kernels.stage_cycles() == {}  # nothing clocked without the variable
+    monkeypatch.setenv(kernels.STAGE_CLOCK_VARIABLE, "1")
+    clocked = testing.datasets(testing.run_small(data, tmp_path / "b.h5").path)
+    parts = kernels.stage_cycles()
+    labels = ["world: sense", "per-robot kernels", *kernels.SWARM_STAGES]
+    assert list(parts) == labels and all(c > 0 for c in parts.values()), parts
+    assert kernels.stage_cycles() == dict.fromkeys(labels, 0)  # counted anew
+    _assert_same(plain, clocked)
