@@ -19,6 +19,7 @@ import numba
 import numpy as np
 
 from swarmkit.borrowed import borrow
+from swarmkit.prefetch import prefetch
 
 LAYER_WALLS, LAYER_ROBOTS, LAYER_ITEMS = 0, 1, 2
 N_LAYERS = 3
@@ -695,6 +696,25 @@ def _disc(wx, wy, reach2, rr, radius, ux, uy, half, ld, lh, layer, j):
     return 1
 
 
+#: On a large grid the move asks for the positions on the near lists of
+#: this many robots at a time, before moving them: in the running step
+#: (benchmark --stages) the move at N = 100,000 went from 79-102 to 42-60
+#: ns per robot-step and at N = 30,000 from 42 to 36; at N = 10,000 and
+#: below, where the rows are in the cache, no change was measurable.
+MOVE_BLOCK = 64
+
+
+@numba.njit(cache=True)
+def _prefetch_near(first, last, pos, item_pos, near, near_ids):
+    """Prefetch the positions of the robots and items listed near robots
+    `first` to `last - 1` (the cast's `near_ids`; hints only)."""
+    for i in range(first, last):
+        for m in range(min(near[i, 0], NEAR_ROBOTS)):
+            prefetch(pos, (near_ids[i, m], 0))
+        for m in range(min(near[i, 1], NEAR_ITEMS)):
+            prefetch(item_pos, (near_ids[i, NEAR_ROBOTS + m], 0))
+
+
 @numba.njit(cache=True)
 def move_robots(
     pos,
@@ -792,6 +812,8 @@ def move_robots(
     wall_reach = robot_reach - radius
     listing = near_ids.shape[1] == NEAR_COLUMNS
     for i in range(n):
+        if listing and use_near and i % MOVE_BLOCK == 0:
+            _prefetch_near(i, min(n, i + MOVE_BLOCK), pos, item_pos, near, near_ids)
         actual_speed[i] = 0.0
         collided[i] = False
         v_i = abs(speed[i])
