@@ -74,13 +74,15 @@ class FileLock:
         """
         deadline = time.monotonic() + wait
         attempt = 0
+        known: dict = {}  # the holder as last read whole (a read can meet a write)
         while True:
             attempt += 1
             fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
-                holder = describe_holder(_read_info(fd))
+                known = _read_info(fd) or known
+                holder = describe_holder(known)
                 os.close(fd)
                 # `holder()` probes hold it for microseconds: retry a little
                 if attempt < 5 or time.monotonic() < deadline:
@@ -130,8 +132,10 @@ class FileLock:
         }
         self._since = info["since"]
         data = json.dumps(info).encode()
+        # one write over the old contents, padded with spaces to their
+        # length, never a truncation first: a reader always finds whole JSON
         try:
-            os.ftruncate(self._fd, 0)
+            data += b" " * max(0, os.fstat(self._fd).st_size - len(data))
             os.pwrite(self._fd, data, 0)
         except OSError:
             pass  # the information is a courtesy; the flock is the lock

@@ -11,6 +11,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -360,6 +361,33 @@ def test_a_stale_lock_is_taken_over(tmp_path, small):
         FileLock(tmp_path / "x.lock", "x").acquire()
     held.release()
     assert not (tmp_path / "x.lock").exists()
+
+
+def test_a_refusal_names_the_holder_while_it_rewrites_its_information(tmp_path):
+    # the holder's heartbeat rewrites the lock file; a refused writer reading
+    # it meanwhile must still find the pid (it used to read an emptied file)
+    path = tmp_path / "x.lock"
+    path.write_text('{"pid": 1, "host": "a much longer host name than ours"}')
+    held = FileLock(path, "x").acquire()  # over a dead holder's longer text
+    stop = threading.Event()
+
+    def beat():
+        k = 0
+        while not stop.is_set():
+            k += 1
+            held.update(heartbeat="x" * (k % 40))  # longer and shorter
+
+    beating = threading.Thread(target=beat)
+    beating.start()
+    try:
+        for _ in range(300):
+            with pytest.raises(swarmkit.SwarmkitError) as refused:
+                FileLock(path, "x").acquire()
+            assert f"being written by pid {os.getpid()}" in str(refused.value)
+    finally:
+        stop.set()
+        beating.join()
+        held.release()
 
 
 def test_a_killed_run_shows_as_stale_and_says_where_it_resumes(tmp_path):
