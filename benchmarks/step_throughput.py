@@ -266,7 +266,15 @@ def main() -> None:
     args = parser().parse_args()
     os.environ.setdefault("SWARMKIT_FUSED_STEPS", "1")  # as in a long run
     if args.stages:  # read when the steps are composed
-        os.environ["SWARMKIT_STAGE_CLOCK"] = "1"
+        from swarmkit.cycles import check_supported
+        from swarmkit.errors import SwarmkitError
+        from swarmkit.kernels import STAGE_CLOCK_VARIABLE
+
+        try:  # before any run: a clear error, not a failed run
+            check_supported()
+        except SwarmkitError as exc:
+            sys.exit(f"error: {exc}")
+        os.environ[STAGE_CLOCK_VARIABLE] = "1"
     if args.one:
         steps = max(200, args.robot_steps // args.one)
         measure(args.one, steps, args.repeats, args.setup, args.reference,

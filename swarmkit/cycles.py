@@ -28,8 +28,9 @@ def check_supported() -> None:
     """Refuse, with a clear error, a machine whose counter may trap."""
     if platform.machine() not in SUPPORTED:
         raise SwarmkitError(
-            f"SWARMKIT_STAGE_CLOCK reads the x86-64 time-stamp counter; this "
-            f"machine is {platform.machine()}: unset the variable"
+            f"the stage clock (SWARMKIT_STAGE_CLOCK=1, benchmark --stages) "
+            f"reads the x86-64 time-stamp counter; this machine is "
+            f"{platform.machine()}: unset the variable, or leave out --stages"
         )
 
 

@@ -381,12 +381,12 @@ def ray_directions(n_rays: int) -> tuple[np.ndarray, np.ndarray]:
 #: Robots cast in grid order (a large grid) have their position, heading
 #: and trig rows gathered this many at a time, in loads that do not wait
 #: on each other: read robot by robot, each robot's work began with a
-#: cache miss. The cast at N = 100,000 went 340 -> 295 ns per robot while
-#: the machine's memory was busy, 204 -> 198 while it was quiet.
+#: cache miss. In the running step (benchmark --stages) the sensing at
+#: N = 100,000 went from 396-440 to 328 ns per robot-step.
 CAST_BLOCK = 64
 
 
-@numba.njit(cache=True, inline="never")
+@numba.njit(cache=True)
 def _gather_rows(r_order, first, pos, heading, trig, rows):
     """Rows (x, y, heading, trig) of the robots at `first`, `first + 1`, ...
     of the grid order, as many as `rows` holds or are left."""

@@ -29,6 +29,7 @@ import contextlib
 import hashlib
 import importlib.util
 import inspect
+import itertools
 import os
 import sys
 import tempfile
@@ -350,7 +351,7 @@ def _source(stages: list[Stage], layout: tuple, n_args: int, steps: bool,
         calls.append((f"k{k}", ", ".join(head + given)))
     params = ["n", "inputs", "outputs", *(f"a{m}" for m in range(n_args))]
     entry = "fused_steps" if steps else "fused_pass"
-    parts = [iter(())]  # with a clock: the parts' numbers, counted anew per function
+    parts = itertools.count()  # with a clock: the parts' numbers, anew per function
 
     def tick(indent: str) -> list[str]:
         """With a clock, the cycles since the last tick into the next part's
@@ -358,7 +359,7 @@ def _source(stages: list[Stage], layout: tuple, n_args: int, steps: bool,
         if not clock:
             return []
         return [f"{indent}_c1 = _cycles()",
-                f"{indent}a{n_args - 1}[{next(parts[0])}] += _c1 - _c0",
+                f"{indent}a{n_args - 1}[{next(parts)}] += _c1 - _c0",
                 f"{indent}_c0 = _c1"]  # fmt: skip
 
     def one_pass(prefix: str, indent: str) -> list[str]:
@@ -376,7 +377,8 @@ def _source(stages: list[Stage], layout: tuple, n_args: int, steps: bool,
     borrowed = ["inputs", "outputs", *params[3:]]
 
     def function(name: str, prefix: str) -> str:
-        parts[0] = iter(range(n_args))
+        nonlocal parts
+        parts = itertools.count()
         lines = [f"    {a} = _borrow({a})" for a in borrowed]
         if not steps:
             lines += one_pass(prefix, "    ")
