@@ -400,8 +400,28 @@ def _gather_rows(r_order, first, pos, heading, trig, rows):
         rows[q, 5] = trig[i, 2]
 
 
+@numba.njit(cache=True, parallel=True)
+def _start_threads(out):
+    """A parallel kernel of no use but to start numba's threading layer."""
+    for k in numba.prange(out.shape[0]):
+        out[k] = k
+
+
+# The cast's parallel part, compiled into the fused steps and loaded from
+# numba's cache as part of them, does not start numba's threading layer
+# (LLVM then aborts on a missing symbol); calling any parallel kernel does.
+_start_threads(np.zeros(1))
+
+#: On a large grid the cast's robots, in grid order, are shared among
+#: numba's threads in chunks of this many (`_cast_chunks`).
+CAST_CHUNK = 16 * CAST_BLOCK
+
+
 @numba.njit(cache=True)
-def cast_rays(
+def _cast_range(
+    lo,
+    hi,
+    in_grid_order,
     pos,
     heading,
     radius,
@@ -434,38 +454,10 @@ def cast_rays(
     near_ids,
     trig,
 ):
-    """Cast every robot's rays against walls, robots and items.
-
-    Ray k points at heading + angle k, with (ray_cos, ray_sin) the cos and
-    sin of those relative angles (`ray_directions`; an even ray count is
-    assumed, so rays k and k + R/2 are opposite and share one projection).
-    Fills the first hit over all layers: `first_dist[robot, ray]`
-    (distance from the body edge, capped at `ray_range`),
-    `first_layer[robot, ray]` (layer index, -1 when nothing is hit) and
-    `first_hit[robot, ray]` (index of what was hit in that layer, -1).
-    If `dist` and `hit` hold every robot (shape (3, N, R); (3, 0, R) skips
-    them), they get each layer's own hit: `dist[layer, robot, ray]` and
-    `hit[layer, robot, ray]` (index, -1) — the cast's largest output, so it
-    is written only for a scenario that reads it.
-    The rays whose first hit is a robot are also listed as pairs
-    (`seen_by[m]` cast the ray, `seen[m]` was hit), m < the returned count.
-    `near[robot]` counts the other robots within 2 * radius + ray_range,
-    the items within radius + ray_range + item_radius and the walls within
-    radius + ray_range of its centre, and `near_d2[robot]` a squared
-    distance from its centre for each: that of the nearest robot or item
-    centre its grid cells hold, and of the nearest wall within reach (inf
-    when none) — never more than the nearest within reach, which is what
-    lets the move skip checks that cannot find anything. If
-    `near_ids` has NEAR_COLUMNS
-    columns (a large grid: `lists_pay`), it lists the first NEAR_ROBOTS,
-    NEAR_ITEMS and NEAR_WALLS of them (in that order of column blocks),
-    what `move_robots` reads instead of the grid, and the robots are cast
-    in grid order (`r_order`, when it holds every robot), so that robots
-    next to each other in space, whose cells and neighbours are the same
-    memory, follow each other; the results do not depend on the order.
-    `trig[robot]` is (heading, cos, sin) as the last move computed them:
-    used when the heading is still that value (bit for bit), else computed.
-    """
+    """`cast_rays` for the robots at `lo` to `hi - 1` of the cast's order
+    (the grid order when `in_grid_order`, else the index order), with
+    scratch of its own; in index order it also lists the rays' robot pairs
+    and returns their count (0 in grid order: `cast_rays` lists them)."""
     n = pos.shape[0]
     n_rays = ray_cos.shape[0]
     half = n_rays // 2
@@ -484,13 +476,12 @@ def cast_rays(
     n_seen = 0
     layers = dist.shape[1] == n and hit.shape[1] == n
     listing = near_ids.shape[1] == NEAR_COLUMNS
-    in_grid_order = listing and r_start[gx * gy] == n
     rows = np.empty((CAST_BLOCK, 6))
-    block = CAST_BLOCK if in_grid_order else max(n, 1)
-    for block_start in range(0, n, block):
+    block = CAST_BLOCK if in_grid_order else max(hi - lo, 1)
+    for block_start in range(lo, hi, block):
         if in_grid_order:
             _gather_rows(r_order, block_start, pos, heading, trig, rows)
-        for idx0 in range(block_start, min(n, block_start + block)):
+        for idx0 in range(block_start, min(hi, block_start + block)):
             if in_grid_order:
                 i = r_order[idx0]
                 slot = idx0 - block_start
@@ -618,13 +609,180 @@ def cast_rays(
                         seen_by[n_seen] = i
                         seen[n_seen] = first_hit[i, k]
                         n_seen += 1
-    if in_grid_order:  # the contacts in robot index order all the same
-        for i in range(n):
-            for k in range(n_rays):
-                if first_layer[i, k] == 1:
-                    seen_by[n_seen] = i
-                    seen[n_seen] = first_hit[i, k]
-                    n_seen += 1
+    return n_seen
+
+
+@numba.njit(cache=True, parallel=True)
+def _cast_chunks(
+    pos,
+    heading,
+    radius,
+    ray_cos,
+    ray_sin,
+    ray_range,
+    r_start,
+    r_order,
+    item_pos,
+    item_radius,
+    i_start,
+    i_order,
+    segments,
+    w_start,
+    w_list,
+    x0,
+    y0,
+    cs,
+    gx,
+    gy,
+    dist,
+    hit,
+    first_dist,
+    first_layer,
+    first_hit,
+    seen_by,
+    seen,
+    near,
+    near_d2,
+    near_ids,
+    trig,
+):
+    """`_cast_range` over the grid order in chunks of CAST_CHUNK robots,
+    shared among numba's threads (each robot's results are its own rows)."""
+    n = pos.shape[0]
+    for chunk in numba.prange((n + CAST_CHUNK - 1) // CAST_CHUNK):
+        lo = chunk * CAST_CHUNK
+        # fmt: off
+        _cast_range(lo, min(n, lo + CAST_CHUNK), True, pos, heading, radius, ray_cos,
+                    ray_sin, ray_range, r_start, r_order, item_pos, item_radius,
+                    i_start, i_order, segments, w_start, w_list, x0, y0, cs, gx, gy,
+                    dist, hit, first_dist, first_layer, first_hit, seen_by, seen,
+                    near, near_d2, near_ids, trig)
+        # fmt: on
+
+
+@numba.njit(cache=True)
+def cast_rays(
+    pos,
+    heading,
+    radius,
+    ray_cos,
+    ray_sin,
+    ray_range,
+    r_start,
+    r_order,
+    item_pos,
+    item_radius,
+    i_start,
+    i_order,
+    segments,
+    w_start,
+    w_list,
+    x0,
+    y0,
+    cs,
+    gx,
+    gy,
+    dist,
+    hit,
+    first_dist,
+    first_layer,
+    first_hit,
+    seen_by,
+    seen,
+    near,
+    near_d2,
+    near_ids,
+    trig,
+):
+    """Cast every robot's rays against walls, robots and items.
+
+    Ray k points at heading + angle k, with (ray_cos, ray_sin) the cos and
+    sin of those relative angles (`ray_directions`; an even ray count is
+    assumed, so rays k and k + R/2 are opposite and share one projection).
+    Fills the first hit over all layers: `first_dist[robot, ray]`
+    (distance from the body edge, capped at `ray_range`),
+    `first_layer[robot, ray]` (layer index, -1 when nothing is hit) and
+    `first_hit[robot, ray]` (index of what was hit in that layer, -1).
+    If `dist` and `hit` hold every robot (shape (3, N, R); (3, 0, R) skips
+    them), they get each layer's own hit: `dist[layer, robot, ray]` and
+    `hit[layer, robot, ray]` (index, -1) — the cast's largest output, so it
+    is written only for a scenario that reads it.
+    The rays whose first hit is a robot are also listed as pairs
+    (`seen_by[m]` cast the ray, `seen[m]` was hit), m < the returned count.
+    `near[robot]` counts the other robots within 2 * radius + ray_range,
+    the items within radius + ray_range + item_radius and the walls within
+    radius + ray_range of its centre, and `near_d2[robot]` a squared
+    distance from its centre for each: that of the nearest robot or item
+    centre its grid cells hold, and of the nearest wall within reach (inf
+    when none) — never more than the nearest within reach, which is what
+    lets the move skip checks that cannot find anything. If
+    `near_ids` has NEAR_COLUMNS
+    columns (a large grid: `lists_pay`), it lists the first NEAR_ROBOTS,
+    NEAR_ITEMS and NEAR_WALLS of them (in that order of column blocks),
+    what `move_robots` reads instead of the grid, and the robots are cast
+    in grid order (`r_order`, when it holds every robot), so that robots
+    next to each other in space, whose cells and neighbours are the same
+    memory, follow each other; the results do not depend on the order.
+    `trig[robot]` is (heading, cos, sin) as the last move computed them:
+    used when the heading is still that value (bit for bit), else computed.
+    """
+    n = pos.shape[0]
+    listing = near_ids.shape[1] == NEAR_COLUMNS
+    if not (listing and r_start[gx * gy] == n):
+        # fmt: off
+        return _cast_range(0, n, False, pos, heading, radius, ray_cos, ray_sin,
+                           ray_range, r_start, r_order, item_pos, item_radius, i_start,
+                           i_order, segments, w_start, w_list, x0, y0, cs, gx, gy, dist,
+                           hit, first_dist, first_layer, first_hit, seen_by, seen, near,
+                           near_d2, near_ids, trig)
+    _cast_chunks(
+        pos,
+        heading,
+        radius,
+        ray_cos,
+        ray_sin,
+        ray_range,
+        r_start,
+        r_order,
+        item_pos,
+        item_radius,
+        i_start,
+        i_order,
+        segments,
+        w_start,
+        w_list,
+        x0,
+        y0,
+        cs,
+        gx,
+        gy,
+        dist,
+        hit,
+        first_dist,
+        first_layer,
+        first_hit,
+        seen_by,
+        seen,
+        near,
+        near_d2,
+        near_ids,
+        trig,
+    )
+    # fmt: on
+    return _pairs_in_robot_order(first_layer, first_hit, seen_by, seen)
+
+
+@numba.njit(cache=True)
+def _pairs_in_robot_order(first_layer, first_hit, seen_by, seen):
+    """List the rays whose first hit is a robot, in robot and ray order
+    (`seen_by[m]` cast the ray, `seen[m]` was hit); returns their count."""
+    n_seen = 0
+    for i in range(first_layer.shape[0]):
+        for k in range(first_layer.shape[1]):
+            if first_layer[i, k] == 1:
+                seen_by[n_seen] = i
+                seen[n_seen] = first_hit[i, k]
+                n_seen += 1
     return n_seen
 
 

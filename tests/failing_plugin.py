@@ -23,6 +23,9 @@ class FailingParams:
     kill_once: str = param(
         "", help="with kill_at: only if this file does not exist (it is created)"
     )
+    threads_file: str = param(
+        "", help="write numba's thread count into this file at set-up"
+    )
 
 
 class FailingTask(Task):
@@ -34,6 +37,10 @@ class FailingTask(Task):
     def setup(self, world) -> None:
         self.n = world.n
         self.t = 0
+        if self.params.threads_file:
+            import numba
+
+            Path(self.params.threads_file).write_text(str(numba.get_num_threads()))
 
     def step(self, world, active):
         self.t += 1

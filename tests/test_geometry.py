@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 import pytest
 from hypothesis import assume, given, settings
@@ -197,6 +198,33 @@ def test_the_fused_ray_cast_is_the_batch_cast_up_to_ten_thousand_robots(n, seed)
     listed = _cast(pos, heading, items, segs, fused=True, side=side,
                    near_counts=True, lists=True)  # fmt: skip
     for a, b in zip(listed[:-1], batch[:-1], strict=True):
+        assert np.array_equal(a, b)
+
+
+@pytest.mark.skipif(
+    numba.config.NUMBA_NUM_THREADS < 2, reason="one core: numba has one thread"
+)
+@settings(max_examples=4, deadline=None)
+@given(st.integers(geo.CAST_CHUNK + 1, 5 * geo.CAST_CHUNK), st.integers(0, 2**32 - 1))
+def test_the_large_grid_cast_is_the_same_on_one_thread_and_on_several(n, seed):
+    # several chunks, the last one short: whichever thread casts a chunk,
+    # each robot's results are its own rows
+    rng = np.random.default_rng(seed)
+    side = 1024 * math.sqrt(n / 50)
+    pos = rng.uniform(0, side, (n, 2))
+    heading = rng.uniform(-math.pi, math.pi, n)
+    items = rng.uniform(0, side, (3 * n, 2))
+    segs = rng.uniform(0, side, (n // 50, 4))
+    threads = numba.get_num_threads()
+    casts = []
+    try:
+        for count in (1, threads):
+            numba.set_num_threads(count)
+            casts.append(_cast(pos, heading, items, segs, side=side,
+                               near_counts=True, lists=True))  # fmt: skip
+    finally:
+        numba.set_num_threads(threads)
+    for a, b in zip(*casts, strict=True):
         assert np.array_equal(a, b)
 
 

@@ -189,3 +189,28 @@ def test_a_task_leaves_no_run_behind_for_the_next_one(tmp_path):
         gc.enable()
     assert outcome["status"] == "complete", outcome
     assert alive == []
+
+
+def test_workers_share_the_cores_among_numbas_threads(tmp_path, monkeypatch):
+    import numba
+
+    from swarmkit.executors.pool import worker_threads
+
+    monkeypatch.delenv("NUMBA_NUM_THREADS", raising=False)
+    assert [worker_threads(jobs, cores=4) for jobs in (1, 2, 3, 4, 8)] == [
+        4,
+        2,
+        1,
+        1,
+        1,
+    ]
+    # each worker of a pool of two takes its share before its run
+    monkeypatch.setenv("PYTHONPATH", env()["PYTHONPATH"])  # spawned workers
+    data = killing_scenario(tmp_path, kill_at=0, once=False, steps=20)
+    data["task"]["threads_file"] = str(tmp_path / "threads")
+    result = run_experiment(load_scenario(data), out=tmp_path / "e", jobs=2)
+    assert result.complete == 2
+    share = max(1, numba.config.NUMBA_DEFAULT_NUM_THREADS // 2)
+    assert (tmp_path / "threads").read_text() == str(share)
+    monkeypatch.setenv("NUMBA_NUM_THREADS", "2")
+    assert worker_threads(2, cores=4) is None  # the user's choice stands

@@ -34,12 +34,28 @@ ORPHAN_GRACE_S = 30
 ATTEMPTS = 2
 
 
+def worker_threads(jobs: int, cores: int | None = None) -> int | None:
+    """How many threads each of `jobs` workers gives numba's parallel
+    kernels (the large-grid ray cast): the cores shared out, at least one,
+    so the pool does not run more threads than cores. None when the user
+    chose with NUMBA_NUM_THREADS (each worker then keeps numba's own)."""
+    if os.environ.get("NUMBA_NUM_THREADS"):
+        return None
+    if cores is None:
+        import numba
+
+        cores = numba.config.NUMBA_DEFAULT_NUM_THREADS  # the usable cores
+    return max(1, cores // max(1, jobs))
+
+
 class _Worker:
-    def __init__(self, ctx):
+    def __init__(self, ctx, threads: int | None = None):
         self.tasks, child_tasks = ctx.Pipe()
         self.control, child_control = ctx.Pipe()
         self.proc = ctx.Process(
-            target=worker_main, args=(child_tasks, child_control), daemon=True
+            target=worker_main,
+            args=(child_tasks, child_control, threads),
+            daemon=True,
         )
         with main_hidden():
             self.proc.start()
@@ -85,7 +101,7 @@ class ProcessPool(Executor):
     def _worker(self) -> _Worker:
         if self._idle:
             return self._idle.pop()
-        w = _Worker(self._ctx)
+        w = _Worker(self._ctx, worker_threads(self.workers))
         self._all.append(w)
         return w
 
@@ -185,9 +201,14 @@ class ProcessPool(Executor):
 # -- the worker process ---------------------------------------------------------
 
 
-def worker_main(tasks, control) -> None:
-    """A worker: run tasks until told to stop or until the parent is gone."""
+def worker_main(tasks, control, threads: int | None = None) -> None:
+    """A worker: run tasks until told to stop or until the parent is gone;
+    numba's parallel kernels use `threads` threads (None: numba's default)."""
     absorb_sigint()  # the parent decides what to stop (a run installs its own)
+    if threads is not None:
+        import numba
+
+        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
     orphaned = threading.Event()
     threading.Thread(
         target=_listen, args=(control, orphaned), daemon=True, name="control"
