@@ -29,8 +29,9 @@ reference's memory is not counted.
 Quiet steps run several per compiled call, as in a thesis-length run
 (`swarmkit.steps`; a timed run here is shorter than `MIN_STEPS`, so the
 benchmark sets SWARMKIT_FUSED_STEPS=1 unless it is set already; the warm-up
-then compiles the fused steps too). Set NUMBA_NUM_THREADS=1 or not: the
-kernels are single-threaded.
+then compiles the fused steps too). From N = 30,000 (on a large grid) the
+ray cast runs on numba's threads, one per core; each row ends with
+`threads=T`, and NUMBA_NUM_THREADS=1 measures one core.
 """
 
 from __future__ import annotations
@@ -46,6 +47,8 @@ import sys
 import time
 import tomllib
 from pathlib import Path
+
+import numba
 
 from swarmkit.plugins import hookimpl
 
@@ -193,7 +196,8 @@ def measure(
     cpu_rate = n * steps / statistics.median(cpus)
     print(
         f"robots={n} robot_steps_per_s={rate:.0f} peak_mib={peak:.0f} "
-        f"cpu_robot_steps_per_s={cpu_rate:.0f} setup={setup}",
+        f"cpu_robot_steps_per_s={cpu_rate:.0f} setup={setup} "
+        f"threads={numba.get_num_threads()}",
         flush=True,
     )
     if stages:

@@ -413,8 +413,15 @@ def _start_threads(out):
 _start_threads(np.zeros(1))
 
 #: On a large grid the cast's robots, in grid order, are shared among
-#: numba's threads in chunks of this many (`_cast_chunks`).
+#: numba's threads in chunks of this many (`_cast_chunks`)...
 CAST_CHUNK = 16 * CAST_BLOCK
+#: ... from this many robots. On this project's 2-core machine (a shared
+#: VM) two threads ran the step at N = 100,000 1.3-1.5x as fast as one,
+#: at N = 30,000 as fast or faster, and at N = 10,000 and 20,000 now
+#: faster, now up to a sixth slower: there the cast's results fit in the
+#: shared cache, and the half another core wrote has to move back to the
+#: core that reads it in the rest of the step.
+CAST_THREADS_FROM = 30_000
 
 
 @numba.njit(cache=True)
@@ -728,46 +735,22 @@ def cast_rays(
     """
     n = pos.shape[0]
     listing = near_ids.shape[1] == NEAR_COLUMNS
-    if not (listing and r_start[gx * gy] == n):
-        # fmt: off
-        return _cast_range(0, n, False, pos, heading, radius, ray_cos, ray_sin,
-                           ray_range, r_start, r_order, item_pos, item_radius, i_start,
-                           i_order, segments, w_start, w_list, x0, y0, cs, gx, gy, dist,
-                           hit, first_dist, first_layer, first_hit, seen_by, seen, near,
-                           near_d2, near_ids, trig)
-    _cast_chunks(
-        pos,
-        heading,
-        radius,
-        ray_cos,
-        ray_sin,
-        ray_range,
-        r_start,
-        r_order,
-        item_pos,
-        item_radius,
-        i_start,
-        i_order,
-        segments,
-        w_start,
-        w_list,
-        x0,
-        y0,
-        cs,
-        gx,
-        gy,
-        dist,
-        hit,
-        first_dist,
-        first_layer,
-        first_hit,
-        seen_by,
-        seen,
-        near,
-        near_d2,
-        near_ids,
-        trig,
-    )
+    in_grid_order = listing and r_start[gx * gy] == n
+    # fmt: off
+    if in_grid_order and n >= CAST_THREADS_FROM:
+        _cast_chunks(pos, heading, radius, ray_cos, ray_sin, ray_range, r_start,
+                     r_order, item_pos, item_radius, i_start, i_order, segments,
+                     w_start, w_list, x0, y0, cs, gx, gy, dist, hit, first_dist,
+                     first_layer, first_hit, seen_by, seen, near, near_d2, near_ids,
+                     trig)
+    else:
+        count = _cast_range(0, n, in_grid_order, pos, heading, radius, ray_cos,
+                            ray_sin, ray_range, r_start, r_order, item_pos,
+                            item_radius, i_start, i_order, segments, w_start, w_list,
+                            x0, y0, cs, gx, gy, dist, hit, first_dist, first_layer,
+                            first_hit, seen_by, seen, near, near_d2, near_ids, trig)
+        if not in_grid_order:
+            return count
     # fmt: on
     return _pairs_in_robot_order(first_layer, first_hit, seen_by, seen)
 

@@ -201,20 +201,20 @@ def test_the_fused_ray_cast_is_the_batch_cast_up_to_ten_thousand_robots(n, seed)
         assert np.array_equal(a, b)
 
 
-@pytest.mark.skipif(
-    numba.config.NUMBA_NUM_THREADS < 2, reason="one core: numba has one thread"
-)
 @settings(max_examples=4, deadline=None)
-@given(st.integers(geo.CAST_CHUNK + 1, 5 * geo.CAST_CHUNK), st.integers(0, 2**32 - 1))
+@given(
+    st.integers(geo.CAST_THREADS_FROM, geo.CAST_THREADS_FROM + 3 * geo.CAST_CHUNK),
+    st.integers(0, 2**32 - 1),
+)
 def test_the_large_grid_cast_is_the_same_on_one_thread_and_on_several(n, seed):
-    # several chunks, the last one short: whichever thread casts a chunk,
-    # each robot's results are its own rows
+    # many chunks, the last one short: whichever thread casts a chunk, each
+    # robot's results are its own rows
     rng = np.random.default_rng(seed)
     side = 1024 * math.sqrt(n / 50)
     pos = rng.uniform(0, side, (n, 2))
     heading = rng.uniform(-math.pi, math.pi, n)
     items = rng.uniform(0, side, (3 * n, 2))
-    segs = rng.uniform(0, side, (n // 50, 4))
+    segs = rng.uniform(0, side, (n // 1000, 4))
     threads = numba.get_num_threads()
     casts = []
     try:
@@ -225,6 +225,10 @@ def test_the_large_grid_cast_is_the_same_on_one_thread_and_on_several(n, seed):
     finally:
         numba.set_num_threads(threads)
     for a, b in zip(*casts, strict=True):
+        assert np.array_equal(a, b)
+    # and the chunked cast is the index-order one (but for its near lists)
+    batch = _cast(pos, heading, items, segs, side=side, near_counts=True)
+    for a, b in zip(casts[0][:-1], batch[:-1], strict=True):
         assert np.array_equal(a, b)
 
 
