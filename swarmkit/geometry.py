@@ -14,6 +14,7 @@ the heading, measured from the body edge. A missing hit has distance
 from __future__ import annotations
 
 import math
+import os
 
 import numba
 import numpy as np
@@ -407,6 +408,12 @@ def _start_threads(out):
         out[k] = k
 
 
+# OpenMP's idle threads spin by default: between two parallel casts (half
+# of a step) the other core then burned its time for nothing, and a run
+# at N = 30,000 took twice its wall time in CPU time. Passive ones sleep,
+# at no cost in wall time measured here. A user's own setting stands; it
+# is read when the threading layer starts, just below.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 # The cast's parallel part, compiled into the fused steps and loaded from
 # numba's cache as part of them, does not start numba's threading layer
 # (LLVM then aborts on a missing symbol); calling any parallel kernel does.
