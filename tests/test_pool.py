@@ -207,6 +207,7 @@ def test_workers_share_the_cores_among_numbas_threads(tmp_path, monkeypatch):
     # each worker of a pool of two takes its share before its run
     monkeypatch.setenv("PYTHONPATH", env()["PYTHONPATH"])  # spawned workers
     data = killing_scenario(tmp_path, kill_at=0, once=False, steps=20)
+    data["sweep"] = {"task.at_step": [10**6, 10**6 + 1]}  # two runs, two files
     data["task"]["threads_file"] = str(tmp_path / "threads")
     result = run_experiment(load_scenario(data), out=tmp_path / "e", jobs=2)
     assert result.complete == 2
