@@ -90,7 +90,9 @@ def scenario_reference(registry: Registry) -> str:
     out += ["## Component tables", "", *_table(Setup)]
     out += [
         "`[sweep]` maps dotted keys to arrays of values, e.g.",
-        '`"evolution.selection.pressure" = [0.0, 0.5, 1.0]`.',
+        '`"evolution.selection.pressure" = [0.0, 0.5, 1.0]`. Each value is',
+        "one condition, with run files of its own, so an array lists each",
+        "value once.",
         "",
         "`[[schedule]]` tables change parameters during a run. Keys: `at` (a",
         "step or generation, or an increasing array of them) or `every` (with",

@@ -403,6 +403,12 @@ def _check_sweep(data: dict, source: str, registry: Registry) -> dict[str, tuple
             raise ScenarioError(source, where, "must be a non-empty array of values")
         if key.split(".")[0] in NOT_COMPONENTS and key != "scenario.seed":
             raise ScenarioError(source, where, "cannot sweep the scenario table")
+        for k, value in enumerate(values):
+            if any(type(v) is type(value) and v == value for v in values[:k]):
+                raise ScenarioError(
+                    source, where, f"lists {value!r} twice: each value is one "
+                    "condition, with run files of its own"
+                )  # fmt: skip
         for value in values:
             trial = copy.deepcopy(data)
             trial.pop("sweep")

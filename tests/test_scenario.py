@@ -120,6 +120,12 @@ def test_sweep_axes_are_validated(small):
     assert "sweep.evolution.selection.pressure" in msg and "1.5" in msg
     small["sweep"] = {"evolution.selection.pressure": []}
     assert "non-empty array" in error(small)
+    # two runs of one condition would race for one file
+    small["sweep"] = {"evolution.selection.pressure": [0.5, 1.0, 0.5]}
+    msg = error(small)
+    assert "sweep.evolution.selection.pressure" in msg and "0.5 twice" in msg
+    small["sweep"] = {"evolution.selection.pressure": [0, 0.0]}  # int, float
+    assert load_scenario(small).sweep["evolution.selection.pressure"] == (0, 0.0)
 
 
 def test_missing_type_uses_the_default_component(small):
