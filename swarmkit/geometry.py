@@ -627,51 +627,14 @@ def _cast_range(
 
 
 @numba.njit(cache=True, parallel=True)
-def _cast_chunks(
-    pos,
-    heading,
-    radius,
-    ray_cos,
-    ray_sin,
-    ray_range,
-    r_start,
-    r_order,
-    item_pos,
-    item_radius,
-    i_start,
-    i_order,
-    segments,
-    w_start,
-    w_list,
-    x0,
-    y0,
-    cs,
-    gx,
-    gy,
-    dist,
-    hit,
-    first_dist,
-    first_layer,
-    first_hit,
-    seen_by,
-    seen,
-    near,
-    near_d2,
-    near_ids,
-    trig,
-):
+def _cast_chunks(args):
     """`_cast_range` over the grid order in chunks of CAST_CHUNK robots,
-    shared among numba's threads (each robot's results are its own rows)."""
-    n = pos.shape[0]
+    shared among numba's threads (each robot's results are its own rows);
+    `args` are `cast_rays`'s."""
+    n = args[0].shape[0]
     for chunk in numba.prange((n + CAST_CHUNK - 1) // CAST_CHUNK):
         lo = chunk * CAST_CHUNK
-        # fmt: off
-        _cast_range(lo, min(n, lo + CAST_CHUNK), True, pos, heading, radius, ray_cos,
-                    ray_sin, ray_range, r_start, r_order, item_pos, item_radius,
-                    i_start, i_order, segments, w_start, w_list, x0, y0, cs, gx, gy,
-                    dist, hit, first_dist, first_layer, first_hit, seen_by, seen,
-                    near, near_d2, near_ids, trig)
-        # fmt: on
+        _cast_range(lo, min(n, lo + CAST_CHUNK), True, *args)
 
 
 @numba.njit(cache=True)
@@ -744,21 +707,17 @@ def cast_rays(
     listing = near_ids.shape[1] == NEAR_COLUMNS
     in_grid_order = listing and r_start[gx * gy] == n
     # fmt: off
-    if in_grid_order and n >= CAST_THREADS_FROM:
-        _cast_chunks(pos, heading, radius, ray_cos, ray_sin, ray_range, r_start,
-                     r_order, item_pos, item_radius, i_start, i_order, segments,
-                     w_start, w_list, x0, y0, cs, gx, gy, dist, hit, first_dist,
-                     first_layer, first_hit, seen_by, seen, near, near_d2, near_ids,
-                     trig)
-    else:
-        count = _cast_range(0, n, in_grid_order, pos, heading, radius, ray_cos,
-                            ray_sin, ray_range, r_start, r_order, item_pos,
-                            item_radius, i_start, i_order, segments, w_start, w_list,
-                            x0, y0, cs, gx, gy, dist, hit, first_dist, first_layer,
-                            first_hit, seen_by, seen, near, near_d2, near_ids, trig)
-        if not in_grid_order:
-            return count
+    args = (pos, heading, radius, ray_cos, ray_sin, ray_range, r_start, r_order,
+            item_pos, item_radius, i_start, i_order, segments, w_start, w_list, x0,
+            y0, cs, gx, gy, dist, hit, first_dist, first_layer, first_hit, seen_by,
+            seen, near, near_d2, near_ids, trig)
     # fmt: on
+    if not in_grid_order:
+        return _cast_range(0, n, False, *args)
+    if n >= CAST_THREADS_FROM:
+        _cast_chunks(args)
+    else:
+        _cast_range(0, n, True, *args)
     return _pairs_in_robot_order(first_layer, first_hit, seen_by, seen)
 
 

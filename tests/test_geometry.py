@@ -179,17 +179,24 @@ def test_first_hits_are_the_same_without_the_layers(robots, items, segs, heading
         assert np.array_equal(a, b)
 
 
-@settings(max_examples=12, deadline=None)
-@given(st.integers(1, 10_000), st.integers(0, 2**32 - 1))
-def test_the_fused_ray_cast_is_the_batch_cast_up_to_ten_thousand_robots(n, seed):
-    # the thesis density (50 robots, 150 items in 1024 px squared), any N;
-    # bodies may overlap here: both paths must agree on any input
+def _thesis_density(n, seed, walls):
+    """n robots (random headings), 3n items and `walls` random segments at
+    the thesis density (50 robots, 150 items in 1024 px squared); returns
+    them and the arena side."""
     rng = np.random.default_rng(seed)
     side = 1024 * math.sqrt(n / 50)
     pos = rng.uniform(0, side, (n, 2))
     heading = rng.uniform(-math.pi, math.pi, n)
     items = rng.uniform(0, side, (3 * n, 2))
-    segs = rng.uniform(0, side, (max(1, n // 50), 4))
+    segs = rng.uniform(0, side, (walls, 4))
+    return pos, heading, items, segs, side
+
+
+@settings(max_examples=12, deadline=None)
+@given(st.integers(1, 10_000), st.integers(0, 2**32 - 1))
+def test_the_fused_ray_cast_is_the_batch_cast_up_to_ten_thousand_robots(n, seed):
+    # bodies may overlap here: both paths must agree on any input
+    pos, heading, items, segs, side = _thesis_density(n, seed, max(1, n // 50))
     batch = _cast(pos, heading, items, segs, side=side, near_counts=True)
     fused = _cast(pos, heading, items, segs, fused=True, side=side, near_counts=True)
     for a, b in zip(fused, batch, strict=True):
@@ -209,12 +216,7 @@ def test_the_fused_ray_cast_is_the_batch_cast_up_to_ten_thousand_robots(n, seed)
 def test_the_large_grid_cast_is_the_same_on_one_thread_and_on_several(n, seed):
     # many chunks, the last one short: whichever thread casts a chunk, each
     # robot's results are its own rows
-    rng = np.random.default_rng(seed)
-    side = 1024 * math.sqrt(n / 50)
-    pos = rng.uniform(0, side, (n, 2))
-    heading = rng.uniform(-math.pi, math.pi, n)
-    items = rng.uniform(0, side, (3 * n, 2))
-    segs = rng.uniform(0, side, (n // 1000, 4))
+    pos, heading, items, segs, side = _thesis_density(n, seed, n // 1000)
     threads = numba.get_num_threads()
     casts = []
     try:
