@@ -61,6 +61,7 @@ class DifferentialDrive(Actuator):
             _command_robot,
             (p.max_speed, self._turn, p.backward, p.command == "wheels",
              world.command_speed, world.command_turn),
+            concurrent=True,
         )  # fmt: skip
 
 

@@ -154,7 +154,8 @@ class EnergySensor(Sensor):
 
     def kernel(self, world) -> Kernel:
         # the strategy writes robot_state["energy"] in place each step
-        return Kernel(_energy_robot, (world.robot_state["energy"], self.params.scale))
+        energy = world.robot_state["energy"]
+        return Kernel(_energy_robot, (energy, self.params.scale), concurrent=True)
 
 
 @numba.njit(cache=True)

@@ -63,7 +63,8 @@ class LedColour(Actuator):
             return None
         p = self.params
         top = NULL_COLOUR if p.legacy_null_colour else p.colours - 1
-        return Kernel(_bin_robot, (p.colours, top, world.robot_state["led"]))
+        led = world.robot_state["led"]
+        return Kernel(_bin_robot, (p.colours, top, led), concurrent=True)
 
     def apply(self, outputs: np.ndarray, world) -> None:
         world.robot_state["led"][:] = colour_index(

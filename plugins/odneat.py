@@ -137,7 +137,8 @@ class NeatNetwork(Controller):
 
     def kernel(self, world) -> Kernel:
         return Kernel(_forward_robot, (self.state, self._act, self.weights,
-                                       self.size, self.first_free))  # fmt: skip
+                                       self.size, self.first_free),
+                      concurrent=True)  # fmt: skip
 
 
 @numba.njit(cache=True)

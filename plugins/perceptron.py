@@ -108,7 +108,11 @@ class RecurrentPerceptron(Controller):
 
     def kernel(self, world) -> Kernel:
         p = self.params
-        return Kernel(_forward_robot, (p.bias, p.recurrent, self._prev, self.weights))
+        return Kernel(
+            _forward_robot,
+            (p.bias, p.recurrent, self._prev, self.weights),
+            concurrent=True,
+        )
 
 
 @numba.njit(cache=True)

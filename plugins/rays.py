@@ -53,6 +53,7 @@ class _RaySensor(Sensor):
                 1.0 / world.ray_range,
                 self.params.encoding == "proximity",
             ),
+            concurrent=True,
         )
 
 
@@ -168,6 +169,7 @@ class ForagingInputs(Sensor):
              world.item_colour, self._values, world.ray_range, world.speed,
              world.command_turn, max(world.max_speed, 1e-12),
              max(world.max_turn, 1e-12), self.params.legacy_layout),
+            concurrent=True,
         )  # fmt: skip
 
     def read(self, world, out) -> None:

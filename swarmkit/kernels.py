@@ -84,12 +84,21 @@ class Kernel:
     its args, and calls ``f(..., *f_args)``. The fused call passes the
     callee's args one by one and its function by name (`call_args` gives
     the same two for a direct call, at the cost of numba's dispatch).
+
+    `concurrent` declares more than order independence: that robot i's
+    call writes only robot i's rows (of its row views and of its args) and
+    reads no row that another robot's call writes in the same pass, so the
+    calls of different robots may run at the same time. When every
+    per-robot kernel of a pass declares it, a swarm of `ROBOT_THREADS_FROM`
+    robots or more runs the pass's robots on numba's threads, in chunks of
+    `ROBOT_CHUNK`; the results are the same on any number of threads.
     """
 
     function: Callable | None = None
     args: tuple = ()
     before: Callable | None = None
     before_args: tuple = ()
+    concurrent: bool = False
 
     def call_args(self) -> tuple:
         """`args` with each Kernel among them as (function, its args),
@@ -101,6 +110,16 @@ class Kernel:
             else:
                 out.append(a)
         return tuple(out)
+
+
+#: A pass whose per-robot kernels are all `concurrent` runs its robots on
+#: numba's threads from this many robots (below, one thread: as for the
+#: ray cast, `swarmkit.geometry.CAST_THREADS_FROM`, the rows of a smaller
+#: swarm are in the shared cache, and the half another core wrote has to
+#: move back to the core that reads it next) ...
+ROBOT_THREADS_FROM = 30_000
+#: ... in chunks of this many robots, each chunk's robots in index order.
+ROBOT_CHUNK = 1_024
 
 
 @attrs.frozen
@@ -163,7 +182,8 @@ def _composed(stages: list[Stage], steps: bool) -> tuple[Callable, tuple]:
         _CLOCKS.append((labels, totals))
         args = (*args, totals)
     key = tuple(
-        (s.kind, s.columns, s.kernel.function, s.kernel.before) for s in stages
+        (s.kind, s.columns, s.kernel.function, s.kernel.before, s.kernel.concurrent)
+        for s in stages
     ) + (layout, steps, clock)
     fn = _COMPOSED.get(key)
     if fn is None:
@@ -351,6 +371,12 @@ def _source(stages: list[Stage], layout: tuple, n_args: int, steps: bool,
         calls.append((f"k{k}", ", ".join(head + given)))
     params = ["n", "inputs", "outputs", *(f"a{m}" for m in range(n_args))]
     entry = "fused_steps" if steps else "fused_pass"
+    per_robot = [
+        s
+        for s in stages
+        if s.kernel.function is not None and s.kind not in SWARM_STAGES
+    ]
+    threaded = bool(per_robot) and all(s.kernel.concurrent for s in per_robot)
     parts = itertools.count()  # with a clock: the parts' numbers, anew per function
 
     def tick(indent: str) -> list[str]:
@@ -366,11 +392,28 @@ def _source(stages: list[Stage], layout: tuple, n_args: int, steps: bool,
         lines = []
         for b in before:
             lines += [indent + b, *tick(indent)]
-        if calls:
-            lines.append(indent + "for i in range(n):")
-            lines += [f"{indent}    {prefix}{k}({a})" for k, a in calls]
-            lines += tick(indent)
-        return lines
+        if not calls:
+            return lines
+        inner = indent
+        if threaded:
+            lines += [f"{indent}if n >= {ROBOT_THREADS_FROM}:",
+                      f"{indent}    {prefix}robots_on_threads({', '.join(params)})",
+                      f"{indent}else:"]  # fmt: skip
+            inner += "    "
+        lines.append(inner + "for i in range(n):")
+        lines += [f"{inner}    {prefix}{k}({a})" for k, a in calls]
+        return lines + tick(indent)
+
+    def on_threads(prefix: str) -> str:
+        """The per-robot loop on numba's threads, chunk by chunk."""
+        lines = [
+            f"def {prefix}robots_on_threads({', '.join(params)}):",
+            f"    for chunk in numba.prange((n + {ROBOT_CHUNK - 1}) // {ROBOT_CHUNK}):",
+            f"        lo = chunk * {ROBOT_CHUNK}",
+            f"        for i in range(lo, min(n, lo + {ROBOT_CHUNK})):",
+            *(f"            {prefix}{k}({a})" for k, a in calls),
+        ]
+        return "".join(line + "\n" for line in lines)
 
     # every array is borrowed first (`swarmkit.borrowed`): no kernel the
     # call runs counts references to it
@@ -415,7 +458,8 @@ def _source(stages: list[Stage], layout: tuple, n_args: int, steps: bool,
 
     # the originals are imported as _k0, _k1, ...; k0, k1, ... are inlined
     inlined, called = function(entry, ""), function(f"{entry}_calls", "_")
-    return inlined, called, entry, names
+    threads = (on_threads(""), on_threads("_")) if threaded else None
+    return inlined, called, entry, names, threads
 
 
 def _compile(stages: list[Stage], layout: tuple, n_args: int, steps: bool,
@@ -425,7 +469,9 @@ def _compile(stages: list[Stage], layout: tuple, n_args: int, steps: bool,
     # tens of nanoseconds, more than a small kernel's own work. Numba
     # cannot inline every function (literal_unroll, objmode): the same loop
     # with calls is kept for those (`compiled_for`).
-    inlined, called, entry, names = _source(stages, layout, n_args, steps, clock)
+    inlined, called, entry, names, threads = _source(
+        stages, layout, n_args, steps, clock
+    )
     imports = ["from swarmkit.cycles import cycles as _cycles"] if clock else []
     importable = True
     for name, fn in names.items():
@@ -444,7 +490,7 @@ def _compile(stages: list[Stage], layout: tuple, n_args: int, steps: bool,
 
         from .borrowed import borrow
 
-        namespace: dict[str, Any] = {"_borrow": borrow}
+        namespace: dict[str, Any] = {"_borrow": borrow, "numba": numba}
         if clock:
             from .cycles import cycles
 
@@ -452,7 +498,14 @@ def _compile(stages: list[Stage], layout: tuple, n_args: int, steps: bool,
         for name, fn in names.items():
             namespace[name] = _inline(fn) if name.startswith("k") else fn
             namespace[f"_{name}"] = fn
-        exec(compile(inlined + called, "<swarmkit fused pass>", "exec"), namespace)
+        source = inlined + called + ("".join(threads) if threads else "")
+        exec(compile(source, "<swarmkit fused pass>", "exec"), namespace)
+        if threads:  # looked up when the entries compile, at their first call
+            for name, model in (("", ERROR_MODEL), ("_", "python")):
+                name += "robots_on_threads"
+                namespace[name] = numba.njit(parallel=True, error_model=model)(
+                    namespace[name]
+                )
         fn = numba.njit(error_model=ERROR_MODEL)(namespace[entry])
         _CALLS[fn] = numba.njit(namespace[f"{entry}_calls"])
         return fn
@@ -466,6 +519,13 @@ def _compile(stages: list[Stage], layout: tuple, n_args: int, steps: bool,
         + "\n\n@numba.njit(cache=True)\n"
         + called
     )
+    if threads:
+        source += (
+            f"\n\n@numba.njit(cache=True, parallel=True, error_model={ERROR_MODEL!r})\n"
+            + threads[0]
+            + "\n\n@numba.njit(cache=True, parallel=True)\n"
+            + threads[1]
+        )
     module = _load(source, names)
     fn = getattr(module, entry)
     _CALLS[fn] = getattr(module, f"{entry}_calls")

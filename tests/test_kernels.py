@@ -10,10 +10,12 @@ import attrs
 import numba
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from numba import literal_unroll
 
 import swarmkit
-from swarmkit import testing
+from swarmkit import kernels, testing
 from swarmkit.kernels import Kernel, Stage, compose
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
@@ -421,3 +423,87 @@ def test_a_kernel_among_the_args_is_bound_by_name():
     bound = bind(_calls_a_kernel, 1, {1: _scaled})  # after `step`: values, callee
     assert bound(5, np.arange(3.0), (2.0, 1.0)) == direct
     assert "callee" not in bound.py_func.__code__.co_varnames
+
+
+@numba.njit
+def _scaled_robot(i, out, values, thread):
+    out[0] = 3.0 * values[i]
+    thread[i] = numba.get_thread_id()
+
+
+@numba.njit
+def _offset_robot(i, x, y, offset):
+    y[0] = x[0] + offset[i]
+
+
+@numba.njit
+def _counter_robot(i, out, counter):
+    # depends on the order robots are visited in: not concurrent
+    out[0] = counter[0]
+    counter[0] += 1
+
+
+def _on_threads(n: int, threads: int, *, counted: bool) -> tuple:
+    """A pass of a concurrent sensor and controller (and, if `counted`, a
+    sensor that is not concurrent) over n robots on `threads` threads."""
+    values, offset = np.arange(n) * 0.5, np.arange(n) * 2.0
+    thread = np.full(n, -1)
+    stages = [
+        Stage(
+            "sensor", (0, 1), Kernel(_scaled_robot, (values, thread), concurrent=True)
+        ),
+        Stage("controller", (0, 1), Kernel(_offset_robot, (offset,), concurrent=True)),
+    ]
+    if counted:
+        stages.insert(
+            1, Stage("sensor", (1, 2), Kernel(_counter_robot, (np.zeros(1),)))
+        )
+    inputs, outputs = np.zeros((n, 2)), np.zeros((n, 1))
+    fn, args = compose(stages)
+    before = numba.get_num_threads()
+    try:
+        numba.set_num_threads(threads)
+        fn(n, inputs, outputs, *args)
+    finally:
+        numba.set_num_threads(before)
+    return inputs, outputs, thread
+
+
+@settings(max_examples=3, deadline=None)
+@given(
+    st.integers(
+        kernels.ROBOT_THREADS_FROM, kernels.ROBOT_THREADS_FROM + 3 * kernels.ROBOT_CHUNK
+    )
+)
+def test_concurrent_kernels_run_the_robots_on_threads_with_one_threads_results(n):
+    expected = np.arange(n) * 1.5 + np.arange(n) * 2.0
+    runs = [_on_threads(n, t, counted=False) for t in (1, numba.get_num_threads())]
+    for _, outputs, _ in runs:
+        assert np.array_equal(outputs[:, 0], expected)  # every robot, once
+    assert set(np.unique(runs[0][2])) == {0}
+    assert len(np.unique(runs[1][2])) == numba.get_num_threads()
+
+
+def test_a_kernel_not_declared_concurrent_keeps_its_pass_on_one_thread():
+    n = kernels.ROBOT_THREADS_FROM + kernels.ROBOT_CHUNK + 1
+    inputs, outputs, thread = _on_threads(n, numba.get_num_threads(), counted=True)
+    assert np.array_equal(inputs[:, 1], np.arange(n))  # in index order
+    assert set(np.unique(thread)) == {0}
+    small = kernels.ROBOT_THREADS_FROM - 1  # below the threshold: one thread
+    assert set(np.unique(_on_threads(small, 2, counted=False)[2])) == {0}
+
+
+def test_concurrent_kernels_defined_in_a_function_run_on_threads_too():
+    @numba.njit
+    def tripled(i, out, values, thread):
+        out[0] = 3.0 * values[i]
+        thread[i] = numba.get_thread_id()
+
+    n = kernels.ROBOT_THREADS_FROM + 7
+    values, thread = np.arange(n) * 1.0, np.full(n, -1)
+    inputs = np.zeros((n, 1))
+    kernel = Kernel(tripled, (values, thread), concurrent=True)
+    fn, args = compose([Stage("sensor", (0, 1), kernel)])
+    fn(n, inputs, np.zeros((n, 0)), *args)
+    assert np.array_equal(inputs[:, 0], 3.0 * values)
+    assert len(np.unique(thread)) == numba.get_num_threads()

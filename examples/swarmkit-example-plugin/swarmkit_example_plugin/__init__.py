@@ -80,7 +80,9 @@ class LightSensor(Sensor):
         # the world's arrays are updated in place, so holding them is safe
         p = self.params
         return swarmkit.Kernel(
-            _light_robot, (world.pos, world.heading, p.x, p.y, p.scale, p.bearing)
+            _light_robot,
+            (world.pos, world.heading, p.x, p.y, p.scale, p.bearing),
+            concurrent=True,  # robot i reads its own pose, writes its own readings
         )
 
     def read(self, world, out) -> None:
