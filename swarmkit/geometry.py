@@ -1051,21 +1051,25 @@ def move_step(active, fresh, near_fresh, moved_once, pos, heading, speed, turn,
 
 
 @numba.njit(cache=True)
-def remove_items(items, m, delay, item_timer, uniforms, u_next, kind, region, draws,
-                 n_batches, batch, placed, speed, moved_once, r_fresh, r_cells,
-                 i_cells, *place_tail):  # fmt: skip
+def remove_items(items, m, delay, item_timer, uniforms, u_next, u_end, block, kind,
+                 region, draws, n_batches, batch, placed, speed, moved_once, r_fresh,
+                 r_cells, i_cells, *place_tail):  # fmt: skip
     """`World.remove_items(items[:m])` for a world whose candidates are
     uniform in a box or a disc (`kind`, `region`: see `candidates`): the
     items vanish; with `delay` 0 they are placed anew
     (`place_from_uniforms`); the item grid follows
     (`update_grid`). Returns False, having changed nothing, when fewer
-    uniforms are left than the placement might use.
+    uniforms are left than the placement might use (those drawn end at
+    `u_end[0]`, in blocks of `block`: see `place_from_uniforms`).
 
     `place_tail` are `place_items`'s arguments from `clearance` to `gy`
     (`World._place_tail`); `r_cells` and `i_cells` the robot and item
     grids' `cells` arrays.
     """
-    if delay == 0 and uniforms.shape[0] - u_next[0] < m * n_batches * batch * 2:
+    drawn = uniforms[: u_end[0]]
+    if delay == 0 and _batches_left(u_next[0], drawn.shape[0], block, batch) < (
+        m * n_batches
+    ):
         return False
     item_active = place_tail[8]
     for q in range(m):
@@ -1073,7 +1077,7 @@ def remove_items(items, m, delay, item_timer, uniforms, u_next, kind, region, dr
         item_timer[items[q]] = delay
     if delay == 0:
         slack = placement_slack(speed, moved_once, r_fresh, r_cells, *place_tail)
-        place_from_uniforms(items[:m], 0, 0, 0, uniforms, u_next, kind, region,
+        place_from_uniforms(items[:m], 0, 0, 0, drawn, u_next, block, kind, region,
                             draws, n_batches, batch, placed, slack,
                             *place_tail)  # fmt: skip
     (_, _, _, _, _, _, _, item_pos, item_active, i_start, i_order, _, _, _, _,
@@ -1081,6 +1085,19 @@ def remove_items(items, m, delay, item_timer, uniforms, u_next, kind, region, dr
     update_grid(item_pos, item_active, items[:m], x0, y0, cs, gx, gy, i_start,
                 i_order, i_cells)  # fmt: skip
     return True
+
+
+@numba.njit(cache=True)
+def _batches_left(u, end, block, batch):
+    """Batches of `batch` candidates left in uniforms drawn up to `end`,
+    from `u` on, in blocks of `block` whose last uniforms, too few for a
+    batch, are skipped."""
+    if u >= end:
+        return 0
+    first_end = (u // block + 1) * block
+    return (first_end - u) // (2 * batch) + (end - first_end) // block * (
+        block // (2 * batch)
+    )
 
 
 @numba.njit(cache=True)
@@ -1146,12 +1163,15 @@ def disc_points(u, cx, cy, radius, out):
 
 
 @numba.njit(cache=True)
-def place_from_uniforms(items, q, t, n_placed, uniforms, u_next, kind, region, draws,
-                        n_batches, batch, placed, slack, *place_tail):  # fmt: skip
+def place_from_uniforms(items, q, t, n_placed, uniforms, u_next, block, kind,
+                        region, draws, n_batches, batch, placed, slack,
+                        *place_tail):  # fmt: skip
     """`place_items` of `items` from `items[q]` (its try t, `n_placed`
     placed so far) with candidates uniform in a box or a disc: each
     candidate takes the next two of `uniforms` from `u_next[0]` on, as
     `candidates` maps them, and `u_next[0]` moves past what was used.
+    `uniforms` are blocks of `block` (the last may be short): the last
+    uniforms of a block, too few for a batch, are skipped.
     Returns (q, t, n_placed) where it stopped: q == len(items) when done,
     else the uniforms ran out (draw more, call again). `draws` is scratch
     for whole batches.
@@ -1159,12 +1179,17 @@ def place_from_uniforms(items, q, t, n_placed, uniforms, u_next, kind, region, d
     m = items.shape[0]
     cap = draws.shape[0] // batch
     while q < m:
+        u = u_next[0]
+        left = min((u // block + 1) * block, uniforms.shape[0]) - u
+        if left < 2 * batch and u + left < uniforms.shape[0]:
+            u += left  # the next block
+            u_next[0] = u
+            left = min(block, uniforms.shape[0] - u)
         # at most one batch per item left: the uniforms used are never
         # ahead of the order in which the items use them
-        k = min(m - q, cap, (uniforms.shape[0] - u_next[0]) // (2 * batch)) * batch
+        k = min(m - q, cap, left // (2 * batch)) * batch
         if k == 0:
             break
-        u = u_next[0]
         candidates(uniforms, u, k, batch, kind, region, draws)
         q, t, b, n_placed = place_items(
             items, q, t, draws[:k], 0, n_batches, batch, placed, n_placed,

@@ -52,8 +52,15 @@ from .params import at_least, param
 LAYERS = ("walls", "robots", "items")
 #: placement uniforms drawn ahead at a time (`World.placement_box`,
 #: `World.placement_disc`): 2 MiB,
-#: about 8,000 placements (a checkpoint saves the generator they came from)
+#: about 8,000 placements (a checkpoint saves the generator they came from).
+#: A block's last uniforms, too few for a batch of candidates, are skipped.
 UNIFORMS = 262_144
+#: the most blocks of UNIFORMS drawn ahead: a world whose steps collect
+#: more items than one block's reserve covers (at N = 100,000, about 150 a
+#: step, each of which may take up to 2,016 uniforms) draws more blocks
+#: ahead, so that compiled code need not leave the step to Python (32 MiB
+#: at most, allocated when first drawn)
+UNIFORM_BLOCKS = 16
 #: batches of placement candidates in compiled code's scratch
 PLACEMENT_DRAWS = 64
 
@@ -211,12 +218,14 @@ class World(Component):
         self._near = np.zeros((n_robots, 3), np.int64)
         #: and a squared distance no larger than the nearest of each (inf: none)
         self._near_d2 = np.full((n_robots, 3), np.inf)
-        #: placement uniforms drawn ahead from `rng`, UNIFORMS at a time
-        #: (worlds with a placement region): the next is `_uniforms[_u_next[0]]`;
-        #: `_u_from` is `rng` as it was before the draw, so a checkpoint
-        #: saves a generator, not the uniforms
-        self._uniforms = np.zeros(UNIFORMS)
+        #: placement uniforms drawn ahead from `rng`, in blocks of UNIFORMS
+        #: (worlds with a placement region): the next is `_uniforms[_u_next[0]]`,
+        #: those drawn end at `_u_end[0]`, and `_uniforms[0]` starts a block;
+        #: `_u_from` is `rng` as it was before drawing `_uniforms[0]`, so a
+        #: checkpoint saves a generator, not the uniforms
+        self._uniforms = np.zeros(UNIFORMS * UNIFORM_BLOCKS)
         self._u_next = np.full(1, UNIFORMS, np.int64)
+        self._u_end = np.full(1, UNIFORMS, np.int64)
         self._u_from = np.random.Generator(type(self.rng.bit_generator)(0))
         self.item_pos = np.zeros((items.count, 2))
         self.item_active = np.zeros(items.count, bool)
@@ -314,7 +323,8 @@ class World(Component):
             batches = len(range(0, self.max_placement_tries, self.placement_batch))
             self._remove_args = (
                 self.item_respawn_delay, self.item_timer, self._uniforms,
-                self._u_next, *self._uniform_region, self._draws, batches,
+                self._u_next, self._u_end, UNIFORMS, *self._uniform_region,
+                self._draws, batches,
                 self.placement_batch, self._placed, self.speed, self._moved_once,
                 self._r_fresh, self._r_cells, self._i_cells, *self._place_tail,
             )  # fmt: skip
@@ -428,12 +438,13 @@ class World(Component):
         if self._uniform_region is not None:  # the uniforms drawn ahead, in order
             if len(self._draws) < batch:
                 self._draws = np.zeros((PLACEMENT_DRAWS * batch, 2))
+            self._draw_ahead(len(items))
             while q < len(items):
                 self._top_up()  # when the last are used up
                 q, t, n_placed = geo.place_from_uniforms(
-                    items, q, t, n_placed, self._uniforms, self._u_next,
-                    *self._uniform_region, self._draws, n_batches, batch, self._placed,
-                    slack, *self._place_tail,
+                    items, q, t, n_placed, self._uniforms[: self._u_end[0]],
+                    self._u_next, UNIFORMS, *self._uniform_region, self._draws,
+                    n_batches, batch, self._placed, slack, *self._place_tail,
                 )  # fmt: skip
             return
         placed = np.empty(len(items), np.int64)
@@ -604,22 +615,59 @@ class World(Component):
             self._top_up()
 
     def _top_up(self) -> None:
-        # refilled only when used up (fewer left than a batch, none with the
-        # usual batches), so the buffer is one draw of the generator
-        if UNIFORMS - self._u_next[0] >= 2 * self.placement_batch:
+        # the blocks used up (the current one too, when fewer are left in it
+        # than a batch takes) give way to as many drawn anew at the end: the
+        # uniforms stay the generator's stream, cut into blocks as if each
+        # were drawn when the last was used up
+        u, end = int(self._u_next[0]), int(self._u_end[0])
+        if UNIFORMS - u % UNIFORMS < 2 * self.placement_batch:
+            u += UNIFORMS - u % UNIFORMS
+        used = u // UNIFORMS * UNIFORMS
+        if used == 0:
             return
-        self._u_from.bit_generator.state = self.rng.bit_generator.state
-        self._uniforms[:] = self.rng.random(UNIFORMS)
-        self._u_next[0] = 0
+        kept = end - used
+        if kept > 0:
+            self._uniforms[:kept] = self._uniforms[used:end]
+            self._u_from.random(used)  # now before _uniforms[0]
+        else:
+            self._u_from.bit_generator.state = self.rng.bit_generator.state
+        self._uniforms[max(kept, 0) : end] = self.rng.random(end - max(kept, 0))
+        self._u_next[0] = u - used
+
+    def _draw_ahead(self, m: int) -> None:
+        """More blocks drawn ahead (up to UNIFORM_BLOCKS) when placing `m`
+        items might use more uniforms than are drawn (what makes compiled
+        code leave a step to Python): enough for twice that many."""
+        self._top_up()  # the first block is the one in use
+        left = self._batches_left()
+        need = 2 * m * (self._per_item // (2 * self.placement_batch))
+        end, room = int(self._u_end[0]), self._uniforms.shape[0]
+        if left >= need // 2 or end >= room:
+            return
+        per_block = UNIFORMS // (2 * self.placement_batch)
+        more = min(-(-(need - left) // per_block), (room - end) // UNIFORMS)
+        self._uniforms[end : end + more * UNIFORMS] = self.rng.random(more * UNIFORMS)
+        self._u_end[0] = end + more * UNIFORMS
+
+    def _batches_left(self) -> int:
+        """Batches of candidates the uniforms drawn ahead still hold."""
+        u, end, b = int(self._u_next[0]), int(self._u_end[0]), 2 * self.placement_batch
+        if u >= end:
+            return 0
+        in_block = (UNIFORMS - u % UNIFORMS) // b
+        return in_block + (end - (u // UNIFORMS + 1) * UNIFORMS) // UNIFORMS * (
+            UNIFORMS // b
+        )
 
     def restore_state(self, state) -> None:
         """The saved state, then the placement uniforms drawn again from
         the generator they came from (`_u_from`, left as it was)."""
         super().restore_state(state)
-        if self._uniform_region is not None and self._u_next[0] < UNIFORMS:
+        end = int(self._u_end[0])
+        if self._uniform_region is not None and self._u_next[0] < end:
             again = np.random.Generator(type(self._u_from.bit_generator)(0))
             again.bit_generator.state = self._u_from.bit_generator.state
-            self._uniforms[:] = again.random(UNIFORMS)
+            self._uniforms[:end] = again.random(end)
 
     def remove_items(self, items: np.ndarray) -> None:
         """Collect `items`: they vanish and respawn after the delay."""

@@ -839,3 +839,43 @@ def test_placing_from_uniforms_drawn_ahead_is_placing_from_sample_points(
             assert np.array_equal(boxed.item_pos, sampled.item_pos)
             assert np.array_equal(boxed.item_active, sampled.item_active)
             assert np.array_equal(boxed._i_order, sampled._i_order)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    st.integers(0, 2**32 - 1),
+    st.integers(1, 12),
+    st.sampled_from([2, 4]),
+    st.sampled_from([36, 100]),
+)
+def test_uniforms_drawn_ahead_in_several_blocks_are_one_block_at_a_time(
+    seed, k, batch, uniforms
+):
+    """Blocks of `uniforms` whose last few, too few for a batch, are
+    skipped: a world that draws up to 16 blocks ahead (placement then runs
+    on from one block into the next) places collected items where a world
+    drawing one block at a time (placement stops, the block is drawn anew)
+    does, in a crowded arena where batches fail."""
+    import swarmkit.world as world_module
+    from swarmkit import testing
+
+    scenario = testing.small_scenario(
+        robot__count=10, world__items__count=22, scenario__seed=seed % 1000
+    )
+    worlds = []
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(world_module, "UNIFORMS", uniforms)
+        for blocks in (16, 1):
+            m.setattr(world_module, "UNIFORM_BLOCKS", blocks)
+            worlds.append(testing.build_run(scenario).world)
+        ahead, one = worlds
+        rng = np.random.default_rng(seed)
+        for _ in range(3):
+            taken = rng.choice(len(ahead.item_pos), size=k, replace=False)
+            for world in worlds:
+                world.placement_batch = batch
+                world.max_placement_tries = 6 * batch
+                world.remove_items(taken[world.item_active[taken]])
+            assert np.array_equal(ahead.item_pos, one.item_pos)
+            assert np.array_equal(ahead.item_active, one.item_active)
+        assert ahead._u_end[0] > uniforms and one._u_end[0] == uniforms

@@ -134,6 +134,39 @@ def test_a_large_swarms_calls_are_short_and_the_file_the_same(tmp_path, monkeypa
     assert max(asked) == 7 and calls.quiet > 700
 
 
+def test_uniforms_drawn_ahead_in_more_blocks_keep_collection_in_compiled_code(
+    tmp_path, monkeypatch
+):
+    """Blocks of 500 uniforms (15 batches of candidates and 20 uniforms
+    skipped; placing one item may take 63 batches): with one block drawn
+    at a time every collecting step leaves compiled code for Python, with
+    more drawn ahead (up to 16) few do, and the run file is the
+    step-by-step loop's either way."""
+    monkeypatch.setattr(world_module, "UNIFORMS", 500)
+    data = _shipped("selection-pressure", 3000)
+    removed = []  # (fused steps?, items) of every removal Python made
+    remove = world_module.World.remove_items
+
+    def counted(world, items):
+        removed.append((os.environ.get("SWARMKIT_FUSED_STEPS"), len(items)))
+        return remove(world, items)
+
+    monkeypatch.setattr(world_module.World, "remove_items", counted)
+    fused, stepwise, _ = _fused_and_stepwise(data, tmp_path, monkeypatch)
+    _assert_same(fused, stepwise)
+    ahead = sum(1 for flag, m in removed if flag == "1" and m)
+    monkeypatch.setattr(world_module, "UNIFORM_BLOCKS", 1)
+    removed.clear()
+    monkeypatch.setenv("SWARMKIT_FUSED_STEPS", "1")
+    one = testing.datasets(testing.run_small(data, tmp_path / "one.h5").path)
+    _assert_same(one, stepwise)
+    collecting = sum(1 for _, m in removed if m)
+    assert collecting >= 40 and ahead < collecting / 10
+    # a checkpoint draws the blocks ahead again, from the generator they came from
+    monkeypatch.setattr(world_module, "UNIFORM_BLOCKS", 16)
+    testing.check_resume(data, tmp_path / "resumed")
+
+
 @pytest.mark.parametrize(
     "name, changes",
     [("selection-pressure", {}), ("odneat-navigation", {"robot__count": 60})],
