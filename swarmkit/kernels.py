@@ -131,15 +131,18 @@ class Stage:
     kernel: Kernel
 
 
-def compose(stages: list[Stage]) -> tuple[Callable, tuple]:
+def compose(stages: list[Stage], robots: int = 0) -> tuple[Callable, tuple]:
     """The numba function running `stages` for every robot in one loop, and
     the arguments to call it with after ``(n, inputs, outputs)``.
 
     An array given to several stages is passed once (fewer arguments to
     dispatch each step). The function is compiled once per combination of
     kernels, arities and shared arrays, and shared by every pass with them.
+    For a swarm of `robots` (at least `ROBOT_THREADS_FROM`) whose
+    per-robot kernels are all `concurrent`, the loop runs on numba's
+    threads; a smaller swarm's pass is compiled without them.
     """
-    return _composed(stages, steps=False)
+    return _composed(stages, steps=False, robots=robots)
 
 
 #: the whole-swarm stages of fused steps (`compose_steps`), in step order
@@ -148,7 +151,7 @@ SWARM_STAGES = ("move", "task", "communication", "strategy")
 SWARM_HEADS = {"move": 1, "task": 2, "communication": 0, "strategy": 4}
 
 
-def compose_steps(stages: list[Stage]) -> tuple[Callable, tuple]:
+def compose_steps(stages: list[Stage], robots: int = 0) -> tuple[Callable, tuple]:
     """A function running up to k whole steps in one call, and the
     arguments to call it with after ``(k, t, active, rewards, n, inputs,
     outputs)``.
@@ -162,16 +165,27 @@ def compose_steps(stages: list[Stage]) -> tuple[Callable, tuple]:
     left to Python); q + k + 1 when the strategy's did (the task's part
     done too); q + 2k + 1 when the strategy's kernel did step t + q + 1
     with events (it returned `swarmkit.components.STEP_EVENTS`: the step is
-    whole, the engine emits its events).
+    whole, the engine emits its events). `robots` is as for `compose`.
     """
     kinds = tuple(s.kind for s in stages if s.kind in SWARM_STAGES)
     if kinds != SWARM_STAGES or [s.kind for s in stages[-4:]] != list(kinds):
         raise ValueError(f"fused steps end with one stage of each of {SWARM_STAGES}")
-    return _composed(stages, steps=True)
+    return _composed(stages, steps=True, robots=robots)
 
 
-def _composed(stages: list[Stage], steps: bool) -> tuple[Callable, tuple]:
+def _composed(stages: list[Stage], steps: bool, robots: int
+              ) -> tuple[Callable, tuple]:  # fmt: skip
     layout, args = _layout(stages)
+    per_robot = [
+        s
+        for s in stages
+        if s.kernel.function is not None and s.kind not in SWARM_STAGES
+    ]
+    threaded = (
+        robots >= ROBOT_THREADS_FROM
+        and bool(per_robot)
+        and all(s.kernel.concurrent for s in per_robot)
+    )
     clock = steps and stage_clock_on()
     if clock:  # the parts' cycle counts: one more argument, the last
         from .cycles import check_supported
@@ -182,12 +196,12 @@ def _composed(stages: list[Stage], steps: bool) -> tuple[Callable, tuple]:
         _CLOCKS.append((labels, totals))
         args = (*args, totals)
     key = tuple(
-        (s.kind, s.columns, s.kernel.function, s.kernel.before, s.kernel.concurrent)
-        for s in stages
-    ) + (layout, steps, clock)
+        (s.kind, s.columns, s.kernel.function, s.kernel.before) for s in stages
+    ) + (layout, steps, clock, threaded)
     fn = _COMPOSED.get(key)
     if fn is None:
-        fn = _COMPOSED[key] = _compile(stages, layout, len(args), steps, clock)
+        fn = _COMPOSED[key] = _compile(stages, layout, len(args), steps, clock,
+                                       threaded)  # fmt: skip
     return fn, args
 
 
@@ -329,7 +343,7 @@ def bind(fn: Callable, head: int, bound: dict[int, Callable]) -> Callable:
 
 
 def _source(stages: list[Stage], layout: tuple, n_args: int, steps: bool,
-            clock: bool = False):  # fmt: skip
+            clock: bool = False, threaded: bool = False):  # fmt: skip
     """The source of the composed function (the kernels inlined) and of the
     same function calling them, their entry name and the names they use.
 
@@ -371,12 +385,6 @@ def _source(stages: list[Stage], layout: tuple, n_args: int, steps: bool,
         calls.append((f"k{k}", ", ".join(head + given)))
     params = ["n", "inputs", "outputs", *(f"a{m}" for m in range(n_args))]
     entry = "fused_steps" if steps else "fused_pass"
-    per_robot = [
-        s
-        for s in stages
-        if s.kernel.function is not None and s.kind not in SWARM_STAGES
-    ]
-    threaded = bool(per_robot) and all(s.kernel.concurrent for s in per_robot)
     parts = itertools.count()  # with a clock: the parts' numbers, anew per function
 
     def tick(indent: str) -> list[str]:
@@ -394,14 +402,11 @@ def _source(stages: list[Stage], layout: tuple, n_args: int, steps: bool,
             lines += [indent + b, *tick(indent)]
         if not calls:
             return lines
-        inner = indent
         if threaded:
-            lines += [f"{indent}if n >= {ROBOT_THREADS_FROM}:",
-                      f"{indent}    {prefix}robots_on_threads({', '.join(params)})",
-                      f"{indent}else:"]  # fmt: skip
-            inner += "    "
-        lines.append(inner + "for i in range(n):")
-        lines += [f"{inner}    {prefix}{k}({a})" for k, a in calls]
+            lines.append(f"{indent}{prefix}robots_on_threads({', '.join(params)})")
+        else:
+            lines.append(indent + "for i in range(n):")
+            lines += [f"{indent}    {prefix}{k}({a})" for k, a in calls]
         return lines + tick(indent)
 
     def on_threads(prefix: str) -> str:
@@ -463,14 +468,14 @@ def _source(stages: list[Stage], layout: tuple, n_args: int, steps: bool,
 
 
 def _compile(stages: list[Stage], layout: tuple, n_args: int, steps: bool,
-             clock: bool = False) -> Callable:  # fmt: skip
+             clock: bool = False, threaded: bool = False) -> Callable:  # fmt: skip
     # Per-robot kernels are compiled into the loop itself (numba's
     # inline="always"): a call per robot and kernel with row views costs
     # tens of nanoseconds, more than a small kernel's own work. Numba
     # cannot inline every function (literal_unroll, objmode): the same loop
     # with calls is kept for those (`compiled_for`).
     inlined, called, entry, names, threads = _source(
-        stages, layout, n_args, steps, clock
+        stages, layout, n_args, steps, clock, threaded
     )
     imports = ["from swarmkit.cycles import cycles as _cycles"] if clock else []
     importable = True
@@ -731,7 +736,7 @@ class ControlStep:
                                 ("apply", (actuator, s))))  # fmt: skip
         self._plan = []
         stages = None
-        for role, what, arg, roles in _group(pieces):
+        for role, what, arg, roles in _group(pieces, self.n):
             if what == "pass":  # compiled now: a kernel numba cannot inline is called
                 (fn, args), stages = arg
                 call = (self.n, self.inputs, self.outputs, *args)
@@ -784,9 +789,10 @@ class ControlStep:
         return outputs
 
 
-def _group(pieces) -> list[tuple[str, str, object, list]]:
-    """The plan: runs of consecutive kernels become one composed pass.
-    Entries are (role for errors, what to run, its arguments, roles)."""
+def _group(pieces, robots: int) -> list[tuple[str, str, object, list]]:
+    """The plan: runs of consecutive kernels become one composed pass (for
+    a swarm of `robots`). Entries are (role for errors, what to run, its
+    arguments, roles)."""
     plan: list[tuple[str, str, object, list]] = []
     run: list[tuple[str, str, Stage]] = []
 
@@ -796,7 +802,7 @@ def _group(pieces) -> list[tuple[str, str, object, list]]:
             # a failure inside a pass names every component in it
             names = ", ".join(f"{role} '{name}'" for role, name, _ in run)
             role = f"the fused pass of {names}" if len(run) > 1 else run[0][0]
-            plan.append((role, "pass", (compose(stages), stages),
+            plan.append((role, "pass", (compose(stages, robots), stages),
                          [r for r, _, _ in run]))  # fmt: skip
             run.clear()
 

@@ -156,7 +156,7 @@ class FusedSteps:
             return
         swarm = [Stage(kind, (0, 0), k) for kind, k in zip(SWARM_STAGES, pieces,
                                                             strict=True)]  # fmt: skip
-        fn, args = compose_steps([*stages, *swarm])
+        fn, args = compose_steps([*stages, *swarm], self.control.n)
         compiled = self._compiled.get(fn)
         if compiled is None and fn not in self._compiled:
             call = (1, 0, self.strategy.active, self.rewards, *self._head(), *args)

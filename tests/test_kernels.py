@@ -459,7 +459,7 @@ def _on_threads(n: int, threads: int, *, counted: bool) -> tuple:
             1, Stage("sensor", (1, 2), Kernel(_counter_robot, (np.zeros(1),)))
         )
     inputs, outputs = np.zeros((n, 2)), np.zeros((n, 1))
-    fn, args = compose(stages)
+    fn, args = compose(stages, n)
     before = numba.get_num_threads()
     try:
         numba.set_num_threads(threads)
@@ -503,7 +503,7 @@ def test_concurrent_kernels_defined_in_a_function_run_on_threads_too():
     values, thread = np.arange(n) * 1.0, np.full(n, -1)
     inputs = np.zeros((n, 1))
     kernel = Kernel(tripled, (values, thread), concurrent=True)
-    fn, args = compose([Stage("sensor", (0, 1), kernel)])
+    fn, args = compose([Stage("sensor", (0, 1), kernel)], n)
     fn(n, inputs, np.zeros((n, 0)), *args)
     assert np.array_equal(inputs[:, 0], 3.0 * values)
     assert len(np.unique(thread)) == numba.get_num_threads()

@@ -271,9 +271,9 @@ def test_a_shorter_run_fuses_only_steps_compiled_before(tmp_path, monkeypatch):
     composed = []
     compose = steps_module.compose_steps
 
-    def counted(stages):
+    def counted(stages, robots=0):
         composed.append(1)
-        return compose(stages)
+        return compose(stages, robots)
 
     monkeypatch.setattr(steps_module, "compose_steps", counted)
     data = _shipped("quickstart", 1500)
