@@ -315,7 +315,8 @@ def test_the_live_view_advances_while_the_run_goes_on(browser, tmp_path):
         s = open_page(browser, url.group(0))
         assert s["mode"] == "live"
         first = wait_for(browser, "return window.swarmkitViewer.state().step")
-        time.sleep(1.0)
+        # the view moves on by itself: poll for a later step, not a fixed wait
+        wait_for(browser, f"return window.swarmkitViewer.state().step > {first}")
         later = state(browser)
         assert later["live_status"] == "running" and later["step"] > first
         shot(browser, "viewer-live.png")
