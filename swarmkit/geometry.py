@@ -812,14 +812,49 @@ MOVE_BLOCK = 64
 
 
 @numba.njit(cache=True)
-def _prefetch_near(first, last, pos, item_pos, near, near_ids):
+def _prefetch_near(first, last, order, pos, item_pos, near, near_ids):
     """Prefetch the positions of the robots and items listed near robots
-    `first` to `last - 1` (the cast's `near_ids`; hints only)."""
-    for i in range(first, last):
+    `order[first:last]` (or `first` to `last - 1` when `order` is empty;
+    the cast's `near_ids`; hints only)."""
+    for k in range(first, last):
+        i = order[k] if order.size > 0 else k
         for m in range(min(near[i, 0], NEAR_ROBOTS)):
             prefetch(pos, (near_ids[i, m], 0))
         for m in range(min(near[i, 1], NEAR_ITEMS)):
             prefetch(item_pos, (near_ids[i, NEAR_ROBOTS + m], 0))
+
+
+#: Robots `order[k + MOVE_AHEAD]` have their neighbours' positions and
+#: `order[k + 2 MOVE_AHEAD]` their own rows prefetched while robot order[k]
+#: moves (`_move_range`).
+MOVE_AHEAD = 4
+
+
+@numba.njit(cache=True, inline="always")
+def _prefetch_rows(i, pos, heading, speed, turn, active, near, near_d2, near_ids,
+                   trig, actual_speed, collided, on_item):  # fmt: skip
+    """Prefetch robot i's rows of the move's per-robot arrays (hints only)."""
+    prefetch(pos, (i, 0))
+    prefetch(heading, (i,))
+    prefetch(speed, (i,))
+    prefetch(turn, (i,))
+    prefetch(active, (i,))
+    prefetch(near, (i, 0))
+    prefetch(near_d2, (i, 0))
+    for m in range(0, NEAR_COLUMNS, 8):  # 8 int64 per 64-byte line
+        prefetch(near_ids, (i, m))
+    prefetch(near_ids, (i, NEAR_COLUMNS - 1))
+    prefetch(trig, (i, 0))
+    prefetch(actual_speed, (i,))
+    prefetch(collided, (i,))
+    prefetch(on_item, (i,))
+
+
+#: A swarm of this many robots on a large grid moves its robots apart on
+#: numba's threads (as the cast, `CAST_THREADS_FROM`), in chunks of
+#: MOVE_CHUNK.
+MOVE_THREADS_FROM = CAST_THREADS_FROM
+MOVE_CHUNK = 16 * MOVE_BLOCK
 
 
 @numba.njit(cache=True)
@@ -856,6 +891,7 @@ def move_robots(
     robot_reach,
     item_reach,
     trig,
+    threads,
 ):
     """Turn, then move every robot in index order, resolving collisions.
 
@@ -884,7 +920,70 @@ def move_robots(
     are scattered over it, while the lists are one row per robot: the cast
     fills them on large grids only
     (`near_ids` with NEAR_COLUMNS columns; none: the grid scans).
+
+    With `threads` (numba has more than one thread: the caller says, as
+    the count read here would keep the function from numba's cache), on a
+    large grid with the lists fresh, a swarm of MOVE_THREADS_FROM robots
+    or more moves in two parts with the same result: first, on numba's
+    threads, the robots apart (inactive, or with no other robot
+    within reach of their move by the cast's nearest squared distance:
+    nothing another robot does this step changes their move, and their
+    move changes no other robot's), then the others in index order.
     """
+    n = pos.shape[0]
+    v_max = 0.0
+    if near_fresh[0]:
+        for j in range(n):
+            v_max = max(v_max, abs(speed[j]))
+    # on one thread the two parts cost more than one pass (benchmarks.md)
+    # fmt: off
+    args = (pos, heading, speed, turn, active, radius, r_start, r_order, item_pos,
+            item_active, item_radius, item_footprint, i_start, i_order, segments,
+            w_start, w_list, x0, y0, cs, gx, gy, actual_speed, collided, on_item,
+            near, near_d2, near_ids, near_fresh, robot_reach, item_reach, trig,
+            v_max)
+    # fmt: on
+    every = np.empty(0, np.int64)  # no order: robots lo to hi - 1
+    if (
+        threads
+        and near_ids.shape[1] == NEAR_COLUMNS
+        and near_fresh[0]
+        and n >= MOVE_THREADS_FROM
+    ):
+        touching = np.empty(n, np.bool_)
+        _move_apart_chunks(args, touching)
+        others = np.flatnonzero(touching)
+        _move_range(0, others.size, others, np.empty(0, np.bool_), args)
+    else:
+        _move_range(0, n, every, np.empty(0, np.bool_), args)
+
+
+@numba.njit(cache=True, parallel=True)
+def _move_apart_chunks(args, touching):
+    """`_move_range` of the robots apart, in chunks shared among numba's
+    threads (each robot's move writes its own rows and reads no row
+    another's writes), marking the others `touching`; `args` are
+    `move_robots`'s and v_max."""
+    n = args[0].shape[0]
+    every = np.empty(0, np.int64)
+    for chunk in numba.prange((n + MOVE_CHUNK - 1) // MOVE_CHUNK):
+        lo = chunk * MOVE_CHUNK
+        _move_range(lo, min(n, lo + MOVE_CHUNK), every, touching, args)
+
+
+@numba.njit(cache=True)
+def _move_range(lo, hi, order, touching, args):
+    """`move_robots` for robots `order[lo:hi]` (increasing), or robots lo to
+    hi - 1 when `order` is empty; with `touching` (one flag per robot, else
+    empty) only those apart, flagging the others; `v_max` is the largest
+    |speed| of the swarm (0 when the near counts are not fresh), the last
+    of `args` after `move_robots`'s arguments."""
+    # fmt: off
+    (pos, heading, speed, turn, active, radius, r_start, r_order, item_pos,
+     item_active, item_radius, item_footprint, i_start, i_order, segments,
+     w_start, w_list, x0, y0, cs, gx, gy, actual_speed, collided, on_item, near,
+     near_d2, near_ids, near_fresh, robot_reach, item_reach, trig, v_max) = args
+    # fmt: on
     # the inlined checks take these per robot: called from Python (not
     # from a fused pass, which borrows everything) each took a reference
     pos = borrow(pos)
@@ -896,7 +995,6 @@ def move_robots(
     i_start = borrow(i_start)
     i_order = borrow(i_order)
     on_item = borrow(on_item)
-    n = pos.shape[0]
     two_pi = 2.0 * math.pi
     rr = (2.0 * radius) ** 2
     # item_radius 0: items do not block (robots drive over them)
@@ -909,28 +1007,41 @@ def move_robots(
     # with the nearest farther at the start (the cast measured), the grid
     # scans can find nothing.
     use_near = near_fresh[0]
-    v_max = 0.0
-    if use_near:
-        for j in range(n):
-            v_max = max(v_max, abs(speed[j]))
     item_touch = max(radius + item_radius if item_radius > 0.0 else 0.0,
                      item_footprint)  # fmt: skip
     slack = 1e-6 * (1.0 + robot_reach + item_reach)  # rounding never matters
     wall_reach = robot_reach - radius
     listing = near_ids.shape[1] == NEAR_COLUMNS
-    for i in range(n):
-        if listing and use_near and i % MOVE_BLOCK == 0:
-            _prefetch_near(i, min(n, i + MOVE_BLOCK), pos, item_pos, near, near_ids)
-        actual_speed[i] = 0.0
-        collided[i] = False
+    prefetching = listing and use_near
+    ordered = order.size > 0
+    apart_only = touching.size > 0
+    for k in range(lo, hi):
+        if ordered:  # scattered rows: the hardware does not see them coming
+            if k + 2 * MOVE_AHEAD < hi:
+                _prefetch_rows(order[k + 2 * MOVE_AHEAD], pos, heading, speed, turn,
+                               active, near, near_d2, near_ids, trig, actual_speed,
+                               collided, on_item)  # fmt: skip
+            if prefetching and k + MOVE_AHEAD < hi:
+                _prefetch_near(k + MOVE_AHEAD, k + MOVE_AHEAD + 1, order, pos,
+                               item_pos, near, near_ids)  # fmt: skip
+        elif prefetching and (k - lo) % MOVE_BLOCK == 0:
+            _prefetch_near(k, min(hi, k + MOVE_BLOCK), order, pos, item_pos, near,
+                           near_ids)  # fmt: skip
+        i = order[k] if ordered else k
         v_i = abs(speed[i])
         touch_r = 2.0 * radius + v_i + v_max + slack
+        reach_r = use_near and touch_r < robot_reach
+        scan_r = not (reach_r and near_d2[i, 0] >= touch_r * touch_r)
+        if apart_only:
+            touching[i] = scan_r and active[i]
+            if touching[i]:
+                continue
+        actual_speed[i] = 0.0
+        collided[i] = False
         touch_i = item_touch + v_i + slack
         touch_w = radius + v_i + slack
-        reach_r = use_near and touch_r < robot_reach
         reach_i = use_near and touch_i < item_reach
         reach_w = use_near and touch_w < wall_reach
-        scan_r = not (reach_r and near_d2[i, 0] >= touch_r * touch_r)
         scan_i = not (reach_i and near_d2[i, 1] >= touch_i * touch_i)
         scan_w = not (reach_w and near_d2[i, 2] >= touch_w * touch_w)
         # fmt: off
@@ -957,7 +1068,7 @@ def move_robots(
                 if listed:  # the cast's lists: no grid
                     blocked = _blocked_listed(i, x, y, pos, item_pos, item_active,
                                               segments, near, near_ids, rr, ri,
-                                              r2)  # fmt: skip
+                                              r2, scan_r)  # fmt: skip
                 else:  # the grid scans, written here: as a function of their
                     # own (even inlined) they made the move 1.8x slower
                     blocked = False
@@ -1207,12 +1318,13 @@ def ray_pairs(count, seen_by, seen):
 
 @numba.njit(cache=True, inline="always")
 def _blocked_listed(i, x, y, pos, item_pos, item_active, segments, near, near_ids,
-                    rr, ri, r2):  # fmt: skip
-    """Whether robot i at (x, y) overlaps a wall, robot or item of its lists."""
+                    rr, ri, r2, robots):  # fmt: skip
+    """Whether robot i at (x, y) overlaps a wall, robot or item of its lists
+    (robots only with `robots`: else none is within reach)."""
     for m in range(NEAR_ROBOTS + NEAR_ITEMS, NEAR_ROBOTS + NEAR_ITEMS + near[i, 2]):
         if _seg_dist2(x, y, segments, near_ids[i, m]) < r2:
             return True
-    for m in range(near[i, 0]):
+    for m in range(near[i, 0] if robots else 0):
         j = near_ids[i, m]
         dx = pos[j, 0] - x
         dy = pos[j, 1] - y

@@ -42,6 +42,7 @@ from __future__ import annotations
 import math
 
 import attrs
+import numba
 import numpy as np
 
 from . import geometry as geo
@@ -301,6 +302,7 @@ class World(Component):
             self.collided, self.on_item, self._near, self._near_d2, self._near_ids,
             self._near_fresh, 2.0 * self.radius + self.ray_range,
             self.radius + self.ray_range + self.item_radius, self._trig,
+            numba.get_num_threads() > 1,  # those of the run (a pool sets them)
         )  # fmt: skip
         # a grid one move old still finds every robot, `speed` farther out
         # (`_moved_once`); after the move neither grid nor near counts hold

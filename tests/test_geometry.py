@@ -258,14 +258,15 @@ def test_ray_hits_wall_at_known_distance():
 
 
 def _move(pos, heading, speed, turn, items, segs, near=None, item_r=ITEM_R,
-          near_ids=None, trig=None):  # fmt: skip
-    """`move_robots` on grids built here; with `near` (the cast's counts
-    and nearest squared distances at these positions) the move may use
-    them, as after a step's sensing, and with `near_ids` (the cast's lists)
-    read the lists."""
+          near_ids=None, trig=None, active=None, side=SIDE):  # fmt: skip
+    """`move_robots` on grids built here (of an arena `side` wide); with
+    `near` (the cast's counts and nearest squared distances at these
+    positions) the move may use them, as after a step's sensing, and with
+    `near_ids` (the cast's lists) read the lists. Every robot is active
+    unless `active` says."""
     segs = np.array(segs, np.float64).reshape(-1, 4)
-    r_start, r_order, g = _grid(pos)
-    i_start, i_order, _ = _grid(items)
+    r_start, r_order, g = _grid(pos, side=side)
+    i_start, i_order, _ = _grid(items, side=side)
     w_start, w_list = geo.wall_cells(segs, *g, RADIUS + RANGE)
     n = len(pos)
     actual, collided = np.zeros(n), np.zeros(n, bool)
@@ -275,7 +276,7 @@ def _move(pos, heading, speed, turn, items, segs, near=None, item_r=ITEM_R,
         heading,
         speed,
         turn,
-        np.ones(len(pos), bool),
+        np.ones(len(pos), bool) if active is None else active,
         RADIUS,
         r_start,
         r_order,
@@ -299,6 +300,7 @@ def _move(pos, heading, speed, turn, items, segs, near=None, item_r=ITEM_R,
         2 * RADIUS + RANGE,
         RADIUS + RANGE + ITEM_R,
         np.full((n, 3), np.nan) if trig is None else trig,
+        numba.get_num_threads() > 1,
     )
     return actual, collided, on_item
 
@@ -423,6 +425,46 @@ def test_a_move_after_sensing_skips_only_what_it_could_not_reach(
             held = set(ids[i, first : first + min(count, size)].tolist())
             assert held <= set(np.flatnonzero(within[i]).tolist())
             assert len(held) == min(count, size)
+
+
+@settings(max_examples=3, deadline=None)
+@given(
+    st.integers(geo.MOVE_THREADS_FROM, geo.MOVE_THREADS_FROM + 3 * geo.MOVE_CHUNK),
+    st.integers(0, 2**32 - 1),
+)
+def test_the_large_grid_move_on_threads_is_the_index_order_move(n, seed):
+    # at the thesis density most robots are apart (their moves are shared
+    # among the threads); a crowd in one corner, overlaps included, is not,
+    # and its robots must move one after the other in index order
+    pos, heading, items, segs, side = _thesis_density(n, seed, n // 1000)
+    rng = np.random.default_rng(seed)
+    crowd = rng.permutation(n)[: n // 10]
+    pos[crowd] = rng.uniform(0, math.sqrt(len(crowd)) * 2.5 * RADIUS,
+                             (len(crowd), 2))  # fmt: skip
+    speed = rng.uniform(-4.0, 4.0, n)  # slow enough for the counts to vouch
+    turn = rng.uniform(-0.5, 0.5, n)
+    active = rng.random(n) > 0.05
+    *_, near, near_d2, ids = _cast(pos, heading, items, segs, side=side,
+                                   near_counts=True, lists=True)  # fmt: skip
+    reach = 2 * RADIUS + abs(speed) + abs(speed).max()
+    apart = ~active | (near_d2[:, 0] >= reach**2 * (1 + 1e-9))
+    assert 0.5 * n < apart.sum() < n - len(crowd) // 2  # both parts move
+    moves = []
+    threads = numba.get_num_threads()
+    try:
+        for count, cast, lists in ((1, None, None), (1, (near, near_d2), ids),
+                                   (threads, (near, near_d2), ids)):  # fmt: skip
+            numba.set_num_threads(count)
+            p, h = pos.copy(), heading.copy()
+            moved = _move(p, h, speed, turn, items, segs, cast, ITEM_R, lists,
+                          active=active, side=side)  # fmt: skip
+            moves.append((p, h, *moved))
+    finally:
+        numba.set_num_threads(threads)
+    for grid_scans, one_thread, on_threads in zip(*moves, strict=True):
+        np.testing.assert_array_equal(grid_scans, one_thread)
+        np.testing.assert_array_equal(grid_scans, on_threads)
+    assert moves[0][3].any()  # collisions happened (the index order mattered)
 
 
 def test_robots_out_of_the_casts_reach_still_collide_when_fast():
