@@ -72,7 +72,7 @@ class Kernel:
     kernel again before the next pass. A kernel must
     compute what the component's batch method computes for that robot (the
     conformance kit compares the two), and must not depend on the order in
-    which robots are visited.
+    which robots are visited (the kit visits them in reverse, too).
 
     `before`, if given, is a `numba.njit` function called once per pass,
     before the first robot, as ``before(*before_args)``; the world casts

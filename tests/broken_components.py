@@ -217,6 +217,42 @@ class KernelForgetsTurning(DifferentialDrive):
         return swarmkit.Kernel(_no_turn, super().kernel(world).args)
 
 
+@numba.njit
+def _the_previous_robots(i, out, first_dist, first_layer, layers, scale, proximity,
+                         last):  # fmt: skip
+    _read_robot(i, out, first_dist, first_layer, layers, scale, proximity)
+    for k in range(out.shape[0]):  # hand on this robot's row, take the last
+        own = out[k]
+        if i > 0:
+            out[k] = last[k]
+        last[k] = own
+
+
+@numba.njit
+def _read_in_order(n, out, args):
+    for i in range(n):
+        _the_previous_robots(i, out[i], *args)
+
+
+class ReadsThePreviousRobot(ObstacleRays):
+    """Its kernel gives robot i the readings of the robot visited before it,
+    through an array that every call writes: the same as its batch method
+    in index order, not in another (and it claims `concurrent`)."""
+
+    name = "reads-the-previous-robot"
+
+    def kernel(self, world):
+        last = np.zeros(self.width)
+        args = (*super().kernel(world).args, last)
+        return swarmkit.Kernel(_the_previous_robots, args, concurrent=True)
+
+    def read(self, world, out):
+        _read_in_order(len(out), out, self.kernel(world).args)
+
+
+#: components whose kernel depends on the order robots are visited in
+ORDER_DEPENDENT = {"sensor": "reads-the-previous-robot"}
+
 #: components whose kernel disagrees with their batch method, by kind
 KERNEL_DISAGREES = {
     "sensor": "kernel-disagrees",
@@ -225,7 +261,7 @@ KERNEL_DISAGREES = {
 }
 
 BROKEN = [
-    KernelDisagrees, KernelHalves, KernelForgetsTurning,
+    KernelDisagrees, KernelHalves, KernelForgetsTurning, ReadsThePreviousRobot,
     LeavesNaN, Overshoot, Loud, Impure, InPlace, Generous, SharedIds,
     Forgetful, TooSmall, OddBody, Backwards, ZeroForNothing, TalksToItself,
 ]  # fmt: skip

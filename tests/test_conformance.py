@@ -163,6 +163,12 @@ def test_the_check_fails_a_kernel_that_disagrees_with_its_batch_method(kind):
         CHECKS[kind](broken.KERNEL_DISAGREES[kind], plugins=[broken.Plugin()])
 
 
+@pytest.mark.parametrize("kind", sorted(broken.ORDER_DEPENDENT))
+def test_the_check_fails_a_kernel_whose_results_depend_on_the_robots_order(kind):
+    with pytest.raises(AssertionError, match="visited in reverse order"):
+        CHECKS[kind](broken.ORDER_DEPENDENT[kind], plugins=[broken.Plugin()])
+
+
 def test_components_that_need_another_assembly_find_one_in_the_shipped_ones():
     needy = [b for b in BUILT_INS if not _fits_the_small_scenario(*b)]
     assert ("task", "collaborative-collection") in needy  # needs coloured items

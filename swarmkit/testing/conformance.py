@@ -10,6 +10,9 @@ needs coloured items) and checks, raising AssertionError with the reason:
 - its contract: shapes, dtypes and ranges of what it returns, where the
   kind has any (see each function);
 - batching: it works for a swarm of one robot as for many;
+- a kernel (sensor, controller, actuator): it computes what the batch
+  method computes, and the same when the robots are visited in reverse
+  order (the contract: no robot's call reads what another's writes);
 - purity and determinism: two runs from the same seed write the same run
   file (a component drawing from anything but its own generator fails);
 - its run state: a run stopped part-way and resumed from its checkpoint
@@ -24,6 +27,7 @@ from collections.abc import Iterable
 from pathlib import Path
 
 import h5py
+import numba
 import numpy as np
 
 from ..errors import ScenarioError
@@ -175,12 +179,68 @@ def check_sensor(
         inputs = np.full((run.n_robots, sensor.width), np.nan)
         _run_pass(Stage("sensor", (0, sensor.width), kernel), inputs, np.zeros((0, 0)))
         _kernel_agrees(f"sensor {name}", "readings", readings[0], inputs)
+        runs = [build_run(data, reg) for _ in range(2)]
+        for each in runs:
+            each.world.sense()
+        kernels = [_built(r.sensors, type(sensor)).kernel(r.world) for r in runs]
+        _order_free(f"sensor {name}", kernels, [(inputs.copy(),), (inputs.copy(),)])
 
 
 def _run_pass(stage: Stage, inputs: np.ndarray, outputs: np.ndarray) -> None:
     """One fused pass of `stage` alone over every robot."""
     fn, args = compose([stage])
     fn(len(inputs) or len(outputs), inputs, outputs, *args)
+
+
+@numba.njit
+def _visit(order, function, rows, args):
+    for i in order:
+        function(i, rows[i], *args)
+
+
+@numba.njit
+def _visit_two(order, function, inputs, outputs, args):
+    for i in order:
+        function(i, inputs[i], outputs[i], *args)
+
+
+def _arrays_in(args: tuple) -> list[np.ndarray]:
+    out: list[np.ndarray] = []
+    for a in args:
+        if isinstance(a, np.ndarray):
+            out.append(a)
+        elif isinstance(a, tuple):
+            out += _arrays_in(a)
+    return out
+
+
+def _order_free(label: str, kernels: list, rows: list[tuple]) -> None:
+    """Two kernels of runs built alike, one visiting the robots in index
+    order and one in reverse, each over its own `rows` (one or two row
+    arrays), must leave the same rows and the same arrays in their args."""
+    n = len(rows[0][0])
+    forward = np.arange(n)
+    orders = (forward, forward[::-1].copy())
+    after = []
+    for kernel, arrays, order in zip(kernels, rows, orders, strict=True):
+        args = kernel.call_args()
+        if len(arrays) == 1:
+            _visit(order, kernel.function, arrays[0], args)
+        else:
+            _visit_two(order, kernel.function, *arrays, args)
+        after.append(list(arrays) + _arrays_in(args))
+    differ = [
+        k
+        for k, (a, b) in enumerate(zip(*after, strict=True))
+        if not np.array_equal(a, b, equal_nan=True)
+    ]
+    what = "rows" if differ and differ[0] < len(rows[0]) else "arrays it is given"
+    assert not differ, (
+        f"{label}: its kernel's results change when the robots are visited in "
+        f"reverse order (the {what}); a kernel must not depend on the order, "
+        "and robot i's call must not read what another robot's call writes in "
+        "the same pass"
+    )
 
 
 def _kernel_agrees(label: str, what: str, batch: np.ndarray, fused: np.ndarray) -> None:
@@ -226,6 +286,9 @@ def check_actuator(
             _kernel_agrees(
                 f"actuator {name}", what, value, _world_arrays(run.world)[what]
             )
+        runs = [build_run(data, reg) for _ in range(2)]
+        kernels = [_built(r.actuators, type(actuator)).kernel(r.world) for r in runs]
+        _order_free(f"actuator {name}", kernels, [(before.copy(),), (before.copy(),)])
 
 
 def _world_arrays(world) -> dict[str, np.ndarray]:
@@ -266,6 +329,10 @@ def check_controller(
             got = np.full((fused.n_robots, fused.n_outputs), np.nan)
             _run_pass(stage, np.ascontiguousarray(inputs), got)
             _kernel_agrees(f"controller {name}", "outputs", expected, got)
+        runs = [build_run(data, reg) for _ in range(2)]
+        kernels = [r.controller.kernel(r.world) for r in runs]
+        rows = [(np.ascontiguousarray(inputs), np.full_like(got, np.nan)) for _ in runs]
+        _order_free(f"controller {name}", kernels, rows)
 
 
 def check_task(
