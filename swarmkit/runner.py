@@ -17,6 +17,7 @@ resumed with another checkpoint interval.
 
 from __future__ import annotations
 
+import gc
 from collections.abc import Callable
 from pathlib import Path
 
@@ -263,6 +264,12 @@ def execute(
     )
 
 
+#: A finished run of this many robots is collected at once (`_execute`):
+#: at N = 100,000 a world holds about 400 MiB; a full collection costs
+#: 10-100 ms, too much to pay after every small run.
+COLLECT_FROM = 10_000
+
+
 def execute_at(
     scenario: Scenario,
     path: Path,
@@ -331,7 +338,14 @@ def _execute(scenario, files, lock, checkpoint, observers, progress) -> RunResul
         raise RunInterrupted(
             files.part, run.step, checkpoint=step is not None and step == run.step
         ) from None
-    return RunResult(files.final, resumed_from=run.resumed_from)
+    result = RunResult(files.final, resumed_from=run.resumed_from)
+    if run.n_robots >= COLLECT_FROM:
+        # a run is a reference cycle (a strategy holds its run): without a
+        # full collection now its world stays until the collector's next
+        # one, and the next run of a loop builds its own beside it
+        del run
+        gc.collect()
+    return result
 
 
 def _failure(scenario, files, run, writer, exc: ComponentFailed) -> RunFailed:

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import gc
+import weakref
+
 import h5py
 import networkx as nx
 import numpy as np
@@ -209,3 +212,36 @@ def test_the_progress_rate_counts_from_the_first_sample(tmp_path, monkeypatch):
         eta = int(minutes) * 60 + int(seconds)
         expected = (2000 - step) / float(rate.replace(",", ""))
         assert abs(eta - expected) <= 1 + 0.01 * expected  # the rate is rounded
+
+
+class _WorldSpy:
+    """Keeps a weak reference to each run's world."""
+
+    def __init__(self):
+        self.worlds = []
+
+    @swarmkit.hookimpl
+    def swarmkit_run_start(self, run):
+        self.worlds.append(weakref.ref(run.world))
+
+
+@pytest.mark.parametrize("collect_from", [0, 10**9])
+def test_a_large_finished_run_frees_its_world_before_the_call_returns(
+    tmp_path, small, monkeypatch, collect_from
+):
+    # a run is a reference cycle; from COLLECT_FROM robots its world must
+    # not wait for the collector's next full pass (off here: only the
+    # runner's own collection counts), below it it may
+    from swarmkit import runner
+
+    monkeypatch.setattr(runner, "COLLECT_FROM", collect_from)
+    spy = _WorldSpy()
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        swarmkit.run(small, out=tmp_path, observers=[spy])
+        alive = spy.worlds[0]() is not None
+    finally:
+        if enabled:
+            gc.enable()
+    assert alive == (collect_from > 8)
