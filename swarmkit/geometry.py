@@ -850,9 +850,9 @@ def _prefetch_rows(i, pos, heading, speed, turn, active, near, near_d2, near_ids
     prefetch(on_item, (i,))
 
 
-#: A swarm of this many robots on a large grid moves its robots apart on
-#: numba's threads (as the cast, `CAST_THREADS_FROM`), in chunks of
-#: MOVE_CHUNK.
+#: From this many robots on a large grid, the move runs the robots apart
+#: from all others on numba's threads (as the cast, `CAST_THREADS_FROM`),
+#: in chunks of MOVE_CHUNK.
 MOVE_THREADS_FROM = CAST_THREADS_FROM
 MOVE_CHUNK = 16 * MOVE_BLOCK
 
@@ -935,7 +935,6 @@ def move_robots(
     if near_fresh[0]:
         for j in range(n):
             v_max = max(v_max, abs(speed[j]))
-    # on one thread the two parts cost more than one pass (benchmarks.md)
     # fmt: off
     args = (pos, heading, speed, turn, active, radius, r_start, r_order, item_pos,
             item_active, item_radius, item_footprint, i_start, i_order, segments,
@@ -943,19 +942,16 @@ def move_robots(
             near, near_d2, near_ids, near_fresh, robot_reach, item_reach, trig,
             v_max)
     # fmt: on
-    every = np.empty(0, np.int64)  # no order: robots lo to hi - 1
-    if (
-        threads
-        and near_ids.shape[1] == NEAR_COLUMNS
-        and near_fresh[0]
-        and n >= MOVE_THREADS_FROM
-    ):
+    listing = near_ids.shape[1] == NEAR_COLUMNS
+    all_of_them = np.empty(0, np.bool_)  # no flags: move every robot listed
+    # on one thread the two parts cost more than one pass (benchmarks.md)
+    if threads and listing and near_fresh[0] and n >= MOVE_THREADS_FROM:
         touching = np.empty(n, np.bool_)
         _move_apart_chunks(args, touching)
         others = np.flatnonzero(touching)
-        _move_range(0, others.size, others, np.empty(0, np.bool_), args)
-    else:
-        _move_range(0, n, every, np.empty(0, np.bool_), args)
+        _move_range(0, others.size, others, all_of_them, args)
+    else:  # no order: robots 0 to n - 1
+        _move_range(0, n, np.empty(0, np.int64), all_of_them, args)
 
 
 @numba.njit(cache=True, parallel=True)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 import numba
@@ -208,6 +209,17 @@ def test_the_fused_ray_cast_is_the_batch_cast_up_to_ten_thousand_robots(n, seed)
         assert np.array_equal(a, b)
 
 
+@contextlib.contextmanager
+def _numba_threads(count):
+    """numba's parallel kernels on `count` threads, as before afterwards."""
+    before = numba.get_num_threads()
+    numba.set_num_threads(count)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(before)
+
+
 @settings(max_examples=4, deadline=None)
 @given(
     st.integers(geo.CAST_THREADS_FROM, geo.CAST_THREADS_FROM + 3 * geo.CAST_CHUNK),
@@ -217,15 +229,11 @@ def test_the_large_grid_cast_is_the_same_on_one_thread_and_on_several(n, seed):
     # many chunks, the last one short: whichever thread casts a chunk, each
     # robot's results are its own rows
     pos, heading, items, segs, side = _thesis_density(n, seed, n // 1000)
-    threads = numba.get_num_threads()
     casts = []
-    try:
-        for count in (1, threads):
-            numba.set_num_threads(count)
+    for count in (1, numba.get_num_threads()):
+        with _numba_threads(count):
             casts.append(_cast(pos, heading, items, segs, side=side,
                                near_counts=True, lists=True))  # fmt: skip
-    finally:
-        numba.set_num_threads(threads)
     for a, b in zip(*casts, strict=True):
         assert np.array_equal(a, b)
     # and the chunked cast is the index-order one (but for its near lists)
@@ -450,17 +458,13 @@ def test_the_large_grid_move_on_threads_is_the_index_order_move(n, seed):
     apart = ~active | (near_d2[:, 0] >= reach**2 * (1 + 1e-9))
     assert 0.5 * n < apart.sum() < n - len(crowd) // 2  # both parts move
     moves = []
-    threads = numba.get_num_threads()
-    try:
-        for count, cast, lists in ((1, None, None), (1, (near, near_d2), ids),
-                                   (threads, (near, near_d2), ids)):  # fmt: skip
-            numba.set_num_threads(count)
+    every, listed = numba.get_num_threads(), ((near, near_d2), ids)
+    for count, (cast, lists) in ((1, (None, None)), (1, listed), (every, listed)):
+        with _numba_threads(count):
             p, h = pos.copy(), heading.copy()
             moved = _move(p, h, speed, turn, items, segs, cast, ITEM_R, lists,
                           active=active, side=side)  # fmt: skip
-            moves.append((p, h, *moved))
-    finally:
-        numba.set_num_threads(threads)
+        moves.append((p, h, *moved))
     for grid_scans, one_thread, on_threads in zip(*moves, strict=True):
         np.testing.assert_array_equal(grid_scans, one_thread)
         np.testing.assert_array_equal(grid_scans, on_threads)
