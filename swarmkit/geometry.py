@@ -193,7 +193,7 @@ def _splice(order, total_old, gone, at, entering, total):
     """`order[:total_old]` without the entries at places `gone` and with
     `entering[e]` before the old entry at `at[e]` (both ascending), into
     `order[:total]`."""
-    out = np.empty(total, np.int64)
+    out = np.empty(total, order.dtype)
     src = 0
     o = 0
     d = 0
@@ -201,9 +201,8 @@ def _splice(order, total_old, gone, at, entering, total):
     while d < gone.shape[0] or e < at.shape[0]:
         enter = e < at.shape[0] and (d >= gone.shape[0] or at[e] <= gone[d])
         upto = at[e] if enter else gone[d]
-        for t in range(src, upto):
-            out[o] = order[t]
-            o += 1
+        _copy(out, o, order, src, upto - src)
+        o += upto - src
         if enter:
             src = upto
             out[o] = entering[e]
@@ -212,10 +211,18 @@ def _splice(order, total_old, gone, at, entering, total):
         else:
             src = upto + 1
             d += 1
-    for t in range(src, total_old):
-        out[o] = order[t]
-        o += 1
-    order[:total] = out
+    _copy(out, o, order, src, total_old - src)
+    _copy(order, 0, out, 0, total)
+
+
+@numba.njit(cache=True, inline="always")
+def _copy(dst, d0, src, s0, count):
+    """`dst[d0:d0 + count] = src[s0:s0 + count]` (not overlapping) as a
+    loop over views, which LLVM vectorises (see `_add`)."""
+    vd = dst[d0 : d0 + count]
+    vs = src[s0 : s0 + count]
+    for t in range(count):
+        vd[t] = vs[t]
 
 
 @numba.njit(cache=True)
@@ -240,15 +247,24 @@ def _shift_starts(start, old, new, n_cells):
     while v < events.shape[0]:
         cell = events[v] // 2
         if shift != 0:
-            for c in range(c0, cell + 1):
-                start[c] += shift
+            _add(start, c0, cell + 1, shift)
         c0 = cell + 1
         while v < events.shape[0] and events[v] // 2 == cell:
             shift += 1 if events[v] % 2 else -1
             v += 1
     if shift != 0:
-        for c in range(c0, n_cells + 1):
-            start[c] += shift
+        _add(start, c0, n_cells + 1, shift)
+
+
+@numba.njit(cache=True, inline="always")
+def _add(a, lo, hi, value):
+    """`a[lo:hi] += value` as a loop from 0 over a view, which LLVM
+    vectorises: a loop from `lo` over `a` itself keeps numba's check for a
+    negative index on every element, and stays scalar (over the item grid's
+    2 M starts at N = 100,000, 0.81 ms a step against 0.10)."""
+    v = a[lo:hi]
+    for t in range(v.shape[0]):
+        v[t] += value
 
 
 @numba.njit(cache=True, inline="always")
@@ -271,8 +287,7 @@ def _move_entry(j, a, b, n_cells, start, order):
         end = start[b + 1] if b < n_cells else start[n_cells]
         for t in range(p, end - 1):
             order[t] = order[t + 1]
-        for c in range(a + 1, b + 1):
-            start[c] -= 1
+        _add(start, a + 1, b + 1, -1)
         if b == n_cells:
             return
     else:  # the entries from the end of cell b up to j move up one
@@ -283,8 +298,7 @@ def _move_entry(j, a, b, n_cells, start, order):
                 p += 1
         for t in range(p, start[b + 1], -1):
             order[t] = order[t - 1]
-        for c in range(b + 1, a + 1):
-            start[c] += 1
+        _add(start, b + 1, a + 1, 1)
     # j goes into the free slot at the end of cell b, then down to its place
     q = start[b + 1] - 1
     while q > start[b] and order[q - 1] > j:
