@@ -9,6 +9,9 @@ from __future__ import annotations
 
 from importlib.metadata import PackageNotFoundError, version
 
+# first: importing it refreshes numba's cache of swarmkit's own modules,
+# before any module below loads a compiled function from it
+from . import numba_cache  # noqa: F401
 from .components import (
     STEP_EVENTS,
     Actuator,

@@ -23,7 +23,7 @@ from collections.abc import Iterable
 import attrs
 import pluggy
 
-from . import hookspecs
+from . import hookspecs, numba_cache
 from .components import BASES, KINDS, Component
 from .errors import PluginError, closest
 
@@ -199,6 +199,7 @@ def make_manager(
             continue
         if pm.get_plugin(ep.name) is not None:
             continue
+        numba_cache.refresh_module(ep.module)
         try:
             plugin = ep.load()
         except Exception as exc:
@@ -214,6 +215,7 @@ def make_manager(
     for module in modules:
         if pm.is_blocked(module) or pm.get_plugin(module) is not None:
             continue
+        numba_cache.refresh_module(module)
         try:
             plugin = importlib.import_module(module)
         except Exception as exc:
