@@ -40,6 +40,8 @@ from typing import Any
 import attrs
 import numpy as np
 
+from . import numba_cache
+
 #: The stage kinds of a pass, in the order a robot goes through them.
 STAGES = ("world", "sensor", "controller", "actuator")
 
@@ -613,17 +615,20 @@ def _fingerprint(source: str, names: dict[str, Callable]) -> str:
     """A hash of the pass and of every file its kernels come from.
 
     numba's cache does not notice when a function called from a cached one
-    changes, so the module's name changes instead: with any kernel's module
-    (and the geometry kernels they may call) or numba itself.
+    changes, so the module's name changes instead: with any kernel's module,
+    the compiled modules beside it and swarmkit's (what they may call; see
+    `swarmkit.numba_cache`), or numba itself.
     """
     import numba
 
     h = hashlib.sha256(source.encode())
     h.update(numba.__version__.encode())
-    files = {Path(__file__).with_name(f) for f in ("geometry.py", "borrowed.py")}
+    files = set(numba_cache.core_sources())
     for fn in names.values():
         with contextlib.suppress(TypeError, OSError):
-            files.add(Path(inspect.getfile(getattr(fn, "py_func", fn))))
+            path = Path(inspect.getfile(getattr(fn, "py_func", fn)))
+            files.add(path)
+            files.update(numba_cache.compiled_sources(path.parent))
     for path in sorted(files):
         try:
             h.update(path.read_bytes())

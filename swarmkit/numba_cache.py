@@ -11,6 +11,8 @@ stamped with a digest of the sources its compiled code may depend on:
 swarmkit's modules that define compiled functions and the folder's own. When the digest
 differs, the folder's cache index files are removed before any of its
 functions runs, and numba compiles them again (as after an upgrade).
+The composed steps (`swarmkit.kernels`), which link in the code of what
+they call, are named by a hash of the same sources.
 
 Only the folders numba writes a module's cache to are looked at: the
 module's ``__pycache__``, or ``NUMBA_CACHE_DIR`` when that is set. A
@@ -36,7 +38,7 @@ STAMP = "swarmkit-sources.sha256"
 COMPILED = re.compile(rb"njit|@intrinsic|@overload|register_jitable|\bjit\(")
 
 
-def _numba_sources(folder: Path) -> list[Path]:
+def compiled_sources(folder: Path) -> list[Path]:
     """The folder's modules that define compiled functions, in name order."""
     found = []
     for path in sorted(folder.glob("*.py")):
@@ -47,17 +49,18 @@ def _numba_sources(folder: Path) -> list[Path]:
 
 
 @functools.cache
-def _core_sources() -> tuple[Path, ...]:
+def core_sources() -> tuple[Path, ...]:
+    """swarmkit's modules that define compiled functions."""
     root = Path(__file__).parent
     folders = [root, *(p for p in sorted(root.iterdir()) if p.is_dir())]
-    return tuple(p for folder in folders for p in _numba_sources(folder))
+    return tuple(p for folder in folders for p in compiled_sources(folder))
 
 
 def digest(folder: Path) -> str:
     """What a folder's compiled code may depend on: swarmkit's modules
     with compiled functions and the folder's own, as one hex digest."""
     h = hashlib.sha256()
-    paths = dict.fromkeys([*_core_sources(), *_numba_sources(folder)])
+    paths = dict.fromkeys([*core_sources(), *compiled_sources(folder)])
     for path in paths:
         h.update(str(path).encode())
         with contextlib.suppress(OSError):
@@ -131,7 +134,7 @@ def refresh_module(name: str) -> bool:
 
 def refresh_core() -> None:
     """`refresh` for swarmkit's own folders with compiled functions."""
-    for folder in dict.fromkeys(p.parent for p in _core_sources()):
+    for folder in dict.fromkeys(p.parent for p in core_sources()):
         refresh(folder)
 
 

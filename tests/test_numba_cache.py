@@ -84,7 +84,7 @@ def test_swarmkit_sources_are_in_every_folders_digest(tmp_path):
     call, as the item collection calls `geometry.remove_items`) changes
     the digest of a plugin folder that has no compiled code of its own."""
     before = numba_cache.digest(tmp_path)
-    core = {p.name for p in numba_cache._core_sources()}
+    core = {p.name for p in numba_cache.core_sources()}
     assert {"geometry.py", "borrowed.py", "draws.py"} <= core
     assert not core & {"runner.py", "scenario.py"}  # Python only
     assert numba_cache.digest(tmp_path) == before
