@@ -387,6 +387,36 @@ def _seg_dist2(px, py, segments, s):
     return dx * dx + dy * dy
 
 
+#: On a large grid (`lists_pay`) the ray cast reads the walls from an
+#: index of blocks of WALL_BLOCK x WALL_BLOCK grid cells
+#: (`cast_wall_cells`): at N = 100,000 the index of single cells is 8 MiB,
+#: which every cast streamed for the 1.3 % of cells near a wall; over
+#: blocks of 16 cells it is 0.5 MiB, and the robots near a wall test a few
+#: more segments, which the reach test then skips. A small grid's index
+#: stays in the cache, and its robots, most of them near a wall in the
+#: thesis arenas, would test 1.7 segments a step instead of 0.6 (N = 50).
+WALL_BLOCK = 4
+
+
+def cast_wall_cells(segments, x0, y0, cs, gx, gy, margin):
+    """The wall index `cast_rays` takes: `wall_cells` over blocks of
+    WALL_BLOCK x WALL_BLOCK cells of the grid (x0, y0, cs, gx, gy) when the
+    grid is large (`lists_pay`), else over its cells. A block lists every
+    segment within `margin` of any of its points, so a robot's block holds
+    at least the segments its cell would, in index order."""
+    if not lists_pay(gx * gy):
+        return wall_cells(segments, x0, y0, cs, gx, gy, margin)
+    k = WALL_BLOCK
+    return wall_cells(segments, x0, y0, cs * k, -(-gx // k), -(-gy // k), margin)
+
+
+@numba.njit(cache=True, inline="always")
+def _wall_block(cx, cy, gx, k):
+    """The entry of cell (cx, cy) in a wall index over blocks of k x k
+    cells (k = 1: the cell's own)."""
+    return (cy // k) * ((gx + k - 1) // k) + cx // k
+
+
 def ray_directions(n_rays: int) -> tuple[np.ndarray, np.ndarray]:
     """cos and sin of the ray angles relative to the heading."""
     a = 2.0 * np.pi * np.arange(n_rays) / n_rays
@@ -504,6 +534,8 @@ def _cast_range(
     n_seen = 0
     layers = dist.shape[1] == n and hit.shape[1] == n
     listing = near_ids.shape[1] == NEAR_COLUMNS
+    # the wall index is over cells or over blocks (`cast_wall_cells`)
+    wall_k = 1 if w_start.shape[0] == gx * gy + 1 else WALL_BLOCK
     rows = np.empty((CAST_BLOCK, 6))
     block = CAST_BLOCK if in_grid_order else max(hi - lo, 1)
     for block_start in range(lo, hi, block):
@@ -528,10 +560,10 @@ def _cast_range(
             # lh is read only where ld says a layer's ray hit (below the range)
             ld[:] = ray_range
             cx, cy = _cell(px, py, x0, y0, cs, gx, gy)
-            cell = cy * gx + cx
             near_w = 0
             min_w = math.inf
-            for idx in range(w_start[cell], w_start[cell + 1]):
+            wb = _wall_block(cx, cy, gx, wall_k)
+            for idx in range(w_start[wb], w_start[wb + 1]):
                 w = w_list[idx]
                 d2 = _seg_dist2(px, py, segments, w)
                 if d2 > reach_w2:
@@ -714,6 +746,9 @@ def cast_rays(
     in grid order (`r_order`, when it holds every robot), so that robots
     next to each other in space, whose cells and neighbours are the same
     memory, follow each other; the results do not depend on the order.
+    The walls come from `w_start`, `w_list` as `cast_wall_cells` builds
+    them (over blocks of cells), with a margin of at least
+    radius + ray_range.
     `trig[robot]` is (heading, cos, sin) as the last move computed them:
     used when the heading is still that value (bit for bit), else computed.
     """

@@ -138,6 +138,7 @@ class World(Component):
             "_draws",
             "_remove_args",
             "_per_item",
+            "_cast_walls",
         }
     )
 
@@ -264,6 +265,11 @@ class World(Component):
         margin = self.radius + max(self.ray_range, slack)
         self._wall_margin = margin
         self._w_start, self._w_list = geo.wall_cells(
+            self._segments, self._x0, self._y0, self.cell, self._gx, self._gy, margin
+        )
+        #: the cast's own wall index, over blocks of cells (a fraction of
+        #: the size: every cast reads it)
+        self._cast_walls = geo.cast_wall_cells(
             self._segments, self._x0, self._y0, self.cell, self._gx, self._gy, margin
         )
         # the grids are filled in place every step, so the fused pass (which
@@ -494,8 +500,7 @@ class World(Component):
             self._i_start,
             self._i_order,
             self._segments,
-            self._w_start,
-            self._w_list,
+            *self._cast_walls,
             *self._grid_args(),
             self.ray_dist,
             self.ray_hit,

@@ -33,18 +33,25 @@ segments = st.lists(st.tuples(coords, coords, coords, coords), min_size=0, max_s
 
 
 def _cast(pos, heading, items, segs, fused=False, side=SIDE, near_counts=False,
-          layers=True, first_hit=False, lists=False, trig=None):  # fmt: skip
+          layers=True, first_hit=False, lists=False, trig=None,
+          wall_blocks=False):  # fmt: skip
     """The ray cast of every robot: by `cast_rays` on a grid built here, or
     (fused) as the fused pass runs it: the world's kernel, `geo.sense`.
     Without `layers` the per-layer arrays are empty (as a world keeps
     them); `first_hit` appends the first-hit indices to what is returned;
     `lists` casts as on a large grid (near lists, grid order), and
-    `near_counts` appends the near counts, nearest squared distances and
-    lists."""
+    `wall_blocks` reads the walls from blocks of cells as a large grid
+    does; `near_counts` appends the near counts, nearest squared distances
+    and lists."""
     segs = np.array(segs, np.float64).reshape(-1, 4)
     r_start, r_order, g = _grid(pos, side=side)
     i_start, i_order, _ = _grid(items, side=side)
-    w_start, w_list = geo.wall_cells(segs, *g, RADIUS + RANGE)
+    w_start, w_list = geo.cast_wall_cells(segs, *g, RADIUS + RANGE)
+    if wall_blocks:
+        k, (x0, y0, cs, gx, gy) = geo.WALL_BLOCK, g
+        w_start, w_list = geo.wall_cells(
+            segs, x0, y0, cs * k, -(-gx // k), -(-gy // k), RADIUS + RANGE
+        )
     n = len(pos)
     dist = np.zeros((3, n if layers else 0, 8))
     hit = np.zeros((3, n if layers else 0, 8), np.int64)
@@ -206,6 +213,11 @@ def test_the_fused_ray_cast_is_the_batch_cast_up_to_ten_thousand_robots(n, seed)
     listed = _cast(pos, heading, items, segs, fused=True, side=side,
                    near_counts=True, lists=True)  # fmt: skip
     for a, b in zip(listed[:-1], batch[:-1], strict=True):
+        assert np.array_equal(a, b)
+    # and with the walls read from blocks of cells, as a large grid does
+    blocks = _cast(pos, heading, items, segs, fused=True, side=side,
+                   near_counts=True, lists=True, wall_blocks=True)  # fmt: skip
+    for a, b in zip(blocks, listed, strict=True):
         assert np.array_equal(a, b)
 
 
@@ -522,6 +534,43 @@ def test_wall_cells_list_every_segment_near_each_cell_centre(
         ]  # fmt: skip
         assert flat[start[c] : start[c + 1]].tolist() == expected
     assert start[-1] == len(flat)
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    st.lists(st.tuples(*[coordinate] * 4), max_size=8),
+    st.tuples(st.integers(1, 30), st.integers(1, 30)),
+    st.floats(0.5, 40),
+    st.floats(0, 80),
+    st.lists(st.tuples(st.floats(0, 1), st.floats(0, 1)), min_size=1, max_size=20),
+)
+def test_the_casts_wall_blocks_hold_every_segment_near_a_point_in_order(
+    segs, shape, cs, margin, where
+):
+    """A point's block in `cast_wall_cells` lists, in index order, every
+    segment within margin of the point (what the cast then keeps), as
+    well as every segment its own cell in `wall_cells` lists."""
+    gx, gy = shape
+    x0 = y0 = 0.0
+    start, flat = geo.wall_cells(segs, x0, y0, cs, gx, gy, margin)
+    k = geo.WALL_BLOCK
+    b_start, b_flat = geo.wall_cells(
+        segs, x0, y0, cs * k, -(-gx // k), -(-gy // k), margin
+    )  # what `cast_wall_cells` builds for a large grid
+    for fx, fy in where:
+        x, y = fx * gx * cs, fy * gy * cs
+        cx, cy = geo._cell(x, y, x0, y0, cs, gx, gy)
+        block = geo._wall_block(cx, cy, gx, k)
+        listed = b_flat[b_start[block] : b_start[block + 1]].tolist()
+        assert listed == sorted(listed)
+        near = {
+            s for s, seg in enumerate(segs)
+            if geo.point_segment_distance(np.array([[x, y]]), np.array(seg))[0]
+            <= margin
+        }  # fmt: skip
+        cell = cy * gx + cx
+        assert near <= set(listed)
+        assert set(flat[start[cell] : start[cell + 1]].tolist()) <= set(listed)
 
 
 @settings(max_examples=100, deadline=None)
