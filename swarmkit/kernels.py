@@ -624,11 +624,14 @@ def _fingerprint(source: str, names: dict[str, Callable]) -> str:
     h = hashlib.sha256(source.encode())
     h.update(numba.__version__.encode())
     files = set(numba_cache.core_sources())
+    folders = set()
     for fn in names.values():
         with contextlib.suppress(TypeError, OSError):
             path = Path(inspect.getfile(getattr(fn, "py_func", fn)))
             files.add(path)
-            files.update(numba_cache.compiled_sources(path.parent))
+            folders.add(path.parent)
+    for folder in folders:
+        files.update(numba_cache.compiled_sources(folder))
     for path in sorted(files):
         try:
             h.update(path.read_bytes())

@@ -33,6 +33,9 @@ from pathlib import Path
 
 #: the stamp file in a cache folder: the digest its index files match
 STAMP = "swarmkit-sources.sha256"
+#: the folders refreshed in this process (a run builds a plugin manager,
+#: and every entry point of a folder would hash its sources again)
+_REFRESHED: set[Path] = set()
 #: what marks a module that defines compiled functions (an edit elsewhere,
 #: to Python code only, cannot leave compiled code stale)
 COMPILED = re.compile(rb"njit|@intrinsic|@overload|register_jitable|\bjit\(")
@@ -82,11 +85,16 @@ def cache_folders(folder: Path) -> list[Path]:
 def refresh(folder: str | Path) -> bool:
     """Remove the cache index files of `folder`'s modules if they may
     have been compiled from other sources than those on disk now, and
-    stamp the cache with the current digest. Returns whether any were
-    removed. Never raises for a folder it cannot read or write."""
+    stamp the cache with the current digest, once per process and folder.
+    Returns whether any were removed. Never raises for a folder it cannot
+    read or write."""
     folder = Path(folder)
     if not folder.is_dir():
         return False
+    key = folder.resolve()
+    if key in _REFRESHED:  # once per process: what numba loaded stays loaded
+        return False
+    _REFRESHED.add(key)
     removed = False
     current = None
     for cache in cache_folders(folder):
