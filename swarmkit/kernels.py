@@ -593,7 +593,7 @@ def _compiled_marker(fn: Callable, signature: tuple) -> Path | None:
     cached on disk."""
     name = getattr(getattr(fn, "py_func", fn), "__module__", "") or ""
     path = getattr(sys.modules.get(name), "__file__", None)
-    if path is None or not name.startswith("swarmkit_fused_"):
+    if path is None or not name.startswith(_PREFIX):
         return None
     key = hashlib.sha256(repr(signature).encode()).hexdigest()[:16]
     return Path(path).with_suffix(f".{key}.compiled")
@@ -609,6 +609,10 @@ def _where(fn: Callable) -> tuple[str | None, str]:
     if mod is None or getattr(mod, qualname, None) is not fn:
         return None, ""
     return module, qualname
+
+
+#: the start of every composed module's name
+_PREFIX = "swarmkit_fused_"
 
 
 def _fingerprint(source: str, names: dict[str, Callable]) -> str:
@@ -629,7 +633,11 @@ def _fingerprint(source: str, names: dict[str, Callable]) -> str:
         with contextlib.suppress(TypeError, OSError):
             path = Path(inspect.getfile(getattr(fn, "py_func", fn)))
             files.add(path)
-            folders.add(path.parent)
+            # a composed pass (steps compose passes) is named by its own
+            # hash already; its folder holds every composition ever made,
+            # whose number would change the name of this one
+            if not path.name.startswith(_PREFIX):
+                folders.add(path.parent)
     for folder in folders:
         files.update(numba_cache.compiled_sources(folder))
     for path in sorted(files):
@@ -655,7 +663,7 @@ def cache_dir() -> Path:
 
 
 def _load(source: str, names: dict[str, Callable]):
-    name = f"swarmkit_fused_{_fingerprint(source, names)}"
+    name = f"{_PREFIX}{_fingerprint(source, names)}"
     if name in sys.modules:
         return sys.modules[name]
     path = _write(cache_dir(), name, source)

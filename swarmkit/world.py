@@ -267,11 +267,14 @@ class World(Component):
         self._w_start, self._w_list = geo.wall_cells(
             self._segments, self._x0, self._y0, self.cell, self._gx, self._gy, margin
         )
-        #: the cast's own wall index, over blocks of cells (a fraction of
-        #: the size: every cast reads it)
-        self._cast_walls = geo.cast_wall_cells(
-            self._segments, self._x0, self._y0, self.cell, self._gx, self._gy, margin
-        )
+        #: the cast's wall index: on a large grid over blocks of cells (a
+        #: sixteenth of the size; every cast reads it), else the one above
+        self._cast_walls = (
+            geo.cast_wall_cells(self._segments, self._x0, self._y0, self.cell,
+                                self._gx, self._gy, margin)
+            if geo.lists_pay(self._gx * self._gy)
+            else (self._w_start, self._w_list)
+        )  # fmt: skip
         # the grids are filled in place every step, so the fused pass (which
         # holds these arrays) always sees the current ones
         cells = self._gx * self._gy + 1

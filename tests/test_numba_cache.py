@@ -97,3 +97,18 @@ def test_a_missing_folder_or_module_is_left_alone(tmp_path):
     assert numba_cache.refresh(missing) is False
     assert not missing.exists()
     assert numba_cache.refresh_module("no_such_module_anywhere") is False
+
+
+def test_a_composed_pass_keeps_its_name_as_the_cache_fills(tmp_path, monkeypatch):
+    """Steps compose passes, so a kernel may come from a composed module:
+    its folder, the cache of every composition, must not be hashed into
+    the name (each new composition would rename the next, and every
+    process would compile its steps again)."""
+    from swarmkit import kernels
+
+    monkeypatch.setenv("SWARMKIT_CACHE_DIR", str(tmp_path))
+    source = "import numba\n\n\n@numba.njit\ndef one(i):\n    return i\n"
+    names = {"one": kernels._load(source, {}).one}
+    before = kernels._fingerprint("pass", names)
+    (tmp_path / "fused" / "swarmkit_fused_another.py").write_text(CALLEE.format(7))
+    assert kernels._fingerprint("pass", names) == before
