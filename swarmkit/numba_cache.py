@@ -8,9 +8,10 @@ editable install, a ``git pull`` that changes only `swarmkit.geometry` would
 leave the collection running the old geometry. So every folder whose
 modules swarmkit loads (its own, and each plugin module's) has its cache
 stamped with a digest of the sources its compiled code may depend on:
-swarmkit's modules that define compiled functions and the folder's own. When the digest
-differs, the folder's cache index files are removed before any of its
-functions runs, and numba compiles them again (as after an upgrade).
+swarmkit's modules that define compiled functions and the folder's own.
+When the digest differs, the folder's cache index files are removed
+before any of its functions runs, and numba compiles them again (as
+after an upgrade).
 The composed steps (`swarmkit.kernels`), which link in the code of what
 they call, are named by a hash of the same sources.
 
@@ -71,15 +72,14 @@ def digest(folder: Path) -> str:
     return h.hexdigest()
 
 
-def cache_folders(folder: Path) -> list[Path]:
+def cache_folder(folder: Path) -> Path:
     """Where numba keeps the cache of the modules in `folder`."""
     base = os.environ.get("NUMBA_CACHE_DIR")
     if not base:
-        return [folder / "__pycache__"]
+        return folder / "__pycache__"
     # numba's own naming: the folder's name and a hash of its full path
     path = str(folder.resolve())
-    name = f"{Path(path).name}_{hashlib.sha1(path.encode()).hexdigest()}"
-    return [Path(base) / name]
+    return Path(base) / f"{Path(path).name}_{hashlib.sha1(path.encode()).hexdigest()}"
 
 
 def refresh(folder: str | Path) -> bool:
@@ -95,24 +95,22 @@ def refresh(folder: str | Path) -> bool:
     if key in _REFRESHED:  # once per process: what numba loaded stays loaded
         return False
     _REFRESHED.add(key)
-    removed = False
-    current = None
-    for cache in cache_folders(folder):
-        stamp = cache / STAMP
-        current = current or digest(folder)
-        if not cache.is_dir():  # nothing compiled yet: what will be is current
-            with contextlib.suppress(OSError):
-                cache.mkdir(parents=True)
-                _write_stamp(stamp, current)
-            continue
+    cache = cache_folder(folder)
+    stamp, current = cache / STAMP, digest(folder)
+    if not cache.is_dir():  # nothing compiled yet: what will be is current
         with contextlib.suppress(OSError):
-            if stamp.read_text() == current:
-                continue
-        for index in cache.glob("*.nbi"):
-            with contextlib.suppress(OSError):
-                index.unlink()
-                removed = True
-        _write_stamp(stamp, current)
+            cache.mkdir(parents=True)
+            _write_stamp(stamp, current)
+        return False
+    with contextlib.suppress(OSError):
+        if stamp.read_text() == current:
+            return False
+    removed = False
+    for index in cache.glob("*.nbi"):
+        with contextlib.suppress(OSError):
+            index.unlink()
+            removed = True
+    _write_stamp(stamp, current)
     return removed
 
 
