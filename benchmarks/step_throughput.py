@@ -142,6 +142,9 @@ def peak_mib(windowed: bool) -> float:
 class Clock:
     """Wall and CPU time from the run's start (set-up done) to its end."""
 
+    #: reads no per-robot arrays (`swarmkit.renumbering`)
+    follows_robot_ids = True
+
     @hookimpl
     def swarmkit_run_start(self, run):
         self.wall, self.cpu = time.perf_counter(), time.process_time()

@@ -22,6 +22,8 @@ def _each(histories, fn) -> np.ndarray:
 class Mean(Aggregate):
     """Mean of the ancestors' fitness (thesis Alg. 8.1)."""
 
+    robot_rows = frozenset()
+
     name = "mean"
     Params = NoParams
 
@@ -31,6 +33,8 @@ class Mean(Aggregate):
 
 class Max(Aggregate):
     """Best fitness any ancestor had."""
+
+    robot_rows = frozenset()
 
     name = "max"
     Params = NoParams
@@ -59,6 +63,8 @@ def _check_decay(value):
 
 class RecencyWeighted(Aggregate):
     """Weighted mean; the entry k generations back weighs decay**k."""
+
+    robot_rows = frozenset()
 
     name = "recency-weighted"
     Params = RecencyParams

@@ -18,6 +18,8 @@ from swarmkit import Communication, Kernel, NoParams, at_least, hookimpl, param
 class RayContact(Communication):
     """Sender = ray owner, receiver = the robot its ray hits first."""
 
+    robot_rows = frozenset()
+
     name = "ray-contact"
     Params = NoParams
 
@@ -42,6 +44,8 @@ class DiscParams:
 
 class Disc(Communication):
     """Every ordered pair of robots closer than `radius`."""
+
+    robot_rows = frozenset()
 
     name = "disc"
     Params = DiscParams

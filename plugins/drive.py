@@ -43,6 +43,8 @@ class DifferentialDriveParams:
 class DifferentialDrive(Actuator):
     """Two outputs: translational and rotational speed."""
 
+    robot_rows = frozenset()
+
     name = "differential-drive"
     Params = DifferentialDriveParams
 

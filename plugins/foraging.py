@@ -33,6 +33,8 @@ class ItemCollectionParams:
 class ItemCollection(Task):
     """Fitness = items collected; one item per robot per footprint contact."""
 
+    robot_rows = frozenset()  # its per-robot arrays are scratch (transient)
+
     name = "item-collection"
     measure_meanings = {
         "items_collected": ("items collected since the previous sample", "items"),
@@ -344,6 +346,8 @@ class CollaborativeCollection(Task):
     none is possible), `reward_per_robot` (mean reward of a rewarded robot:
     0.5 for pairs) and `collected_colour_k` per colour.
     """
+
+    robot_rows = frozenset({"_rewards"})
 
     name = "collaborative-collection"
     measure_meanings = {

@@ -47,6 +47,8 @@ class LedParams:
 class LedColour(Actuator):
     """Sets the colour each robot displays (`robot_state["led"]`)."""
 
+    robot_rows = frozenset()  # the colours are world.robot_state's
+
     name = "led-colour"
     Params = LedParams
 

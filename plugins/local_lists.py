@@ -76,6 +76,9 @@ def _slots(n: int, slots: int | None) -> int:
 class LocalLists:
     """Every robot's local population, refreshed in bulk (design.md)."""
 
+    #: holds robot indices (`swarmkit.renumbering`)
+    robot_values = frozenset({"sender"})
+
     def __init__(self, n: int, capacity: int, slots: int | None = None):
         k = _slots(n, slots)
         self.sender = np.full((n, k), -1, np.int64)
@@ -375,6 +378,26 @@ class LocalLists:
         self.fitness[:, :w] = fitness[:, :w]
         self.fill[...] = fill
         self.overflow = overflow
+
+    def renumber_robots(self, renumbering) -> None:
+        """Each robot's list to its new slot (`swarmkit.renumbering`), and
+        every sender to its new number."""
+        self.flush()
+        renumbering.rows(self.sender, self.gid, self.fitness, self.fill,
+                         self.count, self.aside, self._pending)  # fmt: skip
+        renumbering.values(self.sender)
+        # most per-robot dicts are empty: only the others move, each to its
+        # robot's new slot (senders renamed), the slots they leave emptied
+        rank = renumbering.rank
+        for lists, rename in ((self.extra, False), (self.overflow, True)):
+            sizes = np.fromiter(map(len, lists), np.int64, len(lists))
+            held = [(r, lists[r]) for r in np.flatnonzero(sizes).tolist()]
+            for r, _ in held:
+                lists[r] = {}
+            for r, d in held:
+                if rename:
+                    d = {renumbering.index(s): v for s, v in d.items()}
+                lists[int(rank[r])] = d
 
     def clear_all(self) -> None:
         """Empty every list."""

@@ -171,6 +171,14 @@ class EmbodiedEvolution(Strategy):
     transient = frozenset({"_quiet", "_ended", "_log", "_ev", "_ev_fitness", "_bo",
                            "_bo_fitness", "_bo_genomes", "_bo_selections",
                            "_children"})  # fmt: skip
+    #: per robot: the phase and its deadline, the generation, the fitness
+    #: of this evaluation and the last, the genome and its id, the masks
+    #: (`broadcasting` is `active`); the local lists follow in
+    #: `renumber_robots`
+    robot_rows = frozenset(
+        {"phase", "deadline", "generation", "fitness", "last_fitness", "genomes",
+         "ids", "active", "broadcasting", "storing"}
+    )  # fmt: skip
     measure_meanings = {
         "selection_list_size": (
             "mean local-list size at the selections since the previous sample",
@@ -474,9 +482,16 @@ class EmbodiedEvolution(Strategy):
             parent_fitness=parent_fitness,
         )
 
+    def renumber_robots(self, renumbering) -> None:
+        """The per-robot arrays and every robot's local list."""
+        super().renumber_robots(renumbering)
+        self.lists.renumber_robots(renumbering)
+
     def _record_selections(self, rows: list[tuple]) -> None:
         if not rows:
             return
+        ids = self.run.world.robot_id  # the file numbers robots, not slots
+        rows = [(r[0], int(ids[r[1]]), *r[2:]) for r in rows]
         self._selected += len(rows)
         self._selected_sizes += sum(row[3] for row in rows)
         self._selected_two += sum(row[4] >= 2 for row in rows)

@@ -48,6 +48,8 @@ def reflect(w: np.ndarray, lo: float, hi: float) -> np.ndarray:
 class Gaussian(Variation):
     """Adds N(0, sigma^2) to every gene."""
 
+    robot_rows = frozenset()
+
     name = "gaussian"
     Params = GaussianParams
     live_params = frozenset({"sigma"})

@@ -197,6 +197,8 @@ class FixedTopologyParams:
 class FixedTopologyNetwork(Controller):
     """One random recurrent tanh structure shared by all; genomes are its weights."""
 
+    robot_rows = frozenset({"weights", "state", "_out"})
+
     name = "fixed-topology-network"
     Params = FixedTopologyParams
     transient = frozenset({"structure"})  # drawn once in setup, never changed

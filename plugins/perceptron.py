@@ -34,6 +34,8 @@ class PerceptronParams:
 class RecurrentPerceptron(Controller):
     """Single-layer tanh network whose previous outputs are extra inputs."""
 
+    robot_rows = frozenset({"weights", "_out", "_prev"})
+
     name = "recurrent-perceptron"
     Params = PerceptronParams
 

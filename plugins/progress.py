@@ -17,6 +17,10 @@ class Progress(Observer):
     the rate and ETA count from the first sample (after the kernels
     compile). `stream` and `live` choose where and how (tests set them)."""
 
+    robot_rows = frozenset()
+    #: reads no per-robot arrays (`swarmkit.renumbering`)
+    follows_robot_ids = True
+
     name = "progress"
     Params = NoParams
     transient = frozenset({"bar"})  # a display: rebuilt at every run start

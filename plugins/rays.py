@@ -31,6 +31,7 @@ class RayParams:
 
 
 class _RaySensor(Sensor):
+    robot_rows = frozenset()
     Params = RayParams
     #: the layers this sensor reports
     layers: tuple[int, ...] = ()
@@ -119,6 +120,8 @@ class ColourParams:
 class ItemColourRays(Sensor):
     """Per ray, the colour value 2k/K - 1 of the item it sees first (ch. 6)."""
 
+    robot_rows = frozenset()
+
     name = "item-colour-rays"
     Params = ColourParams
 
@@ -154,6 +157,8 @@ class ForagingInputs(Sensor):
     `recurrent-perceptron` with `bias = false` and `recurrent = false`:
     35 x 3 outputs = 105 weights.
     """
+
+    robot_rows = frozenset()
 
     name = "foraging-inputs"
     Params = ForagingInputsParams

@@ -73,6 +73,9 @@ class Recorder(Observer):
     """Records poses, genomes, fitness, per-robot states and items every K steps."""
 
     name = "recorder"
+    robot_rows = frozenset()
+    #: its frames come from `behaviour.capture`, in robot-id order
+    follows_robot_ids = True
     Params = RecordParams
     # the run file's handles: declared again by swarmkit_run_start on resume
     transient = frozenset({"_group", "_series", "_states"})

@@ -64,6 +64,8 @@ def tournament_size(pressure: float, n: int, rounding: str = "floor") -> int:
 class Tournament(Selection):
     """Tournament of size max(1, floor(theta * |l|)) without replacement."""
 
+    robot_rows = frozenset()
+
     name = "tournament"
     Params = TournamentParams
     live_params = frozenset({"pressure"})
@@ -115,6 +117,8 @@ def _tournament(fitness, m, rng, pressure, rounding):
 class Best(Selection):
     """The fittest entry; ties broken uniformly at random."""
 
+    robot_rows = frozenset()
+
     name = "best"
     Params = NoParams
 
@@ -155,6 +159,8 @@ def _best_pick(fitness, m, rng):
 
 class Random(Selection):
     """A uniformly random entry (fitness is ignored)."""
+
+    robot_rows = frozenset()
 
     name = "random"
     Params = NoParams
@@ -208,6 +214,8 @@ class Roulette(Selection):
     Negative fitness counts as 0; when no entry is positive the choice is
     uniform.
     """
+
+    robot_rows = frozenset()
 
     name = "roulette"
     Params = RouletteParams

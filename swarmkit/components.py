@@ -68,6 +68,22 @@ class Component:
     #: passes (to grow it, say): the engine asks for its kernel again
     #: before the next step's pass.
     kernel_epoch: int = 0
+    #: True for a component that treats robots differently by their index
+    #: (roles or groups by index range). On a large grid the world numbers
+    #: the robots it places in grid order (neighbours then sit near each
+    #: other in memory), so robot 0 starts in the grid's first row; a run
+    #: with a component that says True keeps the order the places were
+    #: drawn in instead.
+    robots_by_index: ClassVar[bool] = False
+    #: The attributes holding this component's per-robot state (arrays whose
+    #: first axis is the robot), which follow the robots when the engine
+    #: renumbers them in grid order (`swarmkit.renumbering`; on a large
+    #: grid). An empty set: no per-robot state. None (the default): not
+    #: declared, and a run with this component is never renumbered.
+    robot_rows: ClassVar[frozenset[str] | None] = None
+    #: attributes whose values are robot indices (-1: none), mapped to the
+    #: new numbers (a local list's senders, say)
+    robot_values: ClassVar[frozenset[str]] = frozenset()
 
     def __init__(self, params: Any, rng: np.random.Generator):
         self.params = params
@@ -110,6 +126,18 @@ class Component:
         from .state import default_restore
 
         default_restore(self, state, self.label())
+
+    def renumber_robots(self, renumbering) -> None:
+        """Move this component's per-robot state to the robots' new slots:
+        the attributes named in `robot_rows` row by row, and the robot
+        indices held in those named in `robot_values`
+        (`swarmkit.renumbering.Renumbering`). Called between steps. A
+        component with per-robot state elsewhere (in a helper object, in a
+        list or dict by robot) extends this."""
+        renumbering.rows(
+            *(getattr(self, n, None) for n in sorted(self.robot_rows or ()))
+        )
+        renumbering.values(*(getattr(self, n, None) for n in sorted(self.robot_values)))
 
     def evaluation_started(self, robots: np.ndarray, step: int) -> None:
         """The evaluations of `robots` began at `step` (of the genome each now

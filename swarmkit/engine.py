@@ -13,13 +13,17 @@ import time
 import zlib
 from collections.abc import Iterable
 
+import attrs
 import numpy as np
 
 from .components import StrategyEvents, batched, by_step
+from .feasibility import component_specs
 from .interrupts import InterruptState, deferred_signals
 from .kernels import ControlStep
 from .params import ComponentSpec
 from .plugins import register_observer
+from .renumbering import interval as renumber_interval
+from .renumbering import renumber
 from .scenario import Scenario
 from .schedule import Scheduler, evolve_path
 from .state import CheckpointError, check_tree, expand
@@ -108,6 +112,8 @@ class Run:
         setup = scenario.setup
         self.body = setup.robot.params
         self.n_robots = int(self.body.count)
+        #: robots sit in other slots than their ids (`swarmkit.renumbering`)
+        self._renumbered = False
         self._labels: dict[str, str] = {}
         #: every component built so far, by role ("task", "sensors[0]", ...)
         self.components: dict[str, object] = {}
@@ -178,6 +184,8 @@ class Run:
             actuator = self.build(spec, role)
             self._guard(role, actuator.setup, self.world)
             self.actuators.append(actuator)
+        if self._robots_by_index():
+            self.world.numbers_in_grid_order = False
         self._guard("world", self.world.reset)
         self.task = self.build(setup.task, "task")
         self._guard("task", self.task.setup, self.world)
@@ -231,6 +239,14 @@ class Run:
         self._control = self._guard("control", ControlStep, self.world,
             self.sensors, self.controller, self.actuators, self._inputs,
             self._views, self._out_slices, n_outputs)  # fmt: skip
+
+    def _robots_by_index(self) -> bool:
+        """Whether a component of the scenario treats robots by index."""
+        registry = self.scenario.registry
+        return any(
+            registry.get(spec.kind, spec.type).cls.robots_by_index
+            for _, spec in component_specs(self.scenario.setup)
+        )
 
     def _check_checkpointable(self, role: str) -> None:
         try:
@@ -287,6 +303,8 @@ class Run:
                 self._schedule_applied[key] = [i, j, k]
         for role, component in self.components.items():
             self._guard(role, component.restore_state, saved[role])
+        ids = self.world.robot_id
+        self._renumbered = not np.array_equal(ids, np.arange(len(ids)))
         self.step = int(engine["step"])
         self.genome_counter[0] = int(engine["next_id"])
         self.genomes_born = int(engine["genomes_born"])
@@ -402,12 +420,20 @@ class Run:
         )
 
     def _emit(self, events: StrategyEvents) -> None:
+        # observers see robot ids, components slots (swarmkit.renumbering)
+        ids = self.world.robot_id if self._renumbered else None
         if events.births is not None and len(events.births.ids):
             self.genomes_born += len(events.births.ids)
-            self.pm.hook.swarmkit_births(run=self, births=events.births)
+            births = events.births
+            if ids is not None:
+                births = attrs.evolve(births, robots=ids[births.robots])
+            self.pm.hook.swarmkit_births(run=self, births=births)
         ended = events.evaluations
         if ended is not None and len(ended.robots):
-            self.pm.hook.swarmkit_evaluations(run=self, evaluations=ended)
+            seen = ended
+            if ids is not None:
+                seen = attrs.evolve(ended, robots=ids[ended.robots])
+            self.pm.hook.swarmkit_evaluations(run=self, evaluations=seen)
         if not self._listeners:
             return
         started = events.started
@@ -480,6 +506,14 @@ class Run:
         next_checkpoint = (self.step // every + 1) * every if every else self.steps
         periodic = self._periodic
         next_call = min((e[0] for e in periodic), default=float("inf"))
+        # robots renumbered in grid order (a large grid), after a step's
+        # observers and before its checkpoint, so a resumed run has them
+        renumber_every = renumber_interval(self)
+        next_renumber = (
+            (self.step // renumber_every + 1) * renumber_every
+            if renumber_every
+            else float("inf")
+        )
         sample_every = self.sample_every
         # quiet steps run many per call (swarmkit.steps); a step on which
         # the engine acts (sample, change, call, checkpoint) ends a call
@@ -512,7 +546,8 @@ class Run:
                 if t + 1 == sample_at:
                     sampled = active.copy()
                 if fused is not None and fused.ready:
-                    stop = min(sample_at, next_checkpoint, next_change, next_call)
+                    stop = min(sample_at, next_checkpoint, next_change, next_call,
+                               next_renumber)  # fmt: skip
                     k = min(int(stop) - t, per_call)
                     role = "fused"
                     # a sampled step runs alone: a kernel may change `active`
@@ -579,6 +614,13 @@ class Run:
                     role = "observers"
                     self._call_periodic()
                     next_call = min(e[0] for e in periodic)
+                if t >= next_renumber:
+                    role = "renumbering"
+                    if renumber(self):
+                        self._renumbered = True
+                        if fused is not None:
+                            fused.refresh()
+                    next_renumber += renumber_every
                 if t >= next_checkpoint and t < self.steps:
                     role = "observers"
                     self.wall_time = time.perf_counter() - t0

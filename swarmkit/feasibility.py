@@ -53,7 +53,7 @@ def memory_estimate(setup, registry) -> tuple[int, dict[str, int]]:
     n = int(body.count)
     items = getattr(getattr(setup.world.params, "items", None), "count", 0)
     parts = {"world arrays": world_bytes(n, int(body.rays), int(items))}
-    for role, spec in _specs(setup):
+    for role, spec in component_specs(setup):
         cls = registry.get(spec.kind, spec.type).cls
         est = int(cls.memory_estimate(spec.params, n) or 0)
         if est:
@@ -61,7 +61,7 @@ def memory_estimate(setup, registry) -> tuple[int, dict[str, int]]:
     return sum(parts.values()), parts
 
 
-def _specs(setup):
+def component_specs(setup):
     from .params import ComponentSpec
 
     def walk(role, value):

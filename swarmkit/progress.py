@@ -55,6 +55,9 @@ class Reporter:
     numbers and writes nothing, so the run file is the same without it.
     """
 
+    #: reads no per-robot arrays (`swarmkit.renumbering`)
+    follows_robot_ids = True
+
     def __init__(self, report: Callable[[int, int, float], None], interval=0.5):
         self.report = report
         self.interval = interval

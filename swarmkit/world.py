@@ -116,6 +116,10 @@ class World(Component):
 
     kind = "world"
     max_placement_tries = 1000
+    #: on a large grid, robots and items get the places drawn for them in
+    #: the grid's order (`reset`); the engine turns it off for a run with a
+    #: component whose `robots_by_index` is True
+    numbers_in_grid_order = True
     #: the move and placement kernels' arguments (built at reset from
     #: arrays only ever updated in place) and the ray cast's per-step
     #: counts: rebuilt, not saved
@@ -238,6 +242,11 @@ class World(Component):
         #: read (e.g. "led", the colour index each robot displays)
         self.robot_state: dict[str, np.ndarray] = {}
         self._all = np.ones(n_robots, bool)
+        #: the robot in each slot (its number in the run file and in what
+        #: observers see) and each robot's slot: the same until the engine
+        #: renumbers the robots (`swarmkit.renumbering`)
+        self.robot_id = np.arange(n_robots, dtype=np.int64)
+        self.robot_slot = np.arange(n_robots, dtype=np.int64)
 
     def reset(self) -> None:
         """Build the grid and wall index, place robots then items."""
@@ -344,8 +353,13 @@ class World(Component):
         self.heading[:] = self.rng.uniform(-math.pi, math.pi, self.n)
         self._place_robots()
         self._robots_grid()
+        large = geo.lists_pay(self._gx * self._gy) and self.numbers_in_grid_order
+        if large:
+            self._number_robots_in_grid_order()
         self._place_items()
         self._items_grid()
+        if large:
+            self._number_items_in_grid_order()
 
     # -- placement ----------------------------------------------------------
     placement_batch = 16
@@ -396,6 +410,38 @@ class World(Component):
             self.pos[i] = p
             geo.link(self.pos, i, *robots, *self._grid_args())
         self._robot_lists = robots  # for the items placed next
+
+    def _number_robots_in_grid_order(self) -> None:
+        """Give the placed positions to the robots in the grid's order.
+
+        On a large grid, robots numbered at random are scattered over
+        memory far larger than the cache, and each one's neighbours are
+        read from far away; numbered along the grid, neighbours sit in
+        nearby rows. The robots are alike at this point (headings and
+        genomes are drawn independently of places), so this only chooses
+        which robot gets which of the places drawn.
+        """
+        order = self._r_order.astype(np.int64)
+        self.pos[:] = self.pos[order]
+        self._robots_grid()
+        robots = self._robot_lists
+        robots[0][:] = -1
+        for i in range(self.n):
+            geo.link(self.pos, i, *robots, *self._grid_args())
+
+    def _number_items_in_grid_order(self) -> None:
+        """Likewise the items of each colour (colour c is items c, c + C,
+        ...: each colour's places go to its items in grid order), when every
+        item was placed."""
+        if not self.item_active.all():
+            return  # an item not placed is tried again by index
+        cells = self._i_cells.astype(np.int64)
+        for c in range(self.item_colours):
+            mine = np.arange(c, len(self.item_pos), self.item_colours)
+            self.item_pos[mine] = self.item_pos[
+                mine[np.argsort(cells[mine], kind="stable")]
+            ]
+        self._items_grid()
 
     def _place_items(self) -> None:
         items = self._cell_lists(len(self.item_pos))
@@ -468,6 +514,47 @@ class World(Component):
                 items, q, t, draws, 0, n_batches, batch, placed, n_placed,
                 *self._place_tail, slack,
             )  # fmt: skip
+
+    # -- renumbering (swarmkit.renumbering) ---------------------------------
+    robot_rows = frozenset(
+        {"pos", "heading", "command_speed", "command_turn", "speed", "collided",
+         "on_item", "ray_first_dist", "ray_first_layer", "ray_first_hit",
+         "robot_id", "_near", "_near_d2", "_trig"}
+    )  # fmt: skip
+
+    @property
+    def large_grid(self) -> bool:
+        """Whether the grid is too large for the cache (`geometry.lists_pay`):
+        the cast keeps near lists and robots are numbered in grid order."""
+        return geo.lists_pay(self._gx * self._gy)
+
+    def grid_order(self) -> np.ndarray:
+        """The robots' slots in the order of the grid's cells (index order
+        within a cell), from their current positions."""
+        self._robots_grid()
+        return self._r_order.astype(np.int64)
+
+    def in_id_order(self, values: np.ndarray) -> np.ndarray:
+        """Per-robot `values` (first axis = slot) with robot r in row r."""
+        values = np.asarray(values)
+        if len(values) != self.n or np.array_equal(self.robot_slot, np.arange(self.n)):
+            return values
+        return values[self.robot_slot]
+
+    def renumber_robots(self, renumbering) -> None:
+        """The robot arrays, `robot_state`, the robots hit by rays and the
+        ids follow the new slots; the grid is rebuilt and the near lists
+        (robot indices) wait for the next cast."""
+        super().renumber_robots(renumbering)
+        renumbering.rows(*self.robot_state.values())
+        if self.ray_dist.shape[1]:  # (3, N, R): robots on the middle axis
+            renumbering.rows(self.ray_dist.swapaxes(0, 1), self.ray_hit.swapaxes(0, 1))
+            renumbering.values(self.ray_hit[1])
+        robots = self.ray_first_layer == 1
+        self.ray_first_hit[robots] = renumbering.rank[self.ray_first_hit[robots]]
+        self.robot_slot[self.robot_id] = np.arange(self.n)
+        self._near_fresh[0] = False
+        self._robots_grid()
 
     # -- per-step queries --------------------------------------------------
     def _grid_args(self):

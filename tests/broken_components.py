@@ -13,6 +13,7 @@ from swarmkit_plugins.aggregate import Mean
 from swarmkit_plugins.arena import RectangularArena
 from swarmkit_plugins.communication import Disc
 from swarmkit_plugins.drive import DifferentialDrive
+from swarmkit_plugins.foraging import ItemCollection
 from swarmkit_plugins.markers import Timestamps
 from swarmkit_plugins.medea import TwoPhaseMedea
 from swarmkit_plugins.mutation import Gaussian
@@ -250,6 +251,24 @@ class ReadsThePreviousRobot(ObstacleRays):
         _read_in_order(len(out), out, self.kernel(world).args)
 
 
+class ForgetsItsRobots(ItemCollection):
+    """Counts each robot's rewards in an array it leaves out of
+    `robot_rows`: the counts stay in their slots when robots are renumbered."""
+
+    name = "forgets-its-robots"
+    robot_rows = frozenset()
+
+    def setup(self, world):
+        super().setup(world)
+        self.tally = np.zeros(world.n)
+
+    def step(self, world, active):
+        rewards = super().step(world, active)
+        self.tally += rewards + 1.0  # + 1: every robot's count differs
+        self.tally[0] += 0.5
+        return rewards
+
+
 #: components whose kernel depends on the order robots are visited in
 ORDER_DEPENDENT = {"sensor": "reads-the-previous-robot"}
 
@@ -264,6 +283,7 @@ BROKEN = [
     KernelDisagrees, KernelHalves, KernelForgetsTurning, ReadsThePreviousRobot,
     LeavesNaN, Overshoot, Loud, Impure, InPlace, Generous, SharedIds,
     Forgetful, TooSmall, OddBody, Backwards, ZeroForNothing, TalksToItself,
+    ForgetsItsRobots,
 ]  # fmt: skip
 
 

@@ -169,6 +169,11 @@ def test_the_check_fails_a_kernel_whose_results_depend_on_the_robots_order(kind)
         CHECKS[kind](broken.ORDER_DEPENDENT[kind], plugins=[broken.Plugin()])
 
 
+def test_the_check_fails_per_robot_state_left_behind_by_a_renumbering():
+    with pytest.raises(AssertionError, match="tally did not follow the robots"):
+        CHECKS["task"]("forgets-its-robots", plugins=[broken.Plugin()])
+
+
 def test_components_that_need_another_assembly_find_one_in_the_shipped_ones():
     needy = [b for b in BUILT_INS if not _fits_the_small_scenario(*b)]
     assert ("task", "collaborative-collection") in needy  # needs coloured items

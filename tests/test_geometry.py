@@ -974,3 +974,56 @@ def test_uniforms_drawn_ahead_in_several_blocks_are_one_block_at_a_time(
             assert np.array_equal(ahead.item_pos, one.item_pos)
             assert np.array_equal(ahead.item_active, one.item_active)
         assert ahead._u_end[0] > uniforms and one._u_end[0] == uniforms
+
+
+def _placed(monkeypatch, numbered: bool, by_index: bool = False):
+    from swarmkit import World, testing
+    from swarmkit_plugins.foraging import ItemCollection
+
+    monkeypatch.setattr(geo, "LARGE_GRID_CELLS", 0)  # this small grid is large
+    monkeypatch.setattr(World, "numbers_in_grid_order", numbered)
+    monkeypatch.setattr(ItemCollection, "robots_by_index", by_index)
+    data = testing.small_scenario(
+        robot__count=40, world__items__count=60, world__width=400, world__height=400
+    )
+    data["world"]["items"]["colours"] = 3
+    return testing.build_run(data).world
+
+
+def _cells(world, points):
+    g = world._grid_args()
+    return np.array([(lambda cx, cy: cy * world._gx + cx)(*geo._cell(x, y, *g))
+                     for x, y in points])  # fmt: skip
+
+
+def test_a_large_grid_numbers_robots_and_items_in_grid_order(monkeypatch):
+    """On a large grid the places drawn go to the robots in grid order, and
+    to each colour's items in grid order; the places, headings and colours
+    are those drawn without the numbering."""
+    drawn = _placed(monkeypatch, numbered=False)
+    world = _placed(monkeypatch, numbered=True)
+    assert np.all(np.diff(_cells(world, world.pos)) >= 0)
+    assert not np.all(np.diff(_cells(drawn, drawn.pos)) >= 0)
+    assert np.array_equal(np.unique(world.pos, axis=0), np.unique(drawn.pos, axis=0))
+    assert np.array_equal(world.heading, drawn.heading)
+    assert np.array_equal(world.item_colour, drawn.item_colour)
+    for c in range(3):
+        mine = world.item_colour == c
+        assert np.all(np.diff(_cells(world, world.item_pos[mine])) >= 0)
+        assert np.array_equal(
+            np.unique(world.item_pos[mine], axis=0),
+            np.unique(drawn.item_pos[mine], axis=0),
+        )
+    # the grids were rebuilt for the new numbering
+    assert np.array_equal(world._r_order, np.arange(world.n))
+    assert np.array_equal(world._r_cells, _cells(world, world.pos))
+
+
+def test_a_component_that_treats_robots_by_index_keeps_the_drawn_order(
+    monkeypatch,
+):
+    drawn = _placed(monkeypatch, numbered=False)
+    world = _placed(monkeypatch, numbered=True, by_index=True)
+    assert not world.numbers_in_grid_order
+    assert np.array_equal(world.pos, drawn.pos)
+    assert np.array_equal(world.item_pos, drawn.item_pos)

@@ -390,6 +390,8 @@ def test_near_lists_and_grid_order_write_the_same_run_file(
     data["scenario"]["sample_every"] = 100
     small = testing.datasets(testing.run_small(data, tmp_path / "s.h5").path)
     monkeypatch.setattr(geometry, "LARGE_GRID_CELLS", 0)
+    # robots numbered in grid order get other places: not what is compared
+    monkeypatch.setattr(swarmkit.World, "numbers_in_grid_order", False)
     run = testing.build_run(data)
     assert run.world._near_ids.shape[1] == geometry.NEAR_COLUMNS
     large = testing.datasets(testing.run_small(data, tmp_path / "l.h5").path)

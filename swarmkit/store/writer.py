@@ -49,6 +49,9 @@ class RunWriter:
     #: and reads each row's step from the records (`Births.steps`): one
     #: event per fused call does (`Run.batch_events`)
     accepts_event_batches = True
+    #: it reads robots from events, which carry robot ids, and the final
+    #: genomes in robot-id order (`swarmkit.renumbering`)
+    follows_robot_ids = True
 
     def __init__(self, path: str | Path, flush_seconds: float = 2.0, *, lock=None):
         self.files = RunFiles.of(path)
@@ -223,6 +226,7 @@ class RunWriter:
                     f["summary"].attrs[key] = value
                 final = getattr(getattr(run, "strategy", None), "genome_ids", None)
                 if final is not None:
+                    final = run.world.in_id_order(final)  # robot r in row r
                     ds = f["lineage"].create_dataset(
                         "final", data=np.asarray(final, np.int64)
                     )

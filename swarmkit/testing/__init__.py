@@ -15,6 +15,9 @@
   determinism and its checkpoint (see `swarmkit.testing.conformance`),
   raising AssertionError with a reason;
 - `datasets(path)`: every dataset of a run file, to compare two runs;
+- `check_renumbering(run)`: renumber a run's robots in a random order and
+  assert every component's per-robot state followed (`robot_rows`,
+  `robot_values`, `renumber_robots`; see `swarmkit.renumbering`);
 - `check_resume(scenario, folder)`: stop a run part-way (as Ctrl-C would),
   resume it, and assert the file equals an uninterrupted run's — every
   component's `checkpoint_state()` / `restore_state()` at work.
@@ -43,6 +46,7 @@ from .conformance import (
     check_variation,
     check_world,
 )
+from .renumbering import check_renumbering
 from .resume import check_resume
 from .scenarios import (
     SMALL,
@@ -67,6 +71,7 @@ __all__ = [
     "check_controller",
     "check_marker",
     "check_observer",
+    "check_renumbering",
     "check_resume",
     "check_selection",
     "check_sensor",

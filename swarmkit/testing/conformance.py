@@ -16,7 +16,9 @@ needs coloured items) and checks, raising AssertionError with the reason:
 - purity and determinism: two runs from the same seed write the same run
   file (a component drawing from anything but its own generator fails);
 - its run state: a run stopped part-way and resumed from its checkpoint
-  writes the same file as one that was not (`check_resume`).
+  writes the same file as one that was not (`check_resume`);
+- when it declares its per-robot state (`robot_rows`), that state follows
+  its robots when they are renumbered (`check_renumbering`).
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from ..kernels import Stage, compose
 from ..params import build_params
 from ..runner import execute_at
 from ..scenario import load_scenario
+from .renumbering import check_renumbering
 from .resume import check_resume
 from .scenarios import (
     build_run,
@@ -131,6 +134,31 @@ def _check_runs(kind, name, data, reg) -> None:
         one = copy.deepcopy(data)
         one["robot"]["count"] = 1
         execute_at(load_scenario(one, registry=reg), folder / "one.h5")
+    _check_renumbering(kind, name, data, reg)
+
+
+#: robots of the renumbering check: a count no other axis of the small
+#: scenarios has (8 rays, 12 items), so that rows per robot are told apart
+RENUMBERED_ROBOTS = 11
+
+
+def _check_renumbering(kind, name, data, reg) -> None:
+    """A component that declares its per-robot state (`robot_rows`) moves
+    it with its robots, checked after the run's steps."""
+    from ..engine import Run
+
+    if reg.get(kind, name).cls.robot_rows is None:
+        return
+    data = copy.deepcopy(data)
+    data["robot"]["count"] = RENUMBERED_ROBOTS
+    run = Run(load_scenario(data, registry=reg))
+    run.execute()
+    if any(type(c).robot_rows is None for c in run.components.values()):
+        return  # another component of the scenario does not take part
+    try:
+        check_renumbering(run)
+    except AssertionError as exc:
+        raise AssertionError(f"{kind} {name}: {exc}") from None
 
 
 def _built(components, cls):

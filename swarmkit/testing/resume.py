@@ -17,6 +17,9 @@ from .scenarios import datasets
 class _StopAt:
     """Asks the run to stop (like Ctrl-C) at the first sample at or after `step`."""
 
+    #: reads no per-robot arrays (`swarmkit.renumbering`)
+    follows_robot_ids = True
+
     def __init__(self, step: int):
         self.step = step
 

@@ -25,6 +25,9 @@ TICK_STEPS = 5
 class LiveFeed:
     """Shares a run's newest frame with the viewer's server thread."""
 
+    #: its frames come from `behaviour.capture`, in robot-id order
+    follows_robot_ids = True
+
     def __init__(self, rate: float = 25.0):
         self.interval = 1.0 / rate
         self._lock = threading.Lock()

@@ -34,6 +34,7 @@ class RankSelection(Selection):
 
     name = "rank"
     Params = RankParams
+    robot_rows = frozenset()
 
     def probabilities(self, n: int) -> np.ndarray:
         """Probability of each rank, 0 = worst, for a list of n entries."""
@@ -72,6 +73,8 @@ class LightSensor(Sensor):
 
     name = "light"
     Params = LightParams
+    # no per-robot state: a large swarm's robots may be renumbered
+    robot_rows = frozenset()
 
     def setup(self, world) -> None:
         self.width = 3 if self.params.bearing else 1
