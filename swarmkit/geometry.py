@@ -339,7 +339,9 @@ def wall_cells(segments, x0, y0, cs, gx, gy, margin):
         iy = _centre_range(min(seg[1], seg[3]), max(seg[1], seg[3]), reach, y0, cs, gy)
         mx, my = np.meshgrid(ix, iy)  # row-major: cell = iy * gx + ix ascending
         centres = np.c_[x0 + (mx.ravel() + 0.5) * cs, y0 + (my.ravel() + 0.5) * cs]
-        near = point_segment_distance(centres, seg) <= reach
+        # a point at a cell's corner is exactly half a diagonal from its
+        # centre: the slack keeps rounding from leaving its segment out
+        near = point_segment_distance(centres, seg) <= reach * (1 + 1e-12) + 1e-12
         cells.append((my.ravel() * gx + mx.ravel())[near])
         walls.append(np.full(int(near.sum()), s, np.int64))
     cells, walls = np.concatenate(cells), np.concatenate(walls)
