@@ -490,8 +490,6 @@ class EmbodiedEvolution(Strategy):
     def _record_selections(self, rows: list[tuple]) -> None:
         if not rows:
             return
-        ids = self.run.world.robot_id  # the file numbers robots, not slots
-        rows = [(r[0], int(ids[r[1]]), *r[2:]) for r in rows]
         self._selected += len(rows)
         self._selected_sizes += sum(row[3] for row in rows)
         self._selected_two += sum(row[4] >= 2 for row in rows)
@@ -501,7 +499,13 @@ class EmbodiedEvolution(Strategy):
                 "selections", np.int64, (len(SELECTION_COLUMNS),),
                 meaning=_SELECTION_MEANING,
                 unit="step, index, generation, genomes, entries",
-            ).append(np.array(rows, np.int64))  # fmt: skip
+            ).append(self._by_robot_id(np.array(rows, np.int64)))  # fmt: skip
+
+    def _by_robot_id(self, rows: np.ndarray) -> np.ndarray:
+        """Selection rows with each robot's id, not its slot: the file numbers
+        robots as placed (`swarmkit.renumbering`)."""
+        rows[:, 1] = self.run.world.robot_id[rows[:, 1]]
+        return rows
 
     def sample(self) -> dict[str, float]:
         """The local-list size at the selections since the last sample."""

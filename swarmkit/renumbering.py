@@ -28,10 +28,10 @@ import os
 import numba
 import numpy as np
 
-#: steps between renumberings: at N = 100,000 one costs about 50 ms, a
-#: step 30-40 ms, and the order it makes loses a third of what it saves
-#: the ray cast in about 1,000 steps (docs/benchmarks.md)
-EVERY = 100
+#: steps between renumberings: at N = 100,000 one costs 60-100 ms, a step
+#: 30-40 ms, and the order it makes loses a third of what it saves the ray
+#: cast in about 1,000 steps (docs/benchmarks.md)
+EVERY = 200
 #: the hooks through which observers see a run as it goes
 RUN_HOOKS = (
     "swarmkit_run_start",
@@ -100,7 +100,7 @@ class Renumbering:
             self._scratch = np.empty(a.nbytes // 8 + 1, np.uint64)
         out = self._scratch.view(np.uint8)[: a.nbytes].view(word).reshape(rows.shape)
         _gather(rows, self.order, out)
-        rows[...] = out
+        _copy(out, rows)
 
     def values(self, *arrays: np.ndarray | None) -> None:
         """Map each robot index held in the arrays (>= 0) to its new slot."""
@@ -120,6 +120,12 @@ class Renumbering:
 def _gather(rows, order, out):
     for s in numba.prange(rows.shape[0]):
         out[s, :] = rows[order[s], :]
+
+
+@numba.njit(cache=True, parallel=True)
+def _copy(source, target):
+    for s in numba.prange(source.shape[0]):
+        target[s, :] = source[s, :]
 
 
 def _key(a: np.ndarray) -> tuple:
