@@ -31,7 +31,12 @@ Quiet steps run several per compiled call, as in a thesis-length run
 benchmark sets SWARMKIT_FUSED_STEPS=1 unless it is set already; the warm-up
 then compiles the fused steps too). From N = 30,000 (on a large grid) the
 ray cast runs on numba's threads, one per core; each row ends with
-`threads=T`, and NUMBA_NUM_THREADS=1 measures one core.
+`threads=T`, and NUMBA_NUM_THREADS=1 measures one core. On a large grid
+(from about 3,000 robots) the robots are numbered in grid order at set-up
+and renumbered every 200 steps (`swarmkit.renumbering`); a timed run of
+the default robot-steps is 20 steps at N = 100,000, so
+`--robot-steps 100000000` (1,000 steps) measures a longer run, with its
+renumberings.
 """
 
 from __future__ import annotations

@@ -89,7 +89,7 @@ class Renumbering:
     def _move(self, a: np.ndarray) -> None:
         """`a[...] = a[order]`, for a contiguous array through a scratch
         buffer reused for every array (at N = 100,000 the per-robot arrays
-        are about 170 MB: fresh copies doubled the time and the peak)."""
+        are about 170 MB, and a fresh copy of each took longer)."""
         if not a.flags.c_contiguous or a.nbytes == 0:
             a[...] = a[self.order]
             return

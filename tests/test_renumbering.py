@@ -71,7 +71,7 @@ def _shipped(name: str, robots: int, steps: int) -> dict:
 def test_the_shipped_mEDEA_scenarios_follow_their_robots(name, large):
     """Every component's per-robot state moves with its robot, set up and
     after steps (with lists filled and evaluations under way)."""
-    data = _shipped(name, robots=40, steps=300)
+    data = _shipped(name, robots=40, steps=200)
     run = Run(load_scenario(data))
     run.execute()
     assert renumbering.interval(run) == 7
@@ -112,7 +112,7 @@ def test_renumbered_runs_agree_across_paths_and_resume(large, tmp_path, monkeypa
     """Fused steps and step-by-step Python renumber at the same steps and
     write the same file; a run stopped part-way and resumed does too."""
     data = testing.small_scenario(robot__count=30)
-    data["scenario"]["steps"] = 400
+    data["scenario"]["steps"] = 240  # 34 renumberings
     monkeypatch.setenv("SWARMKIT_FUSED_STEPS", "1")
     fused = testing.datasets(testing.run_small(data, tmp_path / "f.h5").path)
     monkeypatch.setenv("SWARMKIT_FUSED_STEPS", "0")

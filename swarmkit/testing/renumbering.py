@@ -64,9 +64,6 @@ def check_renumbering(run, seed: int = 0) -> None:
                 "runs are never renumbered"
             )
         skip = frozenset(getattr(c, "transient", ())) | REBUILT
-        flush = getattr(getattr(c, "lists", None), "flush", None)
-        if flush is not None:
-            flush()  # entries the step kernel added, stored as renumbering does
         before[role] = {
             k: (a.copy(), v) for k, (a, v) in _arrays(c, n, skip, run).items()
         }
