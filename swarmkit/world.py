@@ -143,6 +143,11 @@ class World(Component):
             "_remove_args",
             "_per_item",
             "_cast_walls",
+            # the wall index: built from the segments at set-up, never
+            # changed (8 MiB at N = 100,000, saved in every checkpoint until
+            # the seventeenth sitting)
+            "_w_start",
+            "_w_list",
         }
     )
 
