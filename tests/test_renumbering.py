@@ -47,14 +47,9 @@ def test_overlapping_views_and_wrong_shapes_are_refused():
 
 
 def _shipped(name: str, robots: int, steps: int) -> dict:
-    import tomllib
+    from tests.test_kernels import _shipped as shipped
 
-    from tests.test_kernels import SCENARIOS
-
-    data = tomllib.loads((SCENARIOS / f"{name}.toml").read_text())
-    data.pop("sweep", None)
-    data["robot"]["count"] = robots
-    data["scenario"]["steps"] = steps
+    data = shipped(name, steps, robots)
     data["record"] = {"every": 0}
     return data
 
