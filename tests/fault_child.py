@@ -1,4 +1,4 @@
-"""A run in a child process that faults on purpose (used by test_reliability).
+"""A run in a child process that faults on purpose (test_resume, test_reliability).
 
     python tests/fault_child.py SCENARIO OUT.h5 [--set KEY=VALUE ...]
         [--kill-at STEP] [--term-at STEP] [--fsize BYTES] [--no-space-check]

@@ -1,6 +1,7 @@
-"""Runs that survive faults: resume after SIGKILL equals a run never
-interrupted; SIGTERM and SIGHUP stop with a checkpoint; full disks; one
-writer per file; --overwrite never destroys a complete run early; stale runs.
+"""Runs that survive faults: SIGKILL at any wall-clock moment, SIGTERM and
+SIGHUP stop with a checkpoint; full disks; one writer per file;
+--overwrite never destroys a complete run early; stale runs. (A run
+killed at any step equals the run never interrupted: test_resume.py.)
 
 Faults happen in child processes (tests/fault_child.py and the CLI), for
 real: SIGKILL leaves nothing a chance to clean up."""
@@ -13,153 +14,17 @@ import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from conftest import default_signals
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
+from faults import ROOT, assert_same_datasets, child, cli
 
 import swarmkit
 from swarmkit.cli import main
 from swarmkit.locks import FileLock
 from swarmkit.store import RunFiles
 from swarmkit.testing import datasets
-
-ROOT = Path(__file__).resolve().parent.parent
-CHILD = [sys.executable, str(Path(__file__).with_name("fault_child.py"))]
-
-
-def short(path, steps, every, sample=50, *extra):
-    return (
-        ROOT / path,
-        steps,
-        [
-            f"scenario.steps={steps}",
-            f"scenario.sample_every={sample}",
-            f"scenario.checkpoint_every={every}",
-            *extra,
-        ],
-    )
-
-
-#: every shipped scenario, shortened, and the example plugin's scenario (a
-#: third-party sensor and selection, found through their entry point)
-SHORT = {
-    "quickstart": short("scenarios/quickstart.toml", 3000, 700),
-    "selection-pressure": short("scenarios/selection-pressure.toml", 4000, 900),
-    "collaborative-foraging": short("scenarios/collaborative-foraging.toml", 2400, 700),
-    "faea-regression": short(
-        "scenarios/faea-regression.toml",
-        45,
-        10,
-        1,
-        "task.samples=50",
-        "schedule.0.every=10",
-    ),  # fmt: skip
-    "faea-swarm-cyclic": short(
-        "scenarios/faea-swarm-cyclic.toml", 3000, 700, 50, "schedule.0.every=2"
-    ),
-    "odneat-collection": short("scenarios/odneat-collection.toml", 1500, 400),
-    "odneat-navigation": short("scenarios/odneat-navigation.toml", 1500, 400),
-    "example-plugin": short(
-        "examples/swarmkit-example-plugin/scenario.toml", 3000, 700
-    ),
-}
-
-
-def env_for(name: str) -> dict:
-    env = dict(os.environ)
-    if name == "example-plugin":  # its components come from the entry point
-        env.pop("SWARMKIT_DISABLE_PLUGIN_AUTOLOAD", None)
-    return env
-
-
-def child(name, out, *extra, timeout=300, env=None):
-    scenario, _, sets = SHORT[name]
-    args = [*CHILD, str(scenario), str(out)]
-    for s in sets:
-        args += ["--set", s]
-    args += [str(x) for x in extra]
-    return subprocess.run(
-        args,
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        env=env or env_for(name),
-        preexec_fn=default_signals,
-    )
-
-
-def assert_same_datasets(a: dict, b: dict) -> None:
-    assert a.keys() == b.keys()
-    for key in a:
-        x, y = np.asarray(a[key]), np.asarray(b[key])
-        nan = x.dtype.kind == "f"
-        assert x.shape == y.shape and np.array_equal(x, y, equal_nan=nan), key
-
-
-_REFERENCES: dict[tuple, dict] = {}
-
-
-def reference(name, seed, tmp_path_factory) -> dict:
-    """The datasets of the run never interrupted (computed once per seed)."""
-    if (name, seed) not in _REFERENCES:
-        out = tmp_path_factory.mktemp(f"ref-{name}") / "run.h5"
-        done = child(name, out, "--set", f"scenario.seed={seed}")
-        assert done.returncode == 0, done.stderr
-        _REFERENCES[name, seed] = datasets(out)
-    return _REFERENCES[name, seed]
-
-
-@pytest.mark.parametrize("name", [n for n in SHORT if n != "quickstart"])
-@settings(
-    max_examples=1,  # a kill moment per scenario (any moment: the next test)
-    deadline=None,
-    suppress_health_check=[HealthCheck.function_scoped_fixture],
-)
-@given(
-    kills=st.lists(st.floats(0.05, 0.95), min_size=1, max_size=2),
-    seed=st.sampled_from([1, 2, 3]),
-)
-def test_resume_after_sigkill_equals_an_uninterrupted_run(
-    name, kills, seed, tmp_path_factory
-):
-    ref = reference(name, seed, tmp_path_factory)
-    _, steps, _ = SHORT[name]
-    out = tmp_path_factory.mktemp(name) / "run.h5"
-    files = RunFiles.of(out)
-    seeded = ["--set", f"scenario.seed={seed}"]
-    for frac in kills:
-        killed = child(name, out, "--kill-at", int(frac * steps), *seeded)
-        assert killed.returncode == -signal.SIGKILL, killed.stderr
-        assert not files.final.exists()  # only a complete run gets the name
-    had_checkpoint = files.checkpoint.exists()
-    done = child(name, out, *seeded)
-    assert done.returncode == 0, done.stderr
-    assert "Traceback" not in done.stderr
-    if had_checkpoint:
-        assert "resuming" in done.stderr and "is gone" in done.stderr
-        run = swarmkit.load(out)
-        assert run.attrs["resumed_from"]
-    assert_same_datasets(ref, datasets(out))
-    assert not files.part.exists() and not files.checkpoint.exists()
-    assert not files.lock.exists()
-
-
-def cli(*args, timeout=300, **kw):
-    return subprocess.Popen(
-        [sys.executable, "-m", "swarmkit.cli", *map(str, args)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-        preexec_fn=default_signals,
-        **kw,
-    )
-
 
 QUICK = ROOT / "scenarios" / "quickstart.toml"
 LONG = ["--set", "scenario.checkpoint_every=1000", "--quiet"]
