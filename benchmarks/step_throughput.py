@@ -33,8 +33,9 @@ then compiles the fused steps too). From N = 30,000 (on a large grid) the
 ray cast runs on numba's threads, one per core; each row ends with
 `threads=T`, and NUMBA_NUM_THREADS=1 measures one core. On a large grid
 (from about 3,000 robots) the robots are numbered in grid order at set-up
-and renumbered every 200 steps (`swarmkit.renumbering`); a timed run of
-the default robot-steps is 20 steps at N = 100,000, so
+and renumbered every 200 steps (`swarmkit.renumbering`); a timed run is
+at least 200 steps (2×10⁷ robot-steps at N = 100,000, whose one
+renumbering would come after its last step, where none is made), so
 `--robot-steps 100000000` (1,000 steps) measures a longer run, with its
 renumberings.
 """

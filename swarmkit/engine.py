@@ -507,7 +507,8 @@ class Run:
         periodic = self._periodic
         next_call = min((e[0] for e in periodic), default=float("inf"))
         # robots renumbered in grid order (a large grid), after a step's
-        # observers and before its checkpoint, so a resumed run has them
+        # observers and before its checkpoint, so a resumed run has them;
+        # not after the last step (nothing follows it)
         renumber_every = renumber_interval(self)
         next_renumber = (
             (self.step // renumber_every + 1) * renumber_every
@@ -614,7 +615,7 @@ class Run:
                     role = "observers"
                     self._call_periodic()
                     next_call = min(e[0] for e in periodic)
-                if t >= next_renumber:
+                if t >= next_renumber and t < self.steps:  # as the checkpoint
                     role = "renumbering"
                     if renumber(self):
                         self._renumbered = True

@@ -169,3 +169,24 @@ def test_only_runs_whose_parts_all_follow_robot_ids_are_renumbered(large, monkey
     monkeypatch.setattr(ItemCollection, "robots_by_index", False)
     monkeypatch.setattr(geometry, "LARGE_GRID_CELLS", 1 << 40)  # a small grid
     assert renumbering.interval(testing.build_run(data)) == 0
+
+
+def test_renumbered_every_interval_but_not_after_the_last_step(large, monkeypatch):
+    """Nothing follows the last step (as with its checkpoint): a run of
+    three intervals renumbers after the first two."""
+    from swarmkit import engine
+
+    at = []
+
+    def counted(run):
+        at.append(run.step)
+        return renumbering.renumber(run)
+
+    monkeypatch.setattr(engine, "renumber", counted)
+    for fused in ("1", "0"):
+        monkeypatch.setenv("SWARMKIT_FUSED_STEPS", fused)
+        at.clear()
+        data = testing.small_scenario(robot__count=20)
+        data["scenario"]["steps"] = 21
+        Run(load_scenario(data)).execute()
+        assert at == [7, 14], fused
