@@ -10,13 +10,18 @@ energy navigation; N = 100, 400, 1000, the thesis density of 100 robots in
 Measures the real step (sensing, control, motion, collisions, collection,
 communication and the strategy) with the arena area and the item count
 scaled with N (the setup's own density, walls scaled along). Each size runs
-in its own process after a warm-up (numba compilation), and reports the
-median of `--repeats` timed runs, as wall-clock and as CPU-time rates (the
-machine is shared: CPU time is what the process itself used), and the
-process's peak resident memory:
+in its own process after a warm-up (numba compilation), the sizes taking
+their timed runs in turn, and reports the median of `--repeats` timed
+runs, as wall-clock and as CPU-time rates (the machine is shared: CPU
+time is what the process itself used), and the process's peak resident
+memory; then, for each size after the first, its time per robot-step
+against the first size's, round by round (runs that met the machine in
+the same state):
 
     python benchmarks/step_throughput.py
     robots=50 robot_steps_per_s=... peak_mib=... cpu_robot_steps_per_s=... setup=...
+    ...
+      paired robots=1000 against robots=50 time_per_robot_step_ratio=... rounds=...
 
 `--reference DIR` (the fused-step reference, e.g. ../shared/reference/
 fused-step; not part of the project) also runs the reference's one-thread
@@ -162,11 +167,19 @@ class Clock:
 
 
 def measure(
-    n: int, steps: int, repeats: int, setup: str, reference=None, stages=False
+    n: int,
+    steps: int,
+    repeats: int,
+    setup: str,
+    reference=None,
+    stages=False,
+    serve=False,
 ) -> None:
     """Time `repeats` runs of `steps` steps (after a warm-up) and print a
     line; with a reference folder, its run of the same length after each;
-    with `stages`, the time of each part of the compiled steps."""
+    with `stages`, the time of each part of the compiled steps. With
+    `serve`, each timed run waits for a line on stdin (`main` interleaves
+    the sizes' runs) and reports its times on a line of its own."""
     from swarmkit import kernels
     from swarmkit.engine import Run
     from swarmkit.scenario import load_scenario
@@ -178,6 +191,9 @@ def measure(
     parts: dict[str, int] = {}
     peak = 0.0
     for r in range(repeats + 1):
+        if serve and r:
+            print(READY, flush=True)
+            sys.stdin.readline()
         data["scenario"]["steps"] = steps if r else 50
         data["scenario"]["seed"] = r
         # swarmkit's own peak: the window opens after the reference's run
@@ -197,10 +213,15 @@ def measure(
         if r:  # r == 0 is the warm-up
             walls.append(wall)
             cpus.append(cpu)
+            if serve:
+                print(f"{TIMED} {n * steps / wall}", flush=True)
             if ref is not None:
                 w, c = ref.time(steps)
                 ref_walls.append(w)
                 ref_cpus.append(c)
+    if serve:
+        print(READY, flush=True)
+        sys.stdin.readline()  # the sizes' lines come out in order
     rate = n * steps / statistics.median(walls)
     cpu_rate = n * steps / statistics.median(cpus)
     print(
@@ -220,6 +241,65 @@ def measure(
             f"cpu_ratio={cpu_rate / ref_cpu:.2f}",
             flush=True,
         )
+
+
+#: what a worker of `interleaved` prints when it waits for its next run,
+#: and before the rate of each timed run (robot-steps per second, wall)
+READY, TIMED = "@ready", "@timed"
+
+
+def interleaved(sizes: list[int], worker_args: list[str], repeats: int) -> None:
+    """One process per size, their timed runs taken in turn (the first
+    size's first run, the second's first, ..., then the second runs), so
+    that each round of runs meets the machine in one state: on a shared
+    machine its speed drifts over minutes, more than between sizes. Then
+    each size's line, and for each size after the first the time per
+    robot-step against the first size's, round by round (`paired`)."""
+    workers = []
+    for n in sizes:  # set up one at a time: placement at N = 100,000 is long
+        w = subprocess.Popen(
+            [sys.executable, __file__, "--one", str(n), "--serve", *worker_args],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        _until_ready(w)
+        workers.append(w)
+    rates = [[] for _ in sizes]
+    for _ in range(repeats):
+        for k, w in enumerate(workers):
+            w.stdin.write("\n")
+            w.stdin.flush()
+            rates[k].append(_until_ready(w))
+    for w in workers:
+        w.stdin.write("\n")
+        w.stdin.flush()
+        for line in w.stdout:
+            print(line, end="", flush=True)
+        if w.wait():
+            sys.exit(w.returncode)
+    for k in range(1, len(sizes)):
+        ratios = [a / b for a, b in zip(rates[0], rates[k], strict=True)]
+        print(
+            f"  paired robots={sizes[k]} against robots={sizes[0]} "
+            f"time_per_robot_step_ratio={statistics.median(ratios):.2f} "
+            f"rounds={' '.join(f'{x:.2f}' for x in ratios)}",
+            flush=True,
+        )
+
+
+def _until_ready(worker) -> float | None:
+    """Pass the worker's lines through until it waits; the rate of the
+    timed run it reported on the way, if any."""
+    rate = None
+    for line in worker.stdout:
+        if line.startswith(READY):
+            return rate
+        if line.startswith(TIMED):
+            rate = float(line.split()[1])
+        else:
+            print(line, end="", flush=True)
+    sys.exit(worker.wait() or 1)  # it ended without waiting: it failed
 
 
 def print_stages(parts: dict[str, int], robot_steps: int, wall: float) -> None:
@@ -272,6 +352,7 @@ def parser() -> argparse.ArgumentParser:
         "counter reads per step)",
     )
     ap.add_argument("--one", type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--serve", action="store_true", help=argparse.SUPPRESS)
     return ap
 
 
@@ -291,28 +372,21 @@ def main() -> None:
     if args.one:
         steps = max(200, args.robot_steps // args.one)
         measure(args.one, steps, args.repeats, args.setup, args.reference,
-                args.stages)  # fmt: skip
+                args.stages, args.serve)  # fmt: skip
         return
-    for n in (
-        args.sizes or SIZES[args.setup]
-    ):  # one process per size, so peak memory is per size
-        subprocess.run(
-            [
-                sys.executable,
-                __file__,
-                "--one",
-                str(n),
-                "--robot-steps",
-                str(args.robot_steps),
-                "--repeats",
-                str(args.repeats),
-                "--setup",
-                args.setup,
-                *(["--reference", str(args.reference)] if args.reference else []),
-                *(["--stages"] if args.stages else []),
-            ],
-            check=True,
-        )
+    sizes = args.sizes or SIZES[args.setup]
+    worker_args = [
+        "--robot-steps",
+        str(args.robot_steps),
+        "--repeats",
+        str(args.repeats),
+        "--setup",
+        args.setup,
+        *(["--reference", str(args.reference)] if args.reference else []),
+        *(["--stages"] if args.stages else []),
+    ]
+    # one process per size, so peak memory is per size
+    interleaved(sizes, worker_args, args.repeats)
 
 
 if __name__ == "__main__":
