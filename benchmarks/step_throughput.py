@@ -256,28 +256,33 @@ def interleaved(sizes: list[int], worker_args: list[str], repeats: int) -> None:
     each size's line, and for each size after the first the time per
     robot-step against the first size's, round by round (`paired`)."""
     workers = []
-    for n in sizes:  # set up one at a time: placement at N = 100,000 is long
-        w = subprocess.Popen(
-            [sys.executable, __file__, "--one", str(n), "--serve", *worker_args],
-            stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE,
-            text=True,
-        )
-        _until_ready(w)
-        workers.append(w)
-    rates = [[] for _ in sizes]
-    for _ in range(repeats):
-        for k, w in enumerate(workers):
+    try:
+        for n in sizes:  # set up one at a time: placement at N = 100,000 is long
+            w = subprocess.Popen(
+                [sys.executable, __file__, "--one", str(n), "--serve", *worker_args],
+                stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE,
+                text=True,
+            )
+            _until_ready(w)
+            workers.append(w)
+        rates = [[] for _ in sizes]
+        for _ in range(repeats):
+            for k, w in enumerate(workers):
+                w.stdin.write("\n")
+                w.stdin.flush()
+                rates[k].append(_until_ready(w))
+        for w in workers:
             w.stdin.write("\n")
             w.stdin.flush()
-            rates[k].append(_until_ready(w))
-    for w in workers:
-        w.stdin.write("\n")
-        w.stdin.flush()
-        for line in w.stdout:
-            print(line, end="", flush=True)
-        if w.wait():
-            sys.exit(w.returncode)
+            for line in w.stdout:
+                print(line, end="", flush=True)
+            if w.wait():
+                sys.exit(w.returncode)
+    finally:  # a worker that failed ends the others too
+        for w in workers:
+            if w.poll() is None:
+                w.kill()
     for k in range(1, len(sizes)):
         ratios = [a / b for a, b in zip(rates[0], rates[k], strict=True)]
         print(
@@ -328,11 +333,19 @@ def print_stages(parts: dict[str, int], robot_steps: int, wall: float) -> None:
     )
 
 
+def robots(text: str) -> int:
+    """A swarm size of the command line: a whole number of robots, at least 1."""
+    n = int(text)
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"a swarm has at least 1 robot, not {n}")
+    return n
+
+
 def parser() -> argparse.ArgumentParser:
     """The command line (the docs' commands are checked against it)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--setup", choices=list(SETUPS), default="selection-pressure")
-    ap.add_argument("--sizes", type=int, nargs="+")
+    ap.add_argument("--sizes", type=robots, nargs="+")
     ap.add_argument(
         "--robot-steps",
         type=int,
@@ -369,7 +382,7 @@ def main() -> None:
         except SwarmkitError as exc:
             sys.exit(f"error: {exc}")
         os.environ[STAGE_CLOCK_VARIABLE] = "1"
-    if args.one:
+    if args.one is not None:
         steps = max(200, args.robot_steps // args.one)
         measure(args.one, steps, args.repeats, args.setup, args.reference,
                 args.stages, args.serve)  # fmt: skip
