@@ -487,17 +487,22 @@ def deliver_quietly(rewards, senders, receivers, phase, store, ids, fitness, sen
     refreshes a slot entry held or adds one to a free slot under the
     capacity (noted in `added_rows`); else False, nothing written. For a
     strategy's own step kernel (`_quiet_deliver` is two-phase mEDEA's)."""
+    held = np.empty(senders.shape[0], np.int64)
     if not _fits(senders, receivers, phase, store, ids, sender, gid, fill, count,
-                 capacity, pending, added, added_rows):  # fmt: skip
+                 capacity, pending, added, added_rows, held):  # fmt: skip
         return False
     for r in range(fitness.shape[0]):
         fitness[r] += rewards[r]
     for p in range(senders.shape[0]):
+        k = held[p]
+        if k == NOT_KEPT:
+            continue
         s = senders[p]
         r = receivers[p]
-        if _keeps(phase, store, s, r) and not _refresh_held(
-            sender, gid, fit, fill, r, s, ids[s], fitness[s]
-        ):  # a new entry (`LocalLists._receive_one` with room: a free slot)
+        if k >= 0:  # the slot `_fits` found (new entries only ever append)
+            fit[r, k] = fitness[s]
+        elif not _refresh_held(sender, gid, fit, fill, r, s, ids[s], fitness[s]):
+            # a new entry (`LocalLists._receive_one` with room: a free slot)
             k = fill[r]
             fill[r] = k + 1
             sender[r, k] = s
@@ -527,21 +532,31 @@ def end_evaluations(step, phase, deadline, listening, ended):
     ended[0] = m
 
 
+#: `_fits`' mark of a pair its receiver does not keep
+NOT_KEPT = -2
+
+
 @numba.njit(cache=True)
 def _fits(senders, receivers, phase, store, ids, sender, gid, fill, count,
-          capacity, pending, added, added_rows):  # fmt: skip
+          capacity, pending, added, added_rows, held):  # fmt: skip
     """Whether every kept pair refreshes a slot entry (the same genome) or
     can add one: a free slot (so no `overflow`), room under the capacity
     and in `added_rows`, counting each new pair as a new entry (a pair
-    repeated in the step is counted twice: the test errs towards Python)."""
+    repeated in the step is counted twice: the test errs towards Python).
+    `held[p]` gets pair p's slot when it refreshes one, -1 when it is new
+    and NOT_KEPT when it is not kept (so the delivery scans no slots
+    twice; at chapter 6's density the scans were most of the strategy's
+    step)."""
     fits = True
     new = 0
     for p in range(senders.shape[0]):
         s = senders[p]
         r = receivers[p]
         if not _keeps(phase, store, s, r):
+            held[p] = NOT_KEPT
             continue
         k = _slot_of(sender, fill, r, s)
+        held[p] = k
         if k >= 0:
             if gid[r, k] != ids[s]:  # a newer genome: the older goes aside
                 fits = False
