@@ -133,10 +133,7 @@ BROKEN = {
     "sensor": ("leaves-nan", "NaN"),
     "actuator": ("overshoot", "above world.max_speed"),
     "controller": ("loud", r"in \[-1, 1\]"),
-    # its runs are not repeatable, or (when the check scenario's few
-    # selections from lists of 2 and 4 happen to agree, one time in
-    # about eight) its picks for one generator are not
-    "selection": ("impure", "differ|not deterministic"),
+    "selection": ("impure", "not deterministic"),  # picks from another generator
     "variation": ("in-place", "modified its input"),
     "task": ("generous", "not active"),
     "strategy": ("shared-ids", "one distinct id per robot"),

@@ -521,11 +521,14 @@ def check_selection(
     name: str, params=None, plugins: Iterable = (), scenario=None, steps: int = STEPS
 ):
     """Check a selection: a valid index for any non-empty list, the same for
-    the same generator, `entrants(n)` in [1, n]; and runs."""
-    _check("selection", name, params, plugins, scenario, steps)
+    the same generator, `entrants(n)` in [1, n]; and runs. The picks come
+    first: a selection drawing from another generator picks otherwise
+    for one of these lists all but surely, where the runs' few selections
+    from short lists may agree by chance (one time in eight for the
+    default scenario)."""
     entry = registry(*plugins).get("selection", name)
     p = build_params(entry.cls.Params, params or {}, "selection", "check", None)
-    for n in (1, 2, 5, 50):
+    for n in (1, 2, 5, 50, 1000):
         fitness = np.random.default_rng(n).normal(size=n)
         picks = [
             entry.cls(p, np.random.default_rng(3)).select(fitness) for _ in range(2)
@@ -536,6 +539,7 @@ def check_selection(
         )
         entrants = entry.cls(p, np.random.default_rng(3)).entrants(n)
         assert 1 <= entrants <= n, f"selection {name}: entrants({n}) = {entrants}"
+    _check("selection", name, params, plugins, scenario, steps)
 
 
 def check_variation(
