@@ -8,7 +8,7 @@ import math
 import numba
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 
 from swarmkit import geometry as geo
@@ -517,22 +517,27 @@ coordinate = st.floats(-200, 900, allow_nan=False)
     st.tuples(st.floats(-60, 60), st.floats(-60, 60)),
     st.floats(0, 80),
 )
+@example(
+    [(130.0, 0.0, 1.2656139472612615, 0.0)], (1, 1), 1.2656139472612615, (0.0, 0.0), 0.0
+)  # a segment end exactly a half diagonal away
 def test_wall_cells_list_every_segment_near_each_cell_centre(
     segs, shape, cs, origin, margin
 ):
     """Each cell lists, in index order, exactly the segments within margin
-    plus half a cell diagonal of its centre (every cell measured)."""
+    plus half a cell diagonal of its centre (every cell measured), give or
+    take the slack `wall_cells` adds for rounding: a segment at exactly
+    that distance (hypothesis found one) may be listed either way."""
     gx, gy = shape
     x0, y0 = origin
     start, flat = geo.wall_cells(segs, x0, y0, cs, gx, gy, margin)
     reach = margin + cs * math.sqrt(2) / 2
     for c in range(gx * gy):
         centre = np.array([[x0 + (c % gx + 0.5) * cs, y0 + (c // gx + 0.5) * cs]])
-        expected = [
-            s for s, seg in enumerate(segs)
-            if geo.point_segment_distance(centre, np.array(seg))[0] <= reach
-        ]  # fmt: skip
-        assert flat[start[c] : start[c + 1]].tolist() == expected
+        d = [geo.point_segment_distance(centre, np.array(seg))[0] for seg in segs]
+        listed = flat[start[c] : start[c + 1]].tolist()
+        assert listed == sorted(set(listed))
+        assert {s for s, ds in enumerate(d) if ds <= reach} <= set(listed)
+        assert all(d[s] <= reach * (1 + 1e-9) + 1e-9 for s in listed)
     assert start[-1] == len(flat)
 
 
