@@ -389,7 +389,7 @@ def _seg_dist2(px, py, segments, s):
     return dx * dx + dy * dy
 
 
-#: On a large grid (`lists_pay`) the ray cast reads the walls from an
+#: On a large grid (`large_grid`) the ray cast reads the walls from an
 #: index of blocks of WALL_BLOCK x WALL_BLOCK grid cells
 #: (`cast_wall_cells`): at N = 100,000 the index of single cells is 8 MiB,
 #: which every cast streamed for the 1.3 % of cells near a wall; over
@@ -403,10 +403,10 @@ WALL_BLOCK = 4
 def cast_wall_cells(segments, x0, y0, cs, gx, gy, margin):
     """The wall index `cast_rays` takes: `wall_cells` over blocks of
     WALL_BLOCK x WALL_BLOCK cells of the grid (x0, y0, cs, gx, gy) when the
-    grid is large (`lists_pay`), else over its cells. A block lists every
+    grid is large (`large_grid`), else over its cells. A block lists every
     segment within `margin` of any of its points, so a robot's block holds
     at least the segments its cell would, in index order."""
-    if not lists_pay(gx * gy):
+    if not large_grid(gx * gy):
         return wall_cells(segments, x0, y0, cs, gx, gy, margin)
     k = WALL_BLOCK
     return wall_cells(segments, x0, y0, cs * k, -(-gx // k), -(-gy // k), margin)
@@ -602,38 +602,44 @@ def _cast_range(
             near_i = 0
             min_r = math.inf
             min_i = math.inf
+            # the robots and items within reach are listed in `near_ids` as
+            # they are found, for the move (a second scan of their own, as
+            # the lists once had, made the sensing at N = 100,000 5-8 %
+            # longer; see benchmarks.md)
             for ny in range(max(cy - 1, 0), min(cy + 2, gy)):
                 row = ny * gx
                 for idx in range(r_start[row + x_lo], r_start[row + x_hi + 1]):
                     j = r_order[idx]
+                    wx = pos[j, 0] - px
+                    wy = pos[j, 1] - py
+                    d2 = wx * wx + wy * wy
                     if j != i:
-                        # fmt: off
-                        wx = pos[j, 0] - px
-                        wy = pos[j, 1] - py
-                        near_r += _disc(wx, wy, reach_r2, rad_r2, radius, ux, uy, half,
-                                        ld, lh, 1, j)
-                        # fmt: on
-                        min_r = min(min_r, wx * wx + wy * wy)
+                        min_r = min(min_r, d2)
+                        if d2 <= reach_r2:
+                            if listing and near_r < NEAR_ROBOTS:
+                                near_ids[i, near_r] = j
+                            near_r += 1
+                            # fmt: off
+                            _disc(wx, wy, d2, rad_r2, radius, ux, uy, half, ld, lh,
+                                  1, j)
+                            # fmt: on
                 for idx in range(i_start[row + x_lo], i_start[row + x_hi + 1]):
                     j = i_order[idx]
-                    # fmt: off
                     wx = item_pos[j, 0] - px
                     wy = item_pos[j, 1] - py
-                    near_i += _disc(wx, wy, reach_i2, rad_i2, radius, ux, uy, half, ld,
-                                    lh, 2, j)
-                    # fmt: on
-                    min_i = min(min_i, wx * wx + wy * wy)
+                    d2 = wx * wx + wy * wy
+                    min_i = min(min_i, d2)
+                    if d2 <= reach_i2:
+                        if listing and near_i < NEAR_ITEMS:
+                            near_ids[i, NEAR_ROBOTS + near_i] = j
+                        near_i += 1
+                        _disc(wx, wy, d2, rad_i2, radius, ux, uy, half, ld, lh, 2, j)
             near[i, 0] = near_r
             near[i, 1] = near_i
             near[i, 2] = near_w
             near_d2[i, 0] = min_r
             near_d2[i, 1] = min_i
             near_d2[i, 2] = min_w
-            if listing and (near_r or near_i):  # a loop of its own, on rows in cache
-                # fmt: off
-                _list_near(i, px, py, cx, cy, gx, gy, pos, r_start, r_order, reach_r2,
-                           item_pos, i_start, i_order, reach_i2, near_ids)
-                # fmt: on
             if layers:
                 for layer in range(3):
                     for k in range(n_rays):
@@ -718,6 +724,7 @@ def cast_rays(
     near_d2,
     near_ids,
     trig,
+    large,
 ):
     """Cast every robot's rays against walls, robots and items.
 
@@ -740,14 +747,15 @@ def cast_rays(
     distance from its centre for each: that of the nearest robot or item
     centre its grid cells hold, and of the nearest wall within reach (inf
     when none) — never more than the nearest within reach, which is what
-    lets the move skip checks that cannot find anything. If
-    `near_ids` has NEAR_COLUMNS
-    columns (a large grid: `lists_pay`), it lists the first NEAR_ROBOTS,
-    NEAR_ITEMS and NEAR_WALLS of them (in that order of column blocks),
-    what `move_robots` reads instead of the grid, and the robots are cast
-    in grid order (`r_order`, when it holds every robot), so that robots
-    next to each other in space, whose cells and neighbours are the same
-    memory, follow each other; the results do not depend on the order.
+    lets the move skip checks that cannot find anything. If `near_ids` has
+    NEAR_COLUMNS columns (as the world keeps it), it lists the first
+    NEAR_ROBOTS, NEAR_ITEMS and NEAR_WALLS of them (in that order of
+    column blocks), what `move_robots` reads instead of the grid. With
+    `large` (a grid too large for the cache: `large_grid`) and the lists,
+    the robots are cast in grid order (`r_order`, when it holds every
+    robot), so that robots next to each other in space, whose cells and
+    neighbours are the same memory, follow each other; the results do not
+    depend on the order.
     The walls come from `w_start`, `w_list` as `cast_wall_cells` builds
     them (over blocks of cells), with a margin of at least
     radius + ray_range.
@@ -756,7 +764,7 @@ def cast_rays(
     """
     n = pos.shape[0]
     listing = near_ids.shape[1] == NEAR_COLUMNS
-    in_grid_order = listing and r_start[gx * gy] == n
+    in_grid_order = large and listing and r_start[gx * gy] == n
     # fmt: off
     args = (pos, heading, radius, ray_cos, ray_sin, ray_range, r_start, r_order,
             item_pos, item_radius, i_start, i_order, segments, w_start, w_list, x0,
@@ -789,52 +797,23 @@ def _pairs_in_robot_order(first_layer, first_hit, seen_by, seen):
 #: Above this many grid cells the cell index (8 bytes per cell, for the
 #: robots, the items and the walls) no longer fits in a core's cache, and
 #: robots in index order, scattered over the arena, miss it at every
-#: query: the cast then lists what each robot has near and runs in grid
-#: order, and the move reads the lists (`cast_rays`, `move_robots`).
-#: Below it the lists cost more than they save (5-10 % of the cast).
+#: query: the cast then runs in grid order and the move prefetches the rows
+#: it reads (`cast_rays`, `move_robots`). Below it both cost more than
+#: they save (the move's prefetches a sixth of the move at N = 200).
 LARGE_GRID_CELLS = 65_536
 
 
-def lists_pay(n_cells: int) -> bool:
-    """Whether a grid of `n_cells` cells is large enough for near lists."""
+def large_grid(n_cells: int) -> bool:
+    """Whether a grid of `n_cells` cells is too large for the cache: the
+    cast then runs in grid order and reads the walls from blocks of cells,
+    the move prefetches its rows, and robots are numbered in grid order."""
     return n_cells > LARGE_GRID_CELLS
 
 
-@numba.njit(cache=True)
-def _list_near(i, px, py, cx, cy, gx, gy, pos, r_start, r_order, reach_r2,
-               item_pos, i_start, i_order, reach_i2, near_ids):  # fmt: skip
-    """Robot i's first NEAR_ROBOTS robots and NEAR_ITEMS items within reach
-    into `near_ids`, in the cast's order. Apart from the cast's loop, which
-    a store per candidate there slowed by a third (measured)."""
-    x_lo = max(cx - 1, 0)
-    x_hi = min(cx + 1, gx - 1)
-    m_r = 0
-    m_i = NEAR_ROBOTS
-    for ny in range(max(cy - 1, 0), min(cy + 2, gy)):
-        row = ny * gx
-        for idx in range(r_start[row + x_lo], r_start[row + x_hi + 1]):
-            j = r_order[idx]
-            dx = pos[j, 0] - px
-            dy = pos[j, 1] - py
-            if j != i and dx * dx + dy * dy <= reach_r2 and m_r < NEAR_ROBOTS:
-                near_ids[i, m_r] = j
-                m_r += 1
-        for idx in range(i_start[row + x_lo], i_start[row + x_hi + 1]):
-            j = i_order[idx]
-            dx = item_pos[j, 0] - px
-            dy = item_pos[j, 1] - py
-            if dx * dx + dy * dy <= reach_i2 and m_i < NEAR_ROBOTS + NEAR_ITEMS:
-                near_ids[i, m_i] = j
-                m_i += 1
-
-
 @numba.njit(cache=True, inline="always")
-def _disc(wx, wy, reach2, rr, radius, ux, uy, half, ld, lh, layer, j):
-    """Intersect the rays with one disc at offset (wx, wy), radius sqrt(rr);
-    1 if the disc is within reach (reach2 is squared), else 0."""
-    d2 = wx * wx + wy * wy
-    if d2 > reach2:
-        return 0
+def _disc(wx, wy, d2, rr, radius, ux, uy, half, ld, lh, layer, j):
+    """Intersect the rays with one disc at offset (wx, wy) from the robot's
+    centre (d2 = wx² + wy²), of radius sqrt(rr)."""
     for k in range(half):
         t = wx * ux[k] + wy * uy[k]
         perp2 = d2 - t * t
@@ -851,7 +830,6 @@ def _disc(wx, wy, reach2, rr, radius, ux, uy, half, ld, lh, layer, j):
             if d < ld[layer, k + half]:
                 ld[layer, k + half] = d
                 lh[layer, k + half] = j
-    return 1
 
 
 #: On a large grid the move asks for the positions on the near lists of
@@ -943,6 +921,7 @@ def move_robots(
     item_reach,
     trig,
     threads,
+    large,
 ):
     """Turn, then move every robot in index order, resolving collisions.
 
@@ -966,11 +945,11 @@ def move_robots(
     lists are complete checks only them (the same result as the grid
     scans: a collision is any overlap, whatever the order; item footprints
     never overlap), and a robot whose nearest robot, item or wall is
-    farther than it can reach this step skips that scan. At large N the
-    grids' cell index does not fit in the cache and robots in index order
-    are scattered over it, while the lists are one row per robot: the cast
-    fills them on large grids only
-    (`near_ids` with NEAR_COLUMNS columns; none: the grid scans).
+    farther than it can reach this step skips that scan. The lists are one
+    short row per robot where the grid scans go through up to nine cells
+    for each of robots and items (`near_ids` with NEAR_COLUMNS columns;
+    none: the grid scans). With `large` (a grid too large for the cache:
+    `large_grid`) the move prefetches the rows it is about to read.
 
     With `threads` (numba has more than one thread: the caller says, as
     the count read here would keep the function from numba's cache), on a
@@ -991,12 +970,12 @@ def move_robots(
             item_active, item_radius, item_footprint, i_start, i_order, segments,
             w_start, w_list, x0, y0, cs, gx, gy, actual_speed, collided, on_item,
             near, near_d2, near_ids, near_fresh, robot_reach, item_reach, trig,
-            v_max)
+            v_max, large)
     # fmt: on
     listing = near_ids.shape[1] == NEAR_COLUMNS
     all_of_them = np.empty(0, np.bool_)  # no flags: move every robot listed
     # on one thread the two parts cost more than one pass (benchmarks.md)
-    if threads and listing and near_fresh[0] and n >= MOVE_THREADS_FROM:
+    if threads and large and listing and near_fresh[0] and n >= MOVE_THREADS_FROM:
         touching = np.empty(n, np.bool_)
         _move_apart_chunks(args, touching)
         others = np.flatnonzero(touching)
@@ -1010,7 +989,7 @@ def _move_apart_chunks(args, touching):
     """`_move_range` of the robots apart, in chunks shared among numba's
     threads (each robot's move writes its own rows and reads no row
     another's writes), marking the others `touching`; `args` are
-    `move_robots`'s and v_max."""
+    `_move_range`'s."""
     n = args[0].shape[0]
     every = np.empty(0, np.int64)
     for chunk in numba.prange((n + MOVE_CHUNK - 1) // MOVE_CHUNK):
@@ -1022,14 +1001,16 @@ def _move_apart_chunks(args, touching):
 def _move_range(lo, hi, order, touching, args):
     """`move_robots` for robots `order[lo:hi]` (increasing), or robots lo to
     hi - 1 when `order` is empty; with `touching` (one flag per robot, else
-    empty) only those apart, flagging the others; `v_max` is the largest
-    |speed| of the swarm (0 when the near counts are not fresh), the last
-    of `args` after `move_robots`'s arguments."""
+    empty) only those apart, flagging the others; `args` are
+    `move_robots`'s arguments up to `trig`, then `v_max`, the largest
+    |speed| of the swarm (0 when the near counts are not fresh), and
+    `large`."""
     # fmt: off
     (pos, heading, speed, turn, active, radius, r_start, r_order, item_pos,
      item_active, item_radius, item_footprint, i_start, i_order, segments,
      w_start, w_list, x0, y0, cs, gx, gy, actual_speed, collided, on_item, near,
-     near_d2, near_ids, near_fresh, robot_reach, item_reach, trig, v_max) = args
+     near_d2, near_ids, near_fresh, robot_reach, item_reach, trig, v_max,
+     large) = args
     # fmt: on
     # the inlined checks take these per robot: called from Python (not
     # from a fused pass, which borrows everything) each took a reference
@@ -1059,7 +1040,7 @@ def _move_range(lo, hi, order, touching, args):
     slack = 1e-6 * (1.0 + robot_reach + item_reach)  # rounding never matters
     wall_reach = robot_reach - radius
     listing = near_ids.shape[1] == NEAR_COLUMNS
-    prefetching = listing and use_near
+    prefetching = large and listing and use_near
     ordered = order.size > 0
     apart_only = touching.size > 0
     for k in range(lo, hi):

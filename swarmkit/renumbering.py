@@ -1,6 +1,6 @@
 """Robots renumbered in grid order during a run, every component following.
 
-On a large grid (`geometry.lists_pay`) the robots' rows, read and written
+On a large grid (`geometry.large_grid`) the robots' rows, read and written
 in the order the grid visits them, are scattered over memory far larger
 than the cache when robots are numbered at random; numbered along the
 grid, each robot's neighbours sit in nearby rows. The world numbers the

@@ -132,6 +132,7 @@ class World(Component):
             "_near",
             "_near_d2",
             "_near_ids",
+            "_large",
             "_trig",
             "_near_fresh",
             "_no_recent",
@@ -281,21 +282,21 @@ class World(Component):
         self._w_start, self._w_list = geo.wall_cells(
             self._segments, self._x0, self._y0, self.cell, self._gx, self._gy, margin
         )
+        self._large = geo.large_grid(self._gx * self._gy)
         #: the cast's wall index: on a large grid over blocks of cells (a
         #: sixteenth of the size; every cast reads it), else the one above
         self._cast_walls = (
             geo.cast_wall_cells(self._segments, self._x0, self._y0, self.cell,
                                 self._gx, self._gy, margin)
-            if geo.lists_pay(self._gx * self._gy)
+            if self._large
             else (self._w_start, self._w_list)
         )  # fmt: skip
         # the grids are filled in place every step, so the fused pass (which
         # holds these arrays) always sees the current ones
         cells = self._gx * self._gy + 1
-        #: the first robots, items and walls near each robot, which the move
-        #: checks instead of the grid: only for a grid too large for the cache
-        columns = geo.NEAR_COLUMNS if geo.lists_pay(cells - 1) else 0
-        self._near_ids = np.zeros((self.n, columns), np.int64)
+        #: the first robots, items and walls near each robot, listed by the
+        #: cast, which the move checks instead of the grid
+        self._near_ids = np.zeros((self.n, geo.NEAR_COLUMNS), np.int64)
         #: (heading, cos, sin) per robot from its last turn: the next cast
         #: reuses them while the heading is that value (NaN: never yet)
         self._trig = np.full((self.n, 3), np.nan)
@@ -326,6 +327,7 @@ class World(Component):
             self._near_fresh, 2.0 * self.radius + self.ray_range,
             self.radius + self.ray_range + self.item_radius, self._trig,
             numba.get_num_threads() > 1,  # those of the run (a pool sets them)
+            self._large,
         )  # fmt: skip
         # a grid one move old still finds every robot, `speed` farther out
         # (`_moved_once`); after the move neither grid nor near counts hold
@@ -358,7 +360,7 @@ class World(Component):
         self.heading[:] = self.rng.uniform(-math.pi, math.pi, self.n)
         self._place_robots()
         self._robots_grid()
-        large = geo.lists_pay(self._gx * self._gy) and self.numbers_in_grid_order
+        large = self._large and self.numbers_in_grid_order
         if large:
             self._number_robots_in_grid_order()
         self._place_items()
@@ -529,9 +531,9 @@ class World(Component):
 
     @property
     def large_grid(self) -> bool:
-        """Whether the grid is too large for the cache (`geometry.lists_pay`):
-        the cast keeps near lists and robots are numbered in grid order."""
-        return geo.lists_pay(self._gx * self._gy)
+        """Whether the grid is too large for the cache (`geometry.large_grid`):
+        the cast runs in grid order and robots are numbered in grid order."""
+        return self._large
 
     def grid_order(self) -> np.ndarray:
         """The robots' slots in the order of the grid's cells (index order
@@ -608,6 +610,7 @@ class World(Component):
             self._near_d2,
             self._near_ids,
             self._trig,
+            self._large,
         )
 
     def _sense_args(self) -> tuple:

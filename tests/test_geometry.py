@@ -34,15 +34,16 @@ segments = st.lists(st.tuples(coords, coords, coords, coords), min_size=0, max_s
 
 def _cast(pos, heading, items, segs, fused=False, side=SIDE, near_counts=False,
           layers=True, first_hit=False, lists=False, trig=None,
-          wall_blocks=False):  # fmt: skip
+          wall_blocks=False, large=None):  # fmt: skip
     """The ray cast of every robot: by `cast_rays` on a grid built here, or
     (fused) as the fused pass runs it: the world's kernel, `geo.sense`.
     Without `layers` the per-layer arrays are empty (as a world keeps
     them); `first_hit` appends the first-hit indices to what is returned;
-    `lists` casts as on a large grid (near lists, grid order), and
-    `wall_blocks` reads the walls from blocks of cells as a large grid
-    does; `near_counts` appends the near counts, nearest squared distances
-    and lists."""
+    `lists` fills near lists and casts as on a large grid (in grid order)
+    unless `large` is False, and `wall_blocks` reads the walls from blocks
+    of cells as a large grid does; `near_counts` appends the near counts,
+    nearest squared distances and lists."""
+    large = lists if large is None else large
     segs = np.array(segs, np.float64).reshape(-1, 4)
     r_start, r_order, g = _grid(pos, side=side)
     i_start, i_order, _ = _grid(items, side=side)
@@ -68,7 +69,7 @@ def _cast(pos, heading, items, segs, fused=False, side=SIDE, near_counts=False,
     if fused:
         out = _cast_fused(pos, heading, items, segs, i_start, i_order,
                           w_start, w_list, g, dist, hit, fd, fl, fh, seen_by,
-                          seen, near, near_d2, near_ids, trig)  # fmt: skip
+                          seen, near, near_d2, near_ids, trig, large)  # fmt: skip
         if near_counts:
             return (*out, near, near_d2, near_ids)
         return (*out, fh) if first_hit else out
@@ -100,6 +101,7 @@ def _cast(pos, heading, items, segs, fused=False, side=SIDE, near_counts=False,
         near_d2,
         near_ids,
         trig,
+        large,
     )
     if near_counts:
         out = dist, hit, fd, fl, seen_by[:count], seen[:count], segs
@@ -110,7 +112,7 @@ def _cast(pos, heading, items, segs, fused=False, side=SIDE, near_counts=False,
 
 def _cast_fused(pos, heading, items, segs, i_start, i_order, w_start, w_list, g,
                 dist, hit, fd, fl, fh, seen_by, seen, near, near_d2, near_ids,
-                trig):  # fmt: skip
+                trig, large):  # fmt: skip
     n = len(pos)
     r_start = np.zeros(g[3] * g[4] + 1, np.int64)
     r_order, r_cells = np.zeros(n, np.int64), np.zeros(n, np.int64)
@@ -119,7 +121,7 @@ def _cast_fused(pos, heading, items, segs, i_start, i_order, w_start, w_list, g,
     cos, sin = geo.ray_directions(8)
     cast = (pos, heading, RADIUS, cos, sin, RANGE, r_start, r_order, items, ITEM_R,
             i_start, i_order, segs, w_start, w_list, *g, dist, hit, fd, fl, fh,
-            seen_by, seen, near, near_d2, near_ids, trig)  # fmt: skip
+            seen_by, seen, near, near_d2, near_ids, trig, large)  # fmt: skip
     kernel = Kernel(
         before=geo.sense,
         before_args=(pos, np.ones(n, bool), *g, r_start, r_order, r_cells, fresh,
@@ -214,6 +216,11 @@ def test_the_fused_ray_cast_is_the_batch_cast_up_to_ten_thousand_robots(n, seed)
                    near_counts=True, lists=True)  # fmt: skip
     for a, b in zip(listed[:-1], batch[:-1], strict=True):
         assert np.array_equal(a, b)
+    # as on a small grid: the same lists, the robots cast in index order
+    small = _cast(pos, heading, items, segs, fused=True, side=side,
+                  near_counts=True, lists=True, large=False)  # fmt: skip
+    for a, b in zip(small, listed, strict=True):
+        assert np.array_equal(a, b)
     # and with the walls read from blocks of cells, as a large grid does
     blocks = _cast(pos, heading, items, segs, fused=True, side=side,
                    near_counts=True, lists=True, wall_blocks=True)  # fmt: skip
@@ -278,12 +285,14 @@ def test_ray_hits_wall_at_known_distance():
 
 
 def _move(pos, heading, speed, turn, items, segs, near=None, item_r=ITEM_R,
-          near_ids=None, trig=None, active=None, side=SIDE):  # fmt: skip
+          near_ids=None, trig=None, active=None, side=SIDE,
+          large=True):  # fmt: skip
     """`move_robots` on grids built here (of an arena `side` wide); with
     `near` (the cast's counts and nearest squared distances at these
     positions) the move may use them, as after a step's sensing, and with
-    `near_ids` (the cast's lists) read the lists. Every robot is active
-    unless `active` says."""
+    `near_ids` (the cast's lists) read the lists, as on a large grid
+    (prefetching) unless `large` is False. Every robot is active unless
+    `active` says."""
     segs = np.array(segs, np.float64).reshape(-1, 4)
     r_start, r_order, g = _grid(pos, side=side)
     i_start, i_order, _ = _grid(items, side=side)
@@ -321,6 +330,7 @@ def _move(pos, heading, speed, turn, items, segs, near=None, item_r=ITEM_R,
         RADIUS + RANGE + ITEM_R,
         np.full((n, 3), np.nan) if trig is None else trig,
         numba.get_num_threads() > 1,
+        large,
     )
     return actual, collided, on_item
 
@@ -496,11 +506,14 @@ def test_robots_out_of_the_casts_reach_still_collide_when_fast():
     assert (near_d2[:, 0] >= 34.0**2 * (1 - 1e-12)).all()  # nothing nearer
     speed = np.array([12.0, 12.0, 25.0])
     cast = (near, near_d2)
-    for counts, lists in ((None, None), (cast, None), (cast, ids)):
+    # the grid scans, the scans skipped by the counts, the lists on a large
+    # grid and on a small one
+    for counts, lists, large in ((None, None, True), (cast, None, True),
+                                 (cast, ids, True), (cast, ids, False)):  # fmt: skip
         p = pos.copy()
         actual, collided, on_item = _move(p, heading.copy(), speed, np.zeros(3),
-                                          items, [], counts,
-                                          near_ids=lists)  # fmt: skip
+                                          items, [], counts, near_ids=lists,
+                                          large=large)  # fmt: skip
         assert np.hypot(*(p[0] - p[1])) >= 2 * RADIUS
         assert collided.tolist() == [False, True, True]
         assert actual[2] == 0.0 and on_item[2] == -1  # 7 px, then 8: blocked
@@ -567,7 +580,7 @@ def test_the_casts_wall_blocks_hold_every_segment_near_a_point_in_order(
         cx, cy = geo._cell(x, y, x0, y0, cs, gx, gy)
         block = geo._wall_block(cx, cy, gx, k)
         listed = b_flat[b_start[block] : b_start[block + 1]].tolist()
-        assert listed == sorted(listed)
+        assert listed == sorted(set(listed))
         near = {
             s for s, seg in enumerate(segs)
             if geo.point_segment_distance(np.array([[x, y]]), np.array(seg))[0]

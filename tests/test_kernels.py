@@ -379,21 +379,22 @@ def test_per_layer_rays_are_filled_once_a_component_asks_for_them():
     ("name", "steps", "robots"),
     [("selection-pressure", 2000, None), ("odneat-collection", 600, 30)],
 )
-def test_near_lists_and_grid_order_write_the_same_run_file(
+def test_what_a_large_grid_switches_on_writes_the_same_run_file(
     name, steps, robots, tmp_path, monkeypatch
 ):
-    """What a large grid switches on (the cast's near lists, read by the
-    move, and the cast in grid order), switched on at the thesis's size."""
+    """What a large grid switches on (the cast in grid order, the walls
+    read from blocks of cells, the move's prefetches), switched on at the
+    thesis's size."""
     from swarmkit import geometry
 
     data = _shipped(name, steps, robots)
     data["scenario"]["sample_every"] = 100
+    assert not testing.build_run(data).world.large_grid
     small = testing.datasets(testing.run_small(data, tmp_path / "s.h5").path)
     monkeypatch.setattr(geometry, "LARGE_GRID_CELLS", 0)
     # robots numbered in grid order get other places: not what is compared
     monkeypatch.setattr(swarmkit.World, "numbers_in_grid_order", False)
-    run = testing.build_run(data)
-    assert run.world._near_ids.shape[1] == geometry.NEAR_COLUMNS
+    assert testing.build_run(data).world.large_grid
     large = testing.datasets(testing.run_small(data, tmp_path / "l.h5").path)
     _assert_same(small, large)
 
