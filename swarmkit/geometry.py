@@ -604,8 +604,8 @@ def _cast_range(
             min_i = math.inf
             # the robots and items within reach are listed in `near_ids` as
             # they are found, for the move (a second scan of their own, as
-            # the lists once had, made the sensing at N = 100,000 5-8 %
-            # longer; see benchmarks.md)
+            # the lists once had, cost the sensing at N = 100,000 up to a
+            # tenth more; see benchmarks.md)
             for ny in range(max(cy - 1, 0), min(cy + 2, gy)):
                 row = ny * gx
                 for idx in range(r_start[row + x_lo], r_start[row + x_hi + 1]):
