@@ -604,8 +604,8 @@ def _cast_range(
             min_i = math.inf
             # the robots and items within reach are listed in `near_ids` as
             # they are found, for the move (a second scan of their own, as
-            # the lists once had, cost the sensing at N = 100,000 up to a
-            # tenth more; see benchmarks.md)
+            # the lists once had, made the sensing at N = 100,000 0-15 %
+            # longer in three alternating pairs; see benchmarks.md)
             for ny in range(max(cy - 1, 0), min(cy + 2, gy)):
                 row = ny * gx
                 for idx in range(r_start[row + x_lo], r_start[row + x_hi + 1]):
@@ -799,7 +799,7 @@ def _pairs_in_robot_order(first_layer, first_hit, seen_by, seen):
 #: robots in index order, scattered over the arena, miss it at every
 #: query: the cast then runs in grid order and the move prefetches the rows
 #: it reads (`cast_rays`, `move_robots`). Below it both cost more than
-#: they save (the move's prefetches a sixth of the move at N = 200).
+#: they save (at N = 200 the prefetches made the move about a sixth longer).
 LARGE_GRID_CELLS = 65_536
 
 

@@ -532,7 +532,8 @@ class World(Component):
     @property
     def large_grid(self) -> bool:
         """Whether the grid is too large for the cache (`geometry.large_grid`):
-        the cast runs in grid order and robots are numbered in grid order."""
+        the cast runs in grid order and reads the walls from blocks of
+        cells, the move prefetches, and robots are numbered in grid order."""
         return self._large
 
     def grid_order(self) -> np.ndarray:
