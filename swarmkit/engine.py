@@ -510,6 +510,7 @@ class Run:
         # observers and before its checkpoint, so a resumed run has them;
         # not after the last step (nothing follows it)
         renumber_every = renumber_interval(self)
+        world.robots_renumbered(bool(renumber_every))
         next_renumber = (
             (self.step // renumber_every + 1) * renumber_every
             if renumber_every

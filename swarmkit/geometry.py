@@ -482,6 +482,7 @@ def _cast_range(
     lo,
     hi,
     in_grid_order,
+    list_pairs,
     pos,
     heading,
     radius,
@@ -516,8 +517,9 @@ def _cast_range(
 ):
     """`cast_rays` for the robots at `lo` to `hi - 1` of the cast's order
     (the grid order when `in_grid_order`, else the index order), with
-    scratch of its own; in index order it also lists the rays' robot pairs
-    and returns their count (0 in grid order: `cast_rays` lists them)."""
+    scratch of its own; with `list_pairs` (index order only, from robot
+    0) it also lists the rays' robot pairs and returns their count (else
+    0: `cast_rays` lists them after)."""
     n = pos.shape[0]
     n_rays = ray_cos.shape[0]
     half = n_rays // 2
@@ -671,7 +673,7 @@ def _cast_range(
                 first_hit[i, k] = h
             # a ray can hit only a robot within reach; a loop of its own keeps
             # the one above free of the pairs' counter
-            if near_r and not in_grid_order:
+            if near_r and list_pairs:
                 for k in range(n_rays):
                     if first_layer[i, k] == 1:
                         seen_by[n_seen] = i
@@ -681,14 +683,14 @@ def _cast_range(
 
 
 @numba.njit(cache=True, parallel=True)
-def _cast_chunks(args):
-    """`_cast_range` over the grid order in chunks of CAST_CHUNK robots,
-    shared among numba's threads (each robot's results are its own rows);
-    `args` are `cast_rays`'s."""
+def _cast_chunks(in_grid_order, args):
+    """`_cast_range` over the grid order (`in_grid_order`) or the index
+    order in chunks of CAST_CHUNK robots, shared among numba's threads
+    (each robot's results are its own rows); `args` are `cast_rays`'s."""
     n = args[0].shape[0]
     for chunk in numba.prange((n + CAST_CHUNK - 1) // CAST_CHUNK):
         lo = chunk * CAST_CHUNK
-        _cast_range(lo, min(n, lo + CAST_CHUNK), True, *args)
+        _cast_range(lo, min(n, lo + CAST_CHUNK), in_grid_order, False, *args)
 
 
 @numba.njit(cache=True)
@@ -725,6 +727,7 @@ def cast_rays(
     near_ids,
     trig,
     large,
+    numbered,
 ):
     """Cast every robot's rays against walls, robots and items.
 
@@ -754,8 +757,12 @@ def cast_rays(
     `large` (a grid too large for the cache: `large_grid`) and the lists,
     the robots are cast in grid order (`r_order`, when it holds every
     robot), so that robots next to each other in space, whose cells and
-    neighbours are the same memory, follow each other; the results do not
-    depend on the order.
+    neighbours are the same memory, follow each other, unless `numbered`
+    says that their index order is close to it already (robots
+    renumbered in grid order as they move, `swarmkit.renumbering`): they
+    are then cast in index order, reading their own rows in sequence. On
+    a large grid from CAST_THREADS_FROM robots the cast runs on numba's
+    threads. The results do not depend on the order.
     The walls come from `w_start`, `w_list` as `cast_wall_cells` builds
     them (over blocks of cells), with a margin of at least
     radius + ray_range.
@@ -764,19 +771,22 @@ def cast_rays(
     """
     n = pos.shape[0]
     listing = near_ids.shape[1] == NEAR_COLUMNS
-    in_grid_order = large and listing and r_start[gx * gy] == n
+    # robots renumbered in grid order are cast in index order: at N = 100,000
+    # 7-8 % faster than through `r_order` on one world, the step 2-3 % in
+    # runs alternating in one process (benchmarks.md, twentieth sitting)
+    in_grid_order = large and not numbered and listing and r_start[gx * gy] == n
     # fmt: off
     args = (pos, heading, radius, ray_cos, ray_sin, ray_range, r_start, r_order,
             item_pos, item_radius, i_start, i_order, segments, w_start, w_list, x0,
             y0, cs, gx, gy, dist, hit, first_dist, first_layer, first_hit, seen_by,
             seen, near, near_d2, near_ids, trig)
     # fmt: on
-    if not in_grid_order:
-        return _cast_range(0, n, False, *args)
-    if n >= CAST_THREADS_FROM:
-        _cast_chunks(args)
+    if large and n >= CAST_THREADS_FROM:
+        _cast_chunks(in_grid_order, args)
+    elif in_grid_order:
+        _cast_range(0, n, True, False, *args)
     else:
-        _cast_range(0, n, True, *args)
+        return _cast_range(0, n, False, True, *args)
     return _pairs_in_robot_order(first_layer, first_hit, seen_by, seen)
 
 

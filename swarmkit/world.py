@@ -133,6 +133,7 @@ class World(Component):
             "_near_d2",
             "_near_ids",
             "_large",
+            "_renumbered",
             "_trig",
             "_near_fresh",
             "_no_recent",
@@ -283,6 +284,9 @@ class World(Component):
             self._segments, self._x0, self._y0, self.cell, self._gx, self._gy, margin
         )
         self._large = geo.large_grid(self._gx * self._gy)
+        #: the engine renumbers the robots in grid order as they move
+        #: (`robots_renumbered`)
+        self._renumbered = False
         #: the cast's wall index: on a large grid over blocks of cells (a
         #: sixteenth of the size; every cast reads it), else the one above
         self._cast_walls = (
@@ -532,9 +536,20 @@ class World(Component):
     @property
     def large_grid(self) -> bool:
         """Whether the grid is too large for the cache (`geometry.large_grid`):
-        the cast runs in grid order and reads the walls from blocks of
-        cells, the move prefetches, and robots are numbered in grid order."""
+        the cast runs in grid order (or in index order, `robots_renumbered`)
+        and reads the walls from blocks of cells, the move prefetches, and
+        robots are numbered in grid order."""
         return self._large
+
+    def robots_renumbered(self, renumbered: bool) -> None:
+        """Whether the engine renumbers the robots in grid order as they
+        move (`swarmkit.renumbering`), said before a run's steps. On a large
+        grid the cast then visits the robots in index order, close to the
+        grid's order, and reads each robot's rows in sequence; else through
+        the grid's order."""
+        if renumbered != self._renumbered:
+            self._renumbered = renumbered
+            self.kernel_epoch += 1  # the fused pass holds the cast's arguments
 
     def grid_order(self) -> np.ndarray:
         """The robots' slots in the order of the grid's cells (index order
@@ -612,6 +627,7 @@ class World(Component):
             self._near_ids,
             self._trig,
             self._large,
+            self._renumbered,
         )
 
     def _sense_args(self) -> tuple:

@@ -34,15 +34,16 @@ segments = st.lists(st.tuples(coords, coords, coords, coords), min_size=0, max_s
 
 def _cast(pos, heading, items, segs, fused=False, side=SIDE, near_counts=False,
           layers=True, first_hit=False, lists=False, trig=None,
-          wall_blocks=False, large=None):  # fmt: skip
+          wall_blocks=False, large=None, numbered=False):  # fmt: skip
     """The ray cast of every robot: by `cast_rays` on a grid built here, or
     (fused) as the fused pass runs it: the world's kernel, `geo.sense`.
     Without `layers` the per-layer arrays are empty (as a world keeps
     them); `first_hit` appends the first-hit indices to what is returned;
-    `lists` fills near lists and casts as on a large grid (in grid order)
-    unless `large` is False, and `wall_blocks` reads the walls from blocks
-    of cells as a large grid does; `near_counts` appends the near counts,
-    nearest squared distances and lists."""
+    `lists` fills near lists and casts as on a large grid (in grid order,
+    or in index order with `numbered`) unless `large` is False, and
+    `wall_blocks` reads the walls from blocks of cells as a large grid
+    does; `near_counts` appends the near counts, nearest squared distances
+    and lists."""
     large = lists if large is None else large
     segs = np.array(segs, np.float64).reshape(-1, 4)
     r_start, r_order, g = _grid(pos, side=side)
@@ -69,7 +70,8 @@ def _cast(pos, heading, items, segs, fused=False, side=SIDE, near_counts=False,
     if fused:
         out = _cast_fused(pos, heading, items, segs, i_start, i_order,
                           w_start, w_list, g, dist, hit, fd, fl, fh, seen_by,
-                          seen, near, near_d2, near_ids, trig, large)  # fmt: skip
+                          seen, near, near_d2, near_ids, trig, large,
+                          numbered)  # fmt: skip
         if near_counts:
             return (*out, near, near_d2, near_ids)
         return (*out, fh) if first_hit else out
@@ -102,6 +104,7 @@ def _cast(pos, heading, items, segs, fused=False, side=SIDE, near_counts=False,
         near_ids,
         trig,
         large,
+        numbered,
     )
     if near_counts:
         out = dist, hit, fd, fl, seen_by[:count], seen[:count], segs
@@ -112,7 +115,7 @@ def _cast(pos, heading, items, segs, fused=False, side=SIDE, near_counts=False,
 
 def _cast_fused(pos, heading, items, segs, i_start, i_order, w_start, w_list, g,
                 dist, hit, fd, fl, fh, seen_by, seen, near, near_d2, near_ids,
-                trig, large):  # fmt: skip
+                trig, large, numbered):  # fmt: skip
     n = len(pos)
     r_start = np.zeros(g[3] * g[4] + 1, np.int64)
     r_order, r_cells = np.zeros(n, np.int64), np.zeros(n, np.int64)
@@ -121,7 +124,8 @@ def _cast_fused(pos, heading, items, segs, i_start, i_order, w_start, w_list, g,
     cos, sin = geo.ray_directions(8)
     cast = (pos, heading, RADIUS, cos, sin, RANGE, r_start, r_order, items, ITEM_R,
             i_start, i_order, segs, w_start, w_list, *g, dist, hit, fd, fl, fh,
-            seen_by, seen, near, near_d2, near_ids, trig, large)  # fmt: skip
+            seen_by, seen, near, near_d2, near_ids, trig, large,
+            numbered)  # fmt: skip
     kernel = Kernel(
         before=geo.sense,
         before_args=(pos, np.ones(n, bool), *g, r_start, r_order, r_cells, fresh,
@@ -221,6 +225,11 @@ def test_the_fused_ray_cast_is_the_batch_cast_up_to_ten_thousand_robots(n, seed)
                   near_counts=True, lists=True, large=False)  # fmt: skip
     for a, b in zip(small, listed, strict=True):
         assert np.array_equal(a, b)
+    # as on a large grid whose robots are renumbered as they move: index order
+    numbered = _cast(pos, heading, items, segs, fused=True, side=side,
+                     near_counts=True, lists=True, numbered=True)  # fmt: skip
+    for a, b in zip(numbered, listed, strict=True):
+        assert np.array_equal(a, b)
     # and with the walls read from blocks of cells, as a large grid does
     blocks = _cast(pos, heading, items, segs, fused=True, side=side,
                    near_counts=True, lists=True, wall_blocks=True)  # fmt: skip
@@ -250,11 +259,14 @@ def test_the_large_grid_cast_is_the_same_on_one_thread_and_on_several(n, seed):
     pos, heading, items, segs, side = _thesis_density(n, seed, n // 1000)
     casts = []
     for count in (1, numba.get_num_threads()):
-        with _numba_threads(count):
-            casts.append(_cast(pos, heading, items, segs, side=side,
-                               near_counts=True, lists=True))  # fmt: skip
-    for a, b in zip(*casts, strict=True):
-        assert np.array_equal(a, b)
+        for numbered in (False, True):  # in grid order, in index order
+            with _numba_threads(count):
+                casts.append(_cast(pos, heading, items, segs, side=side,
+                                   near_counts=True, lists=True,
+                                   numbered=numbered))  # fmt: skip
+    for other in casts[1:]:
+        for a, b in zip(casts[0], other, strict=True):
+            assert np.array_equal(a, b)
     # and the chunked cast is the index-order one (but for its near lists)
     batch = _cast(pos, heading, items, segs, side=side, near_counts=True)
     for a, b in zip(casts[0][:-1], batch[:-1], strict=True):
