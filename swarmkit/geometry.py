@@ -984,14 +984,17 @@ def move_robots(
     # fmt: on
     listing = near_ids.shape[1] == NEAR_COLUMNS
     all_of_them = np.empty(0, np.bool_)  # no flags: move every robot listed
+    # a literal 0 as the first robot would compile `_move_range` (seconds)
+    # a second time, for a first argument typed Literal[int](0)
+    first = np.int64(0)
     # on one thread the two parts cost more than one pass (benchmarks.md)
     if threads and large and listing and near_fresh[0] and n >= MOVE_THREADS_FROM:
         touching = np.empty(n, np.bool_)
         _move_apart_chunks(args, touching)
         others = np.flatnonzero(touching)
-        _move_range(0, others.size, others, all_of_them, args)
+        _move_range(first, others.size, others, all_of_them, args)
     else:  # no order: robots 0 to n - 1
-        _move_range(0, n, np.empty(0, np.int64), all_of_them, args)
+        _move_range(first, n, np.empty(0, np.int64), all_of_them, args)
 
 
 @numba.njit(cache=True, parallel=True)
