@@ -190,3 +190,27 @@ def test_renumbered_every_interval_but_not_after_the_last_step(large, monkeypatc
         data["scenario"]["steps"] = 21
         Run(load_scenario(data)).execute()
         assert at == [7, 14], fused
+
+
+def test_the_engine_tells_the_world_whether_it_renumbers(large, monkeypatch):
+    """A renumbered run's cast visits the robots in index order: the world
+    is told before the steps, and a run that is not renumbered is told so."""
+    from swarmkit.world import World
+
+    told = []
+    tell = World.robots_renumbered
+
+    def recorded(world, renumbered):
+        told.append(renumbered)
+        tell(world, renumbered)
+
+    monkeypatch.setattr(World, "robots_renumbered", recorded)
+    data = testing.small_scenario(robot__count=20)
+    data["scenario"]["steps"] = 10
+    run = Run(load_scenario(data))
+    run.execute()
+    assert told == [True] and run.world.kernel_epoch > 0
+    monkeypatch.setenv("SWARMKIT_RENUMBER", "0")
+    told.clear()
+    Run(load_scenario(data)).execute()
+    assert told == [False]
