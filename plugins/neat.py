@@ -25,6 +25,8 @@ import attrs
 import numba
 import numpy as np
 
+from swarmkit import draws
+
 BIAS, INPUT, OUTPUT, HIDDEN = 0, 1, 2, 3
 ROBOT_BITS = 20
 MAX_ROBOTS = (1 << ROBOT_BITS) - 1
@@ -114,102 +116,199 @@ def n_initial_links(n_inputs: int, n_outputs: int) -> int:
 NewMarker = Callable[[], int]
 
 
-def _reaches(genome: Genome, start: int, goal: int) -> bool:
-    """Whether `goal` can be reached from `start` along enabled links."""
-    out: dict[int, list[int]] = {}
-    for s, d, e in zip(
-        genome.src.tolist(), genome.dst.tolist(), genome.enabled.tolist(), strict=True
-    ):
-        if e:
-            out.setdefault(s, []).append(d)
-    seen, stack = {start}, [start]
-    while stack:
-        node = stack.pop()
-        if node == goal:
-            return True
-        for nxt in out.get(node, ()):
-            if nxt not in seen:
-                seen.add(nxt)
-                stack.append(nxt)
-    return False
-
-
 def is_recurrent(genome: Genome, src: int, dst: int) -> bool:
     """A link src -> dst is recurrent when it closes a cycle, is a self-loop
     or leaves an output node (notes §3.7)."""
-    kind = dict(zip(genome.node_key.tolist(), genome.node_kind.tolist(), strict=True))
-    return src == dst or kind[src] == OUTPUT or _reaches(genome, dst, src)
+    g = genome
+    return _is_recurrent(g.node_key, g.node_kind, g.src, g.dst, g.enabled, src, dst)
+
+
+@numba.njit(cache=True)
+def _is_recurrent(node_key, node_kind, src, dst, enabled, s, d):
+    """`is_recurrent` on a genome's arrays."""
+    if s == d or node_kind[np.searchsorted(node_key, s)] == OUTPUT:
+        return True
+    return _reaches(src, dst, enabled, d, s)
+
+
+@numba.njit(cache=True)
+def _reaches(src, dst, enabled, start, goal):
+    """Whether `goal` can be reached from `start` along enabled links."""
+    seen = np.empty(src.shape[0] + 1, np.int64)  # a stack, then the seen
+    seen[0] = start
+    n_seen, top = 1, 0
+    while top < n_seen:  # seen[top:n_seen] are still to visit
+        node = seen[top]
+        top += 1
+        if node == goal:
+            return True
+        for i in range(src.shape[0]):
+            if enabled[i] and src[i] == node:
+                new = True
+                for j in range(n_seen):
+                    if seen[j] == dst[i]:
+                        new = False
+                        break
+                if new:
+                    seen[n_seen] = dst[i]
+                    n_seen += 1
+    return False
 
 
 def add_node(genome: Genome, rng, new_node: NewMarker, new_link: NewMarker,
-             tries: int = 20) -> Genome | None:  # fmt: skip
+             tries: int = 20, src=None) -> Genome | None:  # fmt: skip
     """Split a random enabled link not leaving the bias (Alg. 7.2).
 
     The link is disabled; in -> new gets weight 1, new -> out the old
-    weight; the first new link inherits the recurrent flag.
+    weight; the first new link inherits the recurrent flag. `src`:
+    `swarmkit.draws.source(rng)`, when the caller keeps one.
     """
-    bias = genome.node_key[genome.node_kind == BIAS]
-    candidates = np.flatnonzero(genome.enabled & ~np.isin(genome.src, bias))
-    if len(candidates) == 0:
-        return None
-    pick = int(candidates[rng.integers(len(candidates))])
     del tries  # every candidate qualifies: no retry needed
+    g = genome
+    pick = _pick_split(g.enabled, g.src, g.node_key, g.node_kind,
+                       draws.source(rng) if src is None else src)  # fmt: skip
+    if pick < 0:
+        return None
     node = new_node()
     k1, k2 = new_link(), new_link()
-    if node in genome.node_key or k1 in genome.link_key or k2 in genome.link_key:
+    made = _split(g.node_key, g.node_kind, g.link_key, g.src, g.dst, g.weight,
+                  g.enabled, g.recurrent, pick, node, k1, k2)  # fmt: skip
+    if made is None:
         return None  # a marker collision (unsynchronised clocks): no innovation
-    s, d = int(genome.src[pick]), int(genome.dst[pick])
-    enabled = genome.enabled.copy()
-    enabled[pick] = False
-    links = _sorted_links(
-        _append(genome.link_key, k1, k2),
-        _append(genome.src, s, node),
-        _append(genome.dst, node, d),
-        _append(genome.weight, 1.0, genome.weight[pick]),
-        _append(enabled, True, True),
-        _append(genome.recurrent, genome.recurrent[pick], False),
+    return Genome(*made)
+
+
+@numba.njit(cache=True)
+def _pick_split(enabled, src, node_key, node_kind, draw_src):
+    """The link `add_node` splits: one of the enabled links not leaving a
+    bias node, drawn as `rng.integers(count)`; -1 if there is none."""
+    candidates = np.empty(src.shape[0], np.int64)
+    k = 0
+    for i in range(src.shape[0]):
+        at = np.searchsorted(node_key, src[i])
+        from_bias = (
+            at < node_key.shape[0]
+            and node_key[at] == src[i]
+            and (node_kind[at] == BIAS)
+        )
+        if enabled[i] and not from_bias:
+            candidates[k] = i
+            k += 1
+    if k == 0:
+        return -1
+    return candidates[draws.integers(draw_src, 0, k)]
+
+
+@numba.njit(cache=True)
+def _contains(sorted_keys, key):
+    i = np.searchsorted(sorted_keys, key)
+    return i < sorted_keys.shape[0] and sorted_keys[i] == key
+
+
+@numba.njit(cache=True)
+def _split(node_key, node_kind, link_key, src, dst, weight, enabled, recurrent,
+           pick, node, k1, k2):  # fmt: skip
+    """`add_node`'s genome arrays, or None when a new marker is taken."""
+    if _contains(node_key, node) or _contains(link_key, k1) or _contains(link_key, k2):
+        return None
+    at = np.searchsorted(node_key, node, side="right")
+    nodes = np.concatenate((node_key[:at], np.array([node]), node_key[at:]))
+    kinds = np.concatenate(
+        (node_kind[:at], np.array([HIDDEN], np.int8), node_kind[at:])
     )
-    order = np.argsort(_append(genome.node_key, node), kind="stable")
-    return Genome(
-        _append(genome.node_key, node)[order],
-        _append(genome.node_kind, HIDDEN)[order],
-        **links,
+    s, d = src[pick], dst[pick]
+    on = enabled.copy()
+    on[pick] = False
+    links = _with_links(
+        link_key, src, dst, weight, on, recurrent,
+        np.array([k1, k2]), np.array([s, node]), np.array([node, d]),
+        np.array([1.0, weight[pick]]), np.array([True, True]),
+        np.array([recurrent[pick], False]),
+    )  # fmt: skip
+    return (nodes, kinds) + links
+
+
+@numba.njit(cache=True)
+def _with_links(link_key, src, dst, weight, enabled, recurrent,
+                new_key, new_src, new_dst, new_weight, new_enabled,
+                new_recurrent):  # fmt: skip
+    """The link arrays with the new links added, sorted by marker (a stable
+    sort: the order `_sorted_links` gives)."""
+    keys = np.concatenate((link_key, new_key))
+    order = np.argsort(keys, kind="mergesort")
+    return (
+        keys[order],
+        np.concatenate((src, new_src))[order],
+        np.concatenate((dst, new_dst))[order],
+        np.concatenate((weight, new_weight))[order],
+        np.concatenate((enabled, new_enabled))[order],
+        np.concatenate((recurrent, new_recurrent))[order],
     )
 
 
 def add_link(genome: Genome, rng, recurrent_probability: float,
-             new_link: NewMarker, tries: int = 20) -> Genome | None:  # fmt: skip
+             new_link: NewMarker, tries: int = 20,
+             src=None) -> Genome | None:  # fmt: skip
     """Connect an unconnected pair; recurrent with `recurrent_probability`.
 
     Half of the recurrent attempts are self-loops. The target is never the
     bias or an input; the weight is uniform in (-1, 1). Up to `tries` draws.
+    `src`: `swarmkit.draws.source(rng)`, when the caller keeps one.
     """
-    keys = genome.node_key
-    kinds = genome.node_kind
-    targets = keys[kinds >= OUTPUT]
-    taken = set(zip(genome.src.tolist(), genome.dst.tolist(), strict=True))
+    g = genome
     want_recurrent = rng.random() < recurrent_probability
+    found, s, d, weight = _find_link(
+        g.node_key, g.node_kind, g.src, g.dst, g.enabled, want_recurrent, tries,
+        draws.source(rng) if src is None else src,
+    )  # fmt: skip
+    if not found:
+        return None
+    key = new_link()
+    if _contains(g.link_key, key):
+        return None  # a marker collision (unsynchronised clocks): no innovation
+    links = _with_links(
+        g.link_key, g.src, g.dst, g.weight, g.enabled, g.recurrent,
+        np.array([key]), np.array([s]), np.array([d]), np.array([weight]),
+        np.array([True]), np.array([want_recurrent]),
+    )  # fmt: skip
+    return genome.with_links(**dict(zip(_LINK_FIELDS, links, strict=True)))
+
+
+_LINK_FIELDS = ("link_key", "src", "dst", "weight", "enabled", "recurrent")
+
+
+@numba.njit(cache=True)
+def _find_link(node_key, node_kind, src, dst, enabled, want_recurrent, tries,
+               draw_src):  # fmt: skip
+    """`add_link`'s search, with the generator's draws in its order:
+    (found, source, target, weight)."""
+    targets = np.empty(node_key.shape[0], np.int64)
+    n_targets = 0
+    for i in range(node_key.shape[0]):
+        if node_kind[i] >= OUTPUT:
+            targets[n_targets] = node_key[i]
+            n_targets += 1
     for _ in range(tries):
-        if want_recurrent and rng.random() < 0.5:
-            s = d = int(targets[rng.integers(len(targets))])
+        if want_recurrent and draws.random(draw_src) < 0.5:
+            s = d = targets[draws.integers(draw_src, 0, n_targets)]
         else:
-            s = int(keys[rng.integers(len(keys))])
-            d = int(targets[rng.integers(len(targets))])
-        if (s, d) in taken:
+            s = node_key[draws.integers(draw_src, 0, node_key.shape[0])]
+            d = targets[draws.integers(draw_src, 0, n_targets)]
+        taken = False
+        for i in range(src.shape[0]):
+            if src[i] == s and dst[i] == d:
+                taken = True
+                break
+        if taken:
             continue
-        recurrent = is_recurrent(genome, s, d)
-        if recurrent != want_recurrent:
+        if (
+            _is_recurrent(node_key, node_kind, src, dst, enabled, s, d)
+            != want_recurrent
+        ):
             continue
-        weight = rng.choice([-1.0, 1.0]) * rng.random()
-        key = new_link()
-        if key in genome.link_key:
-            return None  # a marker collision (unsynchronised clocks): no innovation
-        return genome.with_links(**_sorted_links(
-            _append(genome.link_key, key), _append(genome.src, s),
-            _append(genome.dst, d), _append(genome.weight, weight),
-            _append(genome.enabled, True), _append(genome.recurrent, recurrent),
-        ))  # fmt: skip
-    return None
+        sign = -1.0 if draws.integers(draw_src, 0, 2) == 0 else 1.0  # rng.choice
+        return True, s, d, sign * draws.random(draw_src)
+    return False, 0, 0, 0.0
 
 
 def mutate_weights(genome: Genome, rng, sigma: float, clip: float = 10.0) -> Genome:

@@ -542,16 +542,16 @@ class OdNeat(Strategy):
         pops, cfg = self.populations.arrays(), self.populations.settings
         src = self._source()
         for r, gid in zip(robots.tolist(), ids.tolist(), strict=True):
-            child, pair, f = self._offspring(r, step, src)  # reads P, not tabu
+            # reads robot r's P only, which no other birth of the step
+            # changes: the births settle after, in one call
+            child, pair, f = self._offspring(r, step, src)
             self.store[gid] = child
-            self.broadcast_p[r] = local.settle(
-                pops, self.store.arrays(), cfg, r, int(self.ids[r]), gid,
-                p.energy_init,
-            )  # fmt: skip
-            self.ids[r] = gid
             children.append(child)
             parents.append(pair)
             parent_fitness.append(f)
+        local.settle_all(pops, self.store.arrays(), cfg, robots, old_ids, ids,
+                         p.energy_init, self.broadcast_p)  # fmt: skip
+        self.ids[robots] = ids
         self.energy[robots] = p.energy_init
         self.world.robot_state["energy"][robots] = p.energy_init
         self.fitness[robots] = p.energy_init
@@ -581,18 +581,18 @@ class OdNeat(Strategy):
             child = neat.crossover(child, f1, self.store[p2], f2, rng)
             pair = (p1, p2)
         if rng.random() < p.p_mutate:
-            child = self._mutate(child, r, step)
+            child = self._mutate(child, r, step, src)
         return child, pair, f1
 
-    def _mutate(self, genome, robot, step):
+    def _mutate(self, genome, robot, step, src):
         """Alg. 7.2: add node, else add link, else weights (one branch)."""
         p, rng = self.params, self.rng
         new_link = partial(self.marker.new_link, robot, step)
         if rng.random() < p.p_node:
             new_node = partial(self.marker.new_node, robot, step)
-            grown = neat.add_node(genome, rng, new_node, new_link, p.add_tries)
+            grown = neat.add_node(genome, rng, new_node, new_link, p.add_tries, src)
         elif rng.random() < p.p_conn:
-            grown = neat.add_link(genome, rng, p.p_recur, new_link, p.add_tries)
+            grown = neat.add_link(genome, rng, p.p_recur, new_link, p.add_tries, src)
         elif rng.random() < p.p_weight:
             grown = neat.mutate_weights(genome, rng, p.sigma, p.weight_clip)
         else:

@@ -427,6 +427,19 @@ def settle(pops, pool, cfg, r, parent, child, energy):
     return broadcast_probability(pops, cfg, child, r, scratch)
 
 
+@numba.njit(cache=True)
+def settle_all(pops, pool, cfg, robots, parents, children, energy, broadcast_p):
+    """`settle` for each robot in turn (a step's births, in one call): robot
+    k's active genome parents[k] gives way to children[k]; each robot's
+    broadcast probability is written to `broadcast_p`."""
+    pops = borrow(pops)
+    pool = borrow(pool)
+    for k in range(robots.shape[0]):
+        broadcast_p[robots[k]] = settle(
+            pops, pool, cfg, robots[k], parents[k], children[k], energy
+        )
+
+
 @numba.njit(cache=True, inline="always")
 def _block_sum(a, start, n):
     """numpy's pairwise sum of a[start:start + n] for n <= 128."""

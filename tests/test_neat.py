@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import copy
 from functools import partial
 
+import neat_objects
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -26,6 +28,7 @@ from swarmkit_plugins.neat import (
     distance,
     encode,
     initial_genome,
+    is_recurrent,
     marker,
     marker_parts,
     mutate_weights,
@@ -246,3 +249,68 @@ def test_a_colliding_marker_drops_the_innovation():
     assert add_link(g, rng, 0.0, lambda: taken) is None
     fresh = iter([marker(99, 0), taken, marker(100, 0)])
     assert add_node(g, rng, lambda: marker(50, 0), lambda: next(fresh)) is None
+
+
+FIELDS = ("node_key", "node_kind", "link_key", "src", "dst", "weight", "enabled",
+          "recurrent")  # fmt: skip
+
+
+def _markers(kind: str, seed: int):
+    if kind == "gene-clocks":
+        return clocks()
+    if kind == "timestamps":
+        m = Timestamps(None, np.random.default_rng(seed))
+    else:  # coarse clocks: markers collide with genes already in the genome
+        params = DriftParams(offset_sd=3.0, drift_sd=0.5, ticks_per_cycle=0.05)
+        m = DriftingTimestamps(params, np.random.default_rng(seed))
+    m.setup(4, 1 + N_IN + N_OUT, n_initial_links(N_IN, N_OUT))
+    return m
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    st.integers(0, 10**6),
+    st.sampled_from(["gene-clocks", "timestamps", "drifting-timestamps"]),
+    st.lists(st.tuples(st.sampled_from("nlw"), st.integers(0, 3)), max_size=40),
+    st.sampled_from([0.0, 0.3, 1.0]),
+)
+def test_compiled_mutations_are_the_python_ones(seed, kind, ops, p_recurrent):
+    """add_node and add_link, compiled, against the Python code they
+    replaced (tests/neat_objects.py): the same genome or None, in the same
+    dtypes, the generator and the marker left in the same state."""
+    rng = np.random.default_rng(seed)
+    g = initial_genome(N_IN, N_OUT, rng)
+    mine = _markers(kind, seed)
+    theirs = copy.deepcopy(mine)
+    rng_o = copy.deepcopy(rng)
+    for t, (op, robot) in enumerate(ops):
+        if op == "n":
+            new = add_node(g, rng, partial(mine.new_node, robot, t),
+                           partial(mine.new_link, robot, t))  # fmt: skip
+            old = neat_objects.add_node(g, rng_o, partial(theirs.new_node, robot, t),
+                                        partial(theirs.new_link, robot, t))  # fmt: skip
+        elif op == "l":
+            new = add_link(g, rng, p_recurrent, partial(mine.new_link, robot, t))
+            old = neat_objects.add_link(g, rng_o, p_recurrent,
+                                        partial(theirs.new_link, robot, t))  # fmt: skip
+        else:
+            new = old = mutate_weights(g, rng, 0.5)
+            mutate_weights(g, rng_o, 0.5)
+        assert (new is None) == (old is None)
+        if new is not None:
+            for field in FIELDS:
+                a, b = getattr(new, field), getattr(old, field)
+                assert a.dtype == b.dtype and np.array_equal(a, b), field
+            g = new
+        assert rng.bit_generator.state == rng_o.bit_generator.state
+        assert vars(mine).keys() == vars(theirs).keys()
+        for name, value in vars(mine).items():
+            other = vars(theirs)[name]
+            if isinstance(value, np.random.Generator):
+                assert value.bit_generator.state == other.bit_generator.state
+            elif isinstance(value, np.ndarray | int | float):
+                assert np.array_equal(value, other), name
+    for s in g.node_key.tolist():
+        for d in g.node_key.tolist():
+            if d in g.dst.tolist() or s == d:
+                assert is_recurrent(g, s, d) == neat_objects.is_recurrent(g, s, d)
