@@ -10,7 +10,7 @@ energy navigation; N = 100, 400, 1000, the thesis density of 100 robots in
 Measures the real step (sensing, control, motion, collisions, collection,
 communication and the strategy) with the arena area and the item count
 scaled with N (the setup's own density, walls scaled along). Each size runs
-in its own process after a warm-up (numba compilation), the sizes taking
+in its own process after a warm-up run (numba compilation), the sizes taking
 their timed runs in turn, and reports the median of `--repeats` timed
 runs, as wall-clock and as CPU-time rates (the machine is shared: CPU
 time is what the process itself used), and the process's peak resident
@@ -194,7 +194,10 @@ def measure(
         if serve and r:
             print(READY, flush=True)
             sys.stdin.readline()
-        data["scenario"]["steps"] = steps if r else 50
+        # the warm-up is as long as a timed run: odNEAT's first lives end
+        # after hundreds of steps, and the first calls of what a birth runs
+        # (loaded from numba's cache) are not the step's cost
+        data["scenario"]["steps"] = steps
         data["scenario"]["seed"] = r
         # swarmkit's own peak: the window opens after the reference's run
         # (at N = 100,000 the reference alone peaks near 3 GiB)
