@@ -71,11 +71,6 @@ class Genome:
         return attrs.evolve(self, **changes)
 
 
-def _append(a: np.ndarray, *values) -> np.ndarray:
-    """`a` with `values` appended, in `a`'s dtype (np.r_ without its cost)."""
-    return np.concatenate([a, np.array(values, a.dtype)])
-
-
 def _sorted_links(keys, src, dst, weight, enabled, recurrent) -> dict:
     order = np.argsort(np.asarray(keys, np.int64), kind="stable")
     return {

@@ -8,23 +8,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from swarmkit_plugins.neat import BIAS, HIDDEN, OUTPUT, Genome
+from swarmkit_plugins.neat import BIAS, HIDDEN, OUTPUT, Genome, _sorted_links
 
 
 def _append(a, *values):
     return np.concatenate([a, np.array(values, a.dtype)])
-
-
-def _sorted_links(keys, src, dst, weight, enabled, recurrent) -> dict:
-    order = np.argsort(np.asarray(keys, np.int64), kind="stable")
-    return {
-        "link_key": np.asarray(keys, np.int64)[order],
-        "src": np.asarray(src, np.int64)[order],
-        "dst": np.asarray(dst, np.int64)[order],
-        "weight": np.asarray(weight, float)[order],
-        "enabled": np.asarray(enabled, bool)[order],
-        "recurrent": np.asarray(recurrent, bool)[order],
-    }
 
 
 def reaches(genome: Genome, start: int, goal: int) -> bool:
