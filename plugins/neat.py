@@ -121,7 +121,7 @@ def is_recurrent(genome: Genome, src: int, dst: int) -> bool:
 @numba.njit(cache=True)
 def _is_recurrent(node_key, node_kind, src, dst, enabled, s, d):
     """`is_recurrent` on a genome's arrays."""
-    if s == d or node_kind[np.searchsorted(node_key, s)] == OUTPUT:
+    if s == d or _kind_of(node_key, node_kind, s) == OUTPUT:
         return True
     return _reaches(src, dst, enabled, d, s)
 
@@ -180,13 +180,7 @@ def _pick_split(enabled, src, node_key, node_kind, draw_src):
     candidates = np.empty(src.shape[0], np.int64)
     k = 0
     for i in range(src.shape[0]):
-        at = np.searchsorted(node_key, src[i])
-        from_bias = (
-            at < node_key.shape[0]
-            and node_key[at] == src[i]
-            and (node_kind[at] == BIAS)
-        )
-        if enabled[i] and not from_bias:
+        if enabled[i] and _kind_of(node_key, node_kind, src[i]) != BIAS:
             candidates[k] = i
             k += 1
     if k == 0:
@@ -195,7 +189,17 @@ def _pick_split(enabled, src, node_key, node_kind, draw_src):
 
 
 @numba.njit(cache=True)
+def _kind_of(node_key, node_kind, key):
+    """The kind of node `key` (node_key sorted), -1 if it has none."""
+    at = np.searchsorted(node_key, key)
+    if at < node_key.shape[0] and node_key[at] == key:
+        return node_kind[at]
+    return -1
+
+
+@numba.njit(cache=True)
 def _contains(sorted_keys, key):
+    """Whether `key` is in the sorted array."""
     i = np.searchsorted(sorted_keys, key)
     return i < sorted_keys.shape[0] and sorted_keys[i] == key
 
